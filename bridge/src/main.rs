@@ -1,0 +1,3 @@
+//! The `tramline` program.
+
+fn main() {}

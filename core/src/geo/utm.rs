@@ -1,0 +1,1 @@
+//! WGS84 ↔ UTM by the Krüger series (to be written).
