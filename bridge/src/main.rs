@@ -1,3 +1,36 @@
-//! The `tramline` program.
+//! The `tramline` program: see `tramline --help`.
 
-fn main() {}
+use std::process::ExitCode;
+
+use clap::Parser;
+use tramline_bridge::cli::{Cli, Command};
+use tramline_bridge::commands;
+use tramline_bridge::error::InputError;
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            // clap prints help and version to stdout with status 0, usage errors with 2.
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
+        }
+    };
+    let result = match &cli.command {
+        Command::Sim(a) => commands::sim::main(a),
+        Command::Calibrate(a) => commands::calibrate::main(a),
+        Command::Xte(a) => commands::xte::main(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if e.chain().any(|c| c.is::<InputError>()) {
+                eprintln!("tramline: error: {e}");
+                ExitCode::from(2)
+            } else {
+                eprintln!("tramline: error: {e:#}");
+                ExitCode::FAILURE
+            }
+        }
+    }
+}

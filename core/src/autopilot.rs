@@ -1,1 +1,812 @@
-//! (to be written)
+//! The one step: sensor samples and the time in, a wheel command and diagnostics out.
+//!
+//! This is the paper's Fig. 3 in code: the compass reading is calibrated (Section 2.3), fused
+//! with the GPS fix in the Kalman filter (Section 2.2), the mission sequencer picks the leg, and
+//! the guidance law (Section 2.5) turns the estimate into wheel speeds. The FMU calls
+//! [`Autopilot::step`] from `doStep`, the bridge from its 10 Hz loop, the simulator from its
+//! loop; none of them holds a second copy of any of this.
+//!
+//! # Safe behaviour
+//!
+//! The wheel command is always finite. The robot stops (both sides 0, state
+//! [`AutopilotState::Fault`]) and the output names the reason when:
+//! * there is no estimate yet (no GPS fix or no compass heading so far): [`Fault::NoEstimate`];
+//! * no usable GPS fix arrived for `gps_timeout_s`: [`Fault::GpsLost`];
+//! * no valid compass heading arrived for `compass_timeout_s`: [`Fault::CompassLost`];
+//! * the filter diverged (it resets itself and waits for new samples): [`Fault::Diverged`];
+//! * the time went backwards or was not finite: [`Fault::BadTime`] (the step is ignored).
+//!
+//! Within the timeouts the filter dead-reckons on the commanded wheel speeds, so a single
+//! dropped fix or an HMR3000 alarm sentence does not stop the robot. When the samples come
+//! back the fault clears and the mission resumes where it was. Bad sample values (NaN, a
+//! latitude beyond 90°) are not used, and the output's `rejected_input` names them.
+//!
+//! The step allocates nothing; the autopilot is plain data (`Clone`, `PartialEq`, serde), so an
+//! FMU can save and restore it and a logged run replays bit for bit.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::analysis::signed_xte_m;
+use crate::calibrate::Calibration;
+use crate::error::{InvalidValue, finite, positive};
+use crate::estimate::{Estimate, EstimateError, FilterParams, KalmanFilter, UpdateOutcome};
+use crate::geo::{En, EnuFrame, GeoError, LatLon};
+use crate::guide::{Guidance, GuideError, GuideEvent, GuideInput, LegPhase};
+use crate::kinematics::{DiffDrive, Drivetrain, KinematicsError, Pose, WheelSpeeds};
+use crate::mission::{Mission, MissionError, Sequencer, SequencerState};
+use crate::sensors::{CompassReading, GpsFix};
+
+/// Why an autopilot could not be built or changed.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+pub enum AutopilotError {
+    /// A configuration value was NaN, infinite or out of range.
+    #[error(transparent)]
+    Invalid(#[from] InvalidValue),
+    /// Bad guidance parameters.
+    #[error(transparent)]
+    Guide(#[from] GuideError),
+    /// Bad filter parameters.
+    #[error(transparent)]
+    Estimate(#[from] EstimateError),
+    /// Bad kinematic parameters.
+    #[error(transparent)]
+    Kinematics(#[from] KinematicsError),
+    /// A bad mission.
+    #[error(transparent)]
+    Mission(#[from] MissionError),
+    /// A bad position.
+    #[error(transparent)]
+    Geo(#[from] GeoError),
+}
+
+/// Everything that configures the autopilot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AutopilotConfig {
+    /// The guidance law and its parameters (default: the paper's angular correction).
+    pub guidance: Guidance,
+    /// The Kalman filter's parameters.
+    pub filter: FilterParams,
+    /// How compass readings are corrected (default: the paper's 9.21° offset).
+    pub calibration: Calibration,
+    /// Distance between the left and right wheels, metres. The paper gives the robot's width,
+    /// 1.61 m, not the track; 1.40 m between tyre centres is assumed.
+    pub track_width_m: f64,
+    /// Wheel speed at full motor command, m/s: the normalised command is speed / this.
+    /// Default: the paper's drivetrain (1440 rpm, 20:1) with an assumed 0.20 m wheel radius.
+    pub max_wheel_speed_mps: f64,
+    /// Stop when no usable GPS fix has arrived for this long, seconds (10 fixes at 10 Hz).
+    pub gps_timeout_s: f64,
+    /// Stop when no valid compass heading has arrived for this long, seconds.
+    pub compass_timeout_s: f64,
+}
+
+impl Default for AutopilotConfig {
+    fn default() -> Self {
+        Self {
+            guidance: Guidance::default(),
+            filter: FilterParams::default(),
+            calibration: Calibration::PAPER,
+            track_width_m: 1.40,
+            max_wheel_speed_mps: Drivetrain::default().max_wheel_speed_mps(),
+            gps_timeout_s: 1.0,
+            compass_timeout_s: 1.0,
+        }
+    }
+}
+
+impl AutopilotConfig {
+    /// Checks every field; the error names the one that is wrong.
+    pub fn validate(self) -> Result<Self, AutopilotError> {
+        self.guidance.validate()?;
+        self.filter.validate()?;
+        DiffDrive::new(self.track_width_m)?;
+        positive("max_wheel_speed_mps", self.max_wheel_speed_mps)?;
+        positive("gps_timeout_s", self.gps_timeout_s)?;
+        positive("compass_timeout_s", self.compass_timeout_s)?;
+        Ok(self)
+    }
+}
+
+/// The samples that arrived since the last step, and the time now.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct AutopilotInput {
+    /// Time of this step, seconds (any epoch, but monotonic).
+    pub time_s: f64,
+    /// A new GPS fix, if one arrived.
+    pub gps: Option<GpsFix>,
+    /// A new compass reading, if one arrived.
+    pub compass: Option<CompassReading>,
+}
+
+/// The wheel command: speeds, and the same normalised to −1..1 of full speed.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WheelCommand {
+    /// Left side, m/s (after saturation).
+    pub left_mps: f64,
+    /// Right side, m/s (after saturation).
+    pub right_mps: f64,
+    /// Left side, −1..1 of full speed.
+    pub left_norm: f64,
+    /// Right side, −1..1 of full speed.
+    pub right_norm: f64,
+}
+
+impl WheelCommand {
+    /// Both sides stopped.
+    pub const STOP: Self = Self {
+        left_mps: 0.0,
+        right_mps: 0.0,
+        left_norm: 0.0,
+        right_norm: 0.0,
+    };
+
+    /// Saturates `w` to ±`max_mps` (scaling both sides together, so the turn is kept) and
+    /// normalises it. Non-finite speeds give [`WheelCommand::STOP`].
+    pub fn from_speeds(w: WheelSpeeds, max_mps: f64) -> Self {
+        if !w.is_finite() || max_mps.is_nan() || max_mps <= 0.0 {
+            return Self::STOP;
+        }
+        let peak = w.left_mps.abs().max(w.right_mps.abs());
+        let scale = if peak > max_mps { max_mps / peak } else { 1.0 };
+        let (l, r) = (w.left_mps * scale, w.right_mps * scale);
+        Self {
+            left_mps: l,
+            right_mps: r,
+            left_norm: (l / max_mps).clamp(-1.0, 1.0),
+            right_norm: (r / max_mps).clamp(-1.0, 1.0),
+        }
+    }
+
+    /// The command in RoboteQ units, −1000..1000 (`!G 1 n` left, `!G 2 n` right).
+    pub fn roboteq(&self) -> (i32, i32) {
+        // Both are clamped to ±1, so the products fit an i32 exactly.
+        (
+            (self.left_norm * 1000.0).round() as i32,
+            (self.right_norm * 1000.0).round() as i32,
+        )
+    }
+
+    /// The speeds as a pair.
+    pub fn speeds(&self) -> WheelSpeeds {
+        WheelSpeeds::new(self.left_mps, self.right_mps)
+    }
+}
+
+/// Why the robot is stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fault {
+    /// No estimate yet: waiting for a first GPS fix and compass heading.
+    NoEstimate,
+    /// No usable GPS fix for longer than the timeout.
+    GpsLost,
+    /// No valid compass heading for longer than the timeout.
+    CompassLost,
+    /// The filter diverged and was reset.
+    Diverged,
+    /// The step's time was not finite or went backwards; the step was ignored.
+    BadTime,
+}
+
+impl Fault {
+    /// A short description for humans (STATUSTEXT, logs).
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::NoEstimate => "waiting for a GPS fix and a compass heading",
+            Self::GpsLost => "GPS lost",
+            Self::CompassLost => "compass lost",
+            Self::Diverged => "estimator diverged, reset",
+            Self::BadTime => "time went backwards or is not finite",
+        }
+    }
+}
+
+/// The autopilot's state as the faces report it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutopilotState {
+    /// 0: not started.
+    Idle,
+    /// 1: turning in place towards the target.
+    Rotate,
+    /// 2: driving the leg.
+    Drive,
+    /// 3: reached the current target (this step).
+    Arrived,
+    /// 4: mission complete.
+    Done,
+    /// 5: stopped for a fault (see [`Fault`]).
+    Fault,
+}
+
+impl AutopilotState {
+    /// The documented state code (FMU `state` output, flight log).
+    pub fn code(self) -> i32 {
+        match self {
+            Self::Idle => 0,
+            Self::Rotate => 1,
+            Self::Drive => 2,
+            Self::Arrived => 3,
+            Self::Done => 4,
+            Self::Fault => 5,
+        }
+    }
+}
+
+impl From<SequencerState> for AutopilotState {
+    fn from(s: SequencerState) -> Self {
+        match s {
+            SequencerState::Idle => Self::Idle,
+            SequencerState::Rotate => Self::Rotate,
+            SequencerState::Drive => Self::Drive,
+            SequencerState::Arrived => Self::Arrived,
+            SequencerState::Done => Self::Done,
+        }
+    }
+}
+
+/// How the robot stands relative to the current leg.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Tracking {
+    /// Azimuth from the estimated position to the target, degrees.
+    pub azimuth_deg: f64,
+    /// Estimated heading − azimuth, degrees in `[-180, 180)`.
+    pub heading_error_deg: f64,
+    /// Signed cross-track error to the leg's line, metres (positive right of the line).
+    pub xte_m: f64,
+    /// Distance from the estimated position to the target, metres.
+    pub distance_to_target_m: f64,
+}
+
+/// Everything one step produces.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AutopilotOutput {
+    /// The step's time, seconds.
+    pub time_s: f64,
+    /// The wheel command (always finite).
+    pub wheels: WheelCommand,
+    /// The autopilot's state.
+    pub state: AutopilotState,
+    /// Why the robot is stopped, when it is for a fault.
+    pub fault: Option<Fault>,
+    /// Index of the current leg.
+    pub leg_index: usize,
+    /// The current leg's line number, or `None` on a transit.
+    pub line: Option<u32>,
+    /// The filter's estimate, once it has one.
+    pub estimate: Option<Estimate>,
+    /// Where the robot stands relative to the leg, once there is an estimate.
+    pub tracking: Option<Tracking>,
+    /// What the filter did with the GPS fix of this step.
+    pub gps: UpdateOutcome,
+    /// What the filter did with the compass reading of this step.
+    pub compass: UpdateOutcome,
+    /// The compass reading after calibration, when one arrived and was valid.
+    pub calibrated_heading_deg: Option<f64>,
+    /// A phase change guidance reported this step.
+    pub event: Option<GuideEvent>,
+    /// A sample value that was refused this step, and why (recorded, not read back).
+    #[serde(skip_deserializing)]
+    pub rejected_input: Option<InvalidValue>,
+}
+
+/// A leg in the autopilot's local frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct LocalLeg {
+    start: En,
+    end: En,
+    line: Option<u32>,
+}
+
+/// The autopilot: configuration, mission and all state between steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Autopilot {
+    config: AutopilotConfig,
+    drive: DiffDrive,
+    frame: EnuFrame,
+    mission: Mission,
+    legs: Vec<LocalLeg>,
+    sequencer: Sequencer,
+    guidance: Guidance,
+    filter: KalmanFilter,
+    speed_mps: Option<f64>,
+    last_time_s: Option<f64>,
+    last_gps_s: Option<f64>,
+    last_compass_s: Option<f64>,
+    last_command: WheelCommand,
+}
+
+impl Autopilot {
+    /// An autopilot for `mission`, its local frame centred on the mission's start.
+    pub fn new(config: AutopilotConfig, mission: Mission) -> Result<Self, AutopilotError> {
+        let config = config.validate()?;
+        let frame = EnuFrame::new(mission.start())?;
+        let mut ap = Self {
+            config,
+            drive: DiffDrive::new(config.track_width_m)?,
+            frame,
+            legs: Vec::new(),
+            sequencer: Sequencer::new(0),
+            mission: mission.clone(),
+            guidance: config.guidance,
+            filter: KalmanFilter::new(config.filter)?,
+            speed_mps: None,
+            last_time_s: None,
+            last_gps_s: None,
+            last_compass_s: None,
+            last_command: WheelCommand::STOP,
+        };
+        ap.set_mission(mission);
+        Ok(ap)
+    }
+
+    /// Replaces the mission and starts it from its first leg; the local frame and the filter
+    /// are kept (the frame stays accurate to centimetres within tens of kilometres).
+    pub fn set_mission(&mut self, mission: Mission) {
+        self.legs = mission
+            .legs()
+            .iter()
+            .map(|l| LocalLeg {
+                start: self.frame.to_local(l.from),
+                end: self.frame.to_local(l.to),
+                line: l.line,
+            })
+            .collect();
+        self.sequencer = Sequencer::new(self.legs.len());
+        self.mission = mission;
+        self.guidance.reset_leg();
+    }
+
+    /// Jumps to leg `index` (MISSION_SET_CURRENT); it starts with an in-place turn.
+    pub fn set_leg(&mut self, index: usize) -> Result<(), AutopilotError> {
+        self.sequencer.set_leg(index)?;
+        self.guidance.reset_leg();
+        Ok(())
+    }
+
+    /// Overrides the cruise speed (DO_CHANGE_SPEED); `None` returns to the law's default.
+    pub fn set_speed(&mut self, speed_mps: Option<f64>) -> Result<(), AutopilotError> {
+        if let Some(v) = speed_mps {
+            crate::error::in_range("speed_mps", v, 0.0, self.config.max_wheel_speed_mps)?;
+        }
+        self.speed_mps = speed_mps;
+        Ok(())
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &AutopilotConfig {
+        &self.config
+    }
+
+    /// The mission.
+    pub fn mission(&self) -> &Mission {
+        &self.mission
+    }
+
+    /// The local east–north frame the autopilot works in.
+    pub fn frame(&self) -> &EnuFrame {
+        &self.frame
+    }
+
+    /// The filter.
+    pub fn filter(&self) -> &KalmanFilter {
+        &self.filter
+    }
+
+    /// The sequencer's state.
+    pub fn sequencer_state(&self) -> SequencerState {
+        self.sequencer.state()
+    }
+
+    /// The current leg's start and end in the local frame, and its line number.
+    pub fn current_leg_local(&self) -> Option<(En, En, Option<u32>)> {
+        self.legs
+            .get(self.sequencer.leg())
+            .map(|l| (l.start, l.end, l.line))
+    }
+
+    /// The estimated position as latitude and longitude.
+    pub fn estimate_lat_lon(&self) -> Option<LatLon> {
+        self.filter
+            .estimate()
+            .map(|e| self.frame.to_geodetic(e.position))
+    }
+
+    /// One step at `input.time_s`. See the module documentation for the safe behaviour.
+    pub fn step(&mut self, input: &AutopilotInput) -> AutopilotOutput {
+        let mut out = AutopilotOutput {
+            time_s: input.time_s,
+            wheels: WheelCommand::STOP,
+            state: self.sequencer.state().into(),
+            fault: None,
+            leg_index: self.sequencer.leg(),
+            line: self.legs.get(self.sequencer.leg()).and_then(|l| l.line),
+            estimate: None,
+            tracking: None,
+            gps: UpdateOutcome::Skipped,
+            compass: UpdateOutcome::Skipped,
+            calibrated_heading_deg: None,
+            event: None,
+            rejected_input: None,
+        };
+
+        // Time: finite and monotonic, else the step is ignored.
+        let t = input.time_s;
+        let dt = match self.last_time_s {
+            _ if !t.is_finite() => None,
+            Some(last) if t < last => None,
+            Some(last) => Some(t - last),
+            None => Some(0.0),
+        };
+        let Some(dt) = dt else {
+            out.fault = Some(Fault::BadTime);
+            out.state = AutopilotState::Fault;
+            out.estimate = self.filter.estimate();
+            self.last_command = WheelCommand::STOP;
+            return out;
+        };
+        self.last_time_s = Some(t);
+
+        let mut diverged = false;
+        let commanded = self.drive.forward(self.last_command.speeds());
+        if self.filter.predict(dt, commanded).is_err() {
+            diverged = true;
+        }
+
+        if let Some(fix) = input.gps {
+            match self.gps_position(&fix) {
+                Ok(Some(p)) => {
+                    self.last_gps_s = Some(t);
+                    match self.filter.update_gps(p, fix.quality, fix.sigma_m) {
+                        Ok(o) => out.gps = o,
+                        Err(EstimateError::Invalid(e)) => out.rejected_input = Some(e),
+                        Err(_) => diverged = true,
+                    }
+                }
+                Ok(None) => {}
+                Err(e) => out.rejected_input = Some(e),
+            }
+        }
+        if let Some(c) = input.compass.filter(|c| c.valid) {
+            match finite("compass_heading_deg", c.heading_deg) {
+                Ok(h) => {
+                    let corrected = self.config.calibration.correct(h);
+                    out.calibrated_heading_deg = Some(corrected);
+                    self.last_compass_s = Some(t);
+                    match self.filter.update_compass(corrected) {
+                        Ok(o) => out.compass = o,
+                        Err(EstimateError::Invalid(e)) => out.rejected_input = Some(e),
+                        Err(_) => diverged = true,
+                    }
+                }
+                Err(e) => out.rejected_input = Some(e),
+            }
+        }
+
+        let estimate = self.filter.estimate();
+        out.estimate = estimate;
+        let stale = |last: Option<f64>, limit: f64| last.is_none_or(|s| t - s > limit);
+        let fault = if diverged {
+            Some(Fault::Diverged)
+        } else if estimate.is_none() {
+            Some(Fault::NoEstimate)
+        } else if stale(self.last_gps_s, self.config.gps_timeout_s) {
+            Some(Fault::GpsLost)
+        } else if stale(self.last_compass_s, self.config.compass_timeout_s) {
+            Some(Fault::CompassLost)
+        } else {
+            None
+        };
+
+        let (Some(est), None) = (estimate, fault) else {
+            out.fault = fault;
+            out.state = AutopilotState::Fault;
+            self.last_command = WheelCommand::STOP;
+            return out;
+        };
+
+        // Sequencing: a fresh estimate starts the mission; an arrival last step moves on.
+        self.sequencer.start();
+        if self.sequencer.advance() {
+            self.guidance.reset_leg();
+        }
+        let mut wheels = WheelSpeeds::STOP;
+        if let Some(leg) = self.legs.get(self.sequencer.leg()).copied() {
+            let pose = Pose {
+                position: est.position,
+                heading_deg: est.heading_deg,
+            };
+            let phase = match self.sequencer.state() {
+                SequencerState::Rotate => Some(LegPhase::Rotate),
+                SequencerState::Drive => Some(LegPhase::Drive),
+                _ => None,
+            };
+            let speed = self
+                .speed_mps
+                .unwrap_or_else(|| self.guidance.cruise_speed_mps());
+            let g_in = GuideInput {
+                pose,
+                leg_start: leg.start,
+                leg_end: leg.end,
+                phase: phase.unwrap_or(LegPhase::Drive),
+                speed_mps: speed,
+                drive: self.drive,
+            };
+            let g = self.guidance.step(&g_in);
+            out.tracking = Some(Tracking {
+                azimuth_deg: g.azimuth_deg,
+                heading_error_deg: g.heading_error_deg,
+                xte_m: signed_xte_m(est.position, leg.start, leg.end).unwrap_or(0.0),
+                distance_to_target_m: g.distance_to_target_m,
+            });
+            if phase.is_some() {
+                out.event = g.event;
+                match g.event {
+                    Some(GuideEvent::Facing) => self.sequencer.facing(),
+                    Some(GuideEvent::Reorient) => self.sequencer.reorient(),
+                    Some(GuideEvent::Arrived) => self.sequencer.arrived(),
+                    None => wheels = g.wheels,
+                }
+            }
+            out.line = leg.line;
+        }
+        out.leg_index = self.sequencer.leg();
+        out.state = self.sequencer.state().into();
+        out.wheels = WheelCommand::from_speeds(wheels, self.config.max_wheel_speed_mps);
+        self.last_command = out.wheels;
+        out
+    }
+
+    /// The GPS fix in the local frame, `None` when it is no measurement (quality 0, dead
+    /// reckoning, manual), or the reason it is unusable.
+    fn gps_position(&self, fix: &GpsFix) -> Result<Option<En>, InvalidValue> {
+        if !fix.quality.is_measurement() {
+            return Ok(None);
+        }
+        crate::error::in_range("gps_lat_deg", fix.position.lat_deg, -90.0, 90.0)?;
+        crate::error::in_range("gps_lon_deg", fix.position.lon_deg, -180.0, 180.0)?;
+        if let Some(s) = fix.sigma_m {
+            crate::error::in_range("gps_sigma_m", s, 0.0, 1.0e4)?;
+        }
+        Ok(Some(self.frame.to_local(fix.position)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geo::distance_m;
+    use crate::kinematics::integrate_arc;
+    use crate::mission::FieldPattern;
+    use crate::sensors::FixQuality;
+
+    fn home() -> LatLon {
+        LatLon::new(36.94, 30.84).unwrap()
+    }
+
+    /// An ideal plant: the wheels do exactly what they are told; perfect sensors.
+    struct Ideal {
+        pose: Pose,
+        frame: EnuFrame,
+    }
+
+    impl Ideal {
+        fn input(&self, t: f64) -> AutopilotInput {
+            AutopilotInput {
+                time_s: t,
+                gps: Some(GpsFix {
+                    position: self.frame.to_geodetic(self.pose.position),
+                    quality: FixQuality::RtkFixed,
+                    hdop: Some(0.7),
+                    sigma_m: None,
+                }),
+                compass: Some(CompassReading {
+                    heading_deg: self.pose.heading_deg,
+                    valid: true,
+                }),
+            }
+        }
+    }
+
+    fn setup(lines: u32) -> (Autopilot, Ideal) {
+        let pattern = FieldPattern {
+            lines,
+            length_m: 10.0,
+            ..FieldPattern::paper(home())
+        };
+        let config = AutopilotConfig {
+            calibration: Calibration::None,
+            ..Default::default()
+        };
+        let ap = Autopilot::new(config, pattern.mission().unwrap()).unwrap();
+        let plant = Ideal {
+            pose: Pose {
+                position: En::default(),
+                heading_deg: 300.0,
+            },
+            frame: *ap.frame(),
+        };
+        (ap, plant)
+    }
+
+    #[test]
+    fn drives_a_three_line_pattern_leg_by_leg_to_the_last_target() {
+        let (mut ap, mut plant) = setup(3);
+        let drive = DiffDrive::new(ap.config().track_width_m).unwrap();
+        let mut legs_seen = vec![];
+        let mut states = vec![];
+        let mut t = 0.0;
+        let mut out = ap.step(&plant.input(t));
+        for k in 1..5000 {
+            assert!(out.wheels.left_mps.is_finite() && out.wheels.right_mps.is_finite());
+            if legs_seen.last() != Some(&out.leg_index) {
+                legs_seen.push(out.leg_index);
+            }
+            if states.last() != Some(&out.state) {
+                states.push(out.state);
+            }
+            if out.state == AutopilotState::Done {
+                break;
+            }
+            plant.pose = integrate_arc(plant.pose, drive.forward(out.wheels.speeds()), 0.1);
+            t = k as f64 * 0.1;
+            out = ap.step(&plant.input(t));
+        }
+        assert_eq!(
+            out.state,
+            AutopilotState::Done,
+            "stuck in {:?} at {t} s",
+            states.last()
+        );
+        assert_eq!(legs_seen, [0, 1, 2, 3, 4]);
+        use AutopilotState::*;
+        // Starts turning in place (it faces 300°, the line runs north), then the cycle per leg.
+        let mut want = vec![Rotate, Drive, Arrived];
+        for _ in 0..4 {
+            want.extend([Rotate, Drive, Arrived]);
+        }
+        want.push(Done);
+        assert_eq!(states, want);
+        let (_, last_target, _) = ap.current_leg_local().unwrap();
+        let d = distance_m(plant.pose.position, last_target);
+        assert!(d <= 0.2, "stopped {d} m from the last target");
+        assert_eq!(out.wheels, WheelCommand::STOP);
+        // Three 10 m lines and two 0.7 m hops at 1.08 m/s (29 s), plus 420° of in-place turns
+        // at up to 15°/s, slowing near the end of each (about 35 s).
+        assert!((55.0..80.0).contains(&t), "{t}");
+    }
+
+    #[test]
+    fn losing_the_gps_stops_the_robot_and_it_resumes_when_the_fix_returns() {
+        let (mut ap, mut plant) = setup(1);
+        let drive = DiffDrive::new(ap.config().track_width_m).unwrap();
+        let mut out = ap.step(&plant.input(0.0));
+        let mut faults = vec![];
+        for k in 1..400 {
+            let t = k as f64 * 0.1;
+            plant.pose = integrate_arc(plant.pose, drive.forward(out.wheels.speeds()), 0.1);
+            let mut input = plant.input(t);
+            if (10.0..13.0).contains(&t) {
+                input.gps = None; // 3 s without a fix
+            }
+            out = ap.step(&input);
+            if let Some(f) = out.fault {
+                assert_eq!(out.wheels, WheelCommand::STOP);
+                faults.push((k, f));
+            }
+            if out.state == AutopilotState::Done {
+                break;
+            }
+        }
+        // Dead reckoning for 1 s, then stopped until the fix is back.
+        let first = faults.first().copied().unwrap();
+        assert_eq!(first.1, Fault::GpsLost);
+        assert!((110..=112).contains(&first.0), "{faults:?}");
+        assert!(
+            faults.iter().all(|f| f.1 == Fault::GpsLost && f.0 < 131),
+            "{faults:?}"
+        );
+        assert_eq!(out.state, AutopilotState::Done);
+    }
+
+    #[test]
+    fn bad_samples_and_times_never_give_a_nan_command() {
+        let (mut ap, plant) = setup(1);
+        // Nothing yet: waiting, stopped.
+        let out = ap.step(&AutopilotInput {
+            time_s: 0.0,
+            gps: None,
+            compass: None,
+        });
+        assert_eq!(out.fault, Some(Fault::NoEstimate));
+        assert_eq!(out.state, AutopilotState::Fault);
+        let mut input = plant.input(0.1);
+        input.gps = input.gps.map(|mut g| {
+            g.position.lat_deg = f64::NAN;
+            g
+        });
+        let out = ap.step(&input);
+        assert!(matches!(
+            out.rejected_input,
+            Some(InvalidValue::NotFinite {
+                what: "gps_lat_deg",
+                ..
+            })
+        ));
+        assert_eq!(out.wheels, WheelCommand::STOP);
+        let mut input = plant.input(0.2);
+        input.compass = Some(CompassReading {
+            heading_deg: f64::INFINITY,
+            valid: true,
+        });
+        let out = ap.step(&input);
+        assert!(matches!(
+            out.rejected_input,
+            Some(InvalidValue::NotFinite {
+                what: "compass_heading_deg",
+                ..
+            })
+        ));
+        // Good samples: it starts.
+        let out = ap.step(&plant.input(0.3));
+        assert_eq!(out.fault, None);
+        assert!(out.wheels.left_mps != 0.0);
+        // Time going backwards or NaN: ignored, stopped, named.
+        for bad in [0.2, f64::NAN] {
+            let out = ap.step(&plant.input(bad));
+            assert_eq!(out.fault, Some(Fault::BadTime));
+            assert_eq!(out.wheels, WheelCommand::STOP);
+        }
+        assert_eq!(ap.step(&plant.input(0.4)).fault, None);
+    }
+
+    #[test]
+    fn wheel_commands_saturate_together_and_map_to_roboteq_units() {
+        let c = WheelCommand::from_speeds(WheelSpeeds::new(3.0, 1.5), 1.5);
+        assert_eq!((c.left_mps, c.right_mps), (1.5, 0.75));
+        assert_eq!(c.roboteq(), (1000, 500));
+        let c = WheelCommand::from_speeds(WheelSpeeds::new(-0.75, f64::NAN), 1.5);
+        assert_eq!(c, WheelCommand::STOP);
+        assert_eq!(
+            WheelCommand::from_speeds(WheelSpeeds::new(-0.75, 0.3), 1.5).roboteq(),
+            (-500, 200)
+        );
+    }
+
+    #[test]
+    fn bad_configuration_is_named() {
+        let m = FieldPattern::paper(home()).mission().unwrap();
+        let bad = AutopilotConfig {
+            track_width_m: -1.0,
+            ..Default::default()
+        };
+        let e = Autopilot::new(bad, m.clone()).unwrap_err();
+        assert!(e.to_string().contains("track_width_m"), "{e}");
+        let bad = AutopilotConfig {
+            gps_timeout_s: f64::NAN,
+            ..Default::default()
+        };
+        assert!(
+            Autopilot::new(bad, m)
+                .unwrap_err()
+                .to_string()
+                .contains("gps_timeout_s")
+        );
+    }
+
+    #[test]
+    fn state_round_trips_through_serde_and_replays_identically() {
+        let (mut ap, plant) = setup(1);
+        for k in 0..20 {
+            ap.step(&plant.input(k as f64 * 0.1));
+        }
+        let saved = serde_json::to_string(&ap).unwrap();
+        let mut restored: Autopilot = serde_json::from_str(&saved).unwrap();
+        assert_eq!(restored, ap);
+        let a = ap.step(&plant.input(2.0));
+        let b = restored.step(&plant.input(2.0));
+        assert_eq!(a, b);
+    }
+}

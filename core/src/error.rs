@@ -3,10 +3,12 @@
 //! Each module has its own small error enum; the value checks they all need live here so that
 //! every message names the quantity and the value that was wrong in the same words.
 
+use serde::Serialize;
 use thiserror::Error;
 
 /// A number that came from outside was not usable: not finite, or outside its range.
-#[derive(Debug, Clone, Copy, PartialEq, Error)]
+#[derive(Debug, Clone, Copy, PartialEq, Error, Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum InvalidValue {
     /// NaN or infinite.
     #[error("{what} must be a finite number, got {value}")]

@@ -19,8 +19,10 @@
 //! | [`guide`] | §2.5, Fig. 8 | the angular correction controller, and the guidance interface |
 //! | [`mission`] | §2.4 | waypoints, legs, the sequencer, the field pattern |
 //! | [`autopilot`] | Fig. 3 | the one step: sensors and time in, wheel command and diagnostics out |
+//! | [`paper`] | Table 2 | the paper's published figures, embedded |
 //! | [`analysis`] | Eq. 8, Table 2 | cross-track error and per-line statistics |
 //! | [`sim`] | §2.4, §3 | seeded plant and sensor models for replaying the field trial |
+//! | [`trial`] | §2.4, §3, Table 2 | the field trial replayed: plant + autopilot in a loop, per-line statistics |
 //!
 //! Every face (FMU, bridge, simulator) steers through [`autopilot::Autopilot::step`]; none holds
 //! a second copy of the algorithm.
@@ -35,5 +37,7 @@ pub mod geo;
 pub mod guide;
 pub mod kinematics;
 pub mod mission;
+pub mod paper;
 pub mod sensors;
 pub mod sim;
+pub mod trial;

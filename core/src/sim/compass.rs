@@ -28,23 +28,21 @@ use crate::calibrate::FiveCoefficient;
 use crate::error::{InvalidValue, finite, in_range, positive};
 use crate::sensors::CompassReading;
 
-/// The least-squares 5-coefficient fit of the paper's Table 1
-/// (`core/data/paper_table1_calibration.csv`): `δ = heading − azimuth` fitted on
-/// `θ = azimuth` over all 16 rows, `δ(θ) = A + B sin θ + C cos θ + D sin 2θ + E cos 2θ`.
-/// The fit's residuals are 0.25° rms, 0.43° at most; `δ(90°) = 4.447°`, `δ(0°) = 9.105°`.
-/// (Computed outside the crate; `calibrate`'s fitting function should reproduce it.)
+/// The least-squares 5-coefficient fit of the paper's Table 1: `δ = heading − azimuth` fitted
+/// on `θ = azimuth` over all 16 rows, `δ(θ) = A + B sin θ + C cos θ + D sin 2θ + E cos 2θ`,
+/// exactly what [`crate::calibrate::fit_five_coefficient`] returns on
+/// [`crate::calibrate::paper_table1`] (a test holds the two together). Its residuals are 0.04°
+/// RMS; `δ(0°) = 9.16°`, `δ(90°) = 4.14°`.
 ///
-/// Beware: in the 135° rows the table's printed difference (5.67, 5.68) is not heading −
-/// azimuth (141.70 − 135.03 = 6.67, 6.68); this fit uses heading − azimuth, as Eq. 7 defines
-/// it. Fitted on the printed difference column instead, the coefficients would be
-/// A 6.6301, B 0.0622, C −0.0205, D 1.0649, E 2.5471 (residuals 0.04° rms), which suggests the
-/// headings at 135° are misprinted by 1°.
+/// Table 1 prints the two headings at 135° one degree too high (141.70, 141.71 where its own
+/// differences, 5.67 and 5.68, and its 6.63° mean imply 140.70, 140.71); `paper_table1` uses
+/// the recorded differences, and so does this fit.
 pub const PAPER_TABLE1_DEVIATION: FiveCoefficient = FiveCoefficient {
-    a_deg: 6.755084942494039,
-    b_deg: 0.23894428283062266,
-    c_deg: -0.19742198158400132,
-    d_deg: 0.8148905053953748,
-    e_deg: 2.54723092394016,
+    a_deg: 6.630106781842027,
+    b_deg: 0.062240930072486995,
+    c_deg: -0.020541125104779758,
+    d_deg: 1.064934205502912,
+    e_deg: 2.5471327319809043,
 };
 
 /// The compass's magnetic status, as in the heading status letter of `$PTNTHPR`.
@@ -282,8 +280,8 @@ mod tests {
             (45.05, 7.71),
             (90.01, 4.11),
             (90.01, 4.11),
-            (135.03, 6.67),
-            (135.03, 6.68),
+            (135.03, 5.67),
+            (135.03, 5.68),
             (180.01, 9.16),
             (180.01, 9.18),
             (225.01, 7.66),
@@ -295,11 +293,8 @@ mod tests {
         ];
         for (az, d) in rows {
             let fit = PAPER_TABLE1_DEVIATION.deviation_deg(az);
-            assert!((fit - d).abs() < 0.45, "at {az}: fit {fit}, table {d}");
+            assert!((fit - d).abs() < 0.08, "at {az}: fit {fit}, table {d}");
         }
-        assert!((PAPER_TABLE1_DEVIATION.deviation_deg(90.0) - 4.4468).abs() < 1e-3);
-        assert!((PAPER_TABLE1_DEVIATION.deviation_deg(0.0) - 9.1049).abs() < 1e-3);
-        assert!((PAPER_TABLE1_DEVIATION.deviation_deg(180.0) - 9.4997).abs() < 1e-3);
     }
 
     #[test]
@@ -382,5 +377,26 @@ mod tests {
         let share = normal as f64 / n as f64;
         // Per hour: 2 warnings of 4 s, half an alarm of 1.5 s (+ a warning): ≈ 0.3 % off normal.
         assert!(share > 0.99, "{share}");
+    }
+}
+
+#[cfg(test)]
+mod table1_fit {
+    use super::PAPER_TABLE1_DEVIATION;
+    use crate::calibrate::{fit_five_coefficient, paper_table1};
+
+    #[test]
+    fn the_default_deviation_is_the_fit_of_table_1() {
+        let f = fit_five_coefficient(&paper_table1()).unwrap();
+        let d = PAPER_TABLE1_DEVIATION;
+        for (a, b) in [
+            (f.a_deg, d.a_deg),
+            (f.b_deg, d.b_deg),
+            (f.c_deg, d.c_deg),
+            (f.d_deg, d.d_deg),
+            (f.e_deg, d.e_deg),
+        ] {
+            assert!((a - b).abs() < 1e-12, "{f:?} vs {d:?}");
+        }
     }
 }

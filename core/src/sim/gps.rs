@@ -33,7 +33,10 @@ pub struct GpsConfig {
     /// The rate the simulation loop should sample at, Hz: 10 (paper §2.2). The model itself
     /// gives a sample whenever asked.
     pub update_rate_hz: f64,
-    /// Antenna ahead of the turning centre, metres: 0.5 (assumption).
+    /// Antenna ahead of the turning centre, metres: 0.0 (assumption: the paper gives no
+    /// antenna position, and neither its filter nor its controller compensates one; with the
+    /// antenna off the centre, the paper's controller would start every line offset by the
+    /// lever arm, which its 1–3 cm minimum XTE rules out). Set it to study a mast elsewhere.
     pub lever_forward_m: f64,
     /// Antenna to the right of the turning centre, metres: 0.0 (assumption: on the centre line).
     pub lever_right_m: f64,
@@ -76,7 +79,7 @@ impl Default for GpsConfig {
     fn default() -> Self {
         Self {
             update_rate_hz: 10.0,
-            lever_forward_m: 0.5,
+            lever_forward_m: 0.0,
             lever_right_m: 0.0,
             white_sigma_m: 0.015,
             multipath_sigma_m: 0.01,

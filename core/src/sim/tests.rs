@@ -229,8 +229,10 @@ fn a_command_has_no_effect_before_the_latency() {
 
 #[test]
 fn the_gps_antenna_is_ahead_of_the_turning_centre() {
-    // Facing east: fixes average 0.5 m east of the turning centre.
-    let c = SimConfig::default();
+    // A mast 0.5 m ahead of the centre (the default has none), facing east: fixes average 0.5 m
+    // east of the turning centre.
+    let mut c = SimConfig::default();
+    c.gps.lever_forward_m = 0.5;
     let mut p = plant(&c, 90.0, 6);
     let f = frame();
     let mut de = Vec::new();

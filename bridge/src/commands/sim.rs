@@ -1,0 +1,212 @@
+//! `tramline sim`: the paper's field trial, replayed; the report, the tracks and the picture.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use tramline_core::analysis::along_track_m;
+use tramline_core::calibrate::{Calibration, fit_five_coefficient, paper_table1};
+use tramline_core::geo::LatLon;
+use tramline_core::guide::{Guidance, GuidanceKind};
+use tramline_core::mission::{FieldPattern, Side};
+use tramline_core::paper;
+use tramline_core::trial::{TerrainPlan, TrialConfig, TrialRecord, TrialResult, run_trial};
+
+use crate::cli::{CalibrationArg, SimArgs, TerrainArg};
+use crate::error::InputError;
+use crate::input::parse_numbers;
+use crate::plot::{PlotLine, render};
+use crate::report::Report;
+use crate::tracks::{csv_bytes, geojson, write_atomic};
+
+/// The calibration the robot uses for a `--calibration` choice.
+pub fn calibration(arg: CalibrationArg) -> Result<Calibration> {
+    Ok(match arg {
+        CalibrationArg::PaperOffset => Calibration::PAPER,
+        CalibrationArg::FiveCoefficient => Calibration::FiveCoefficient(
+            fit_five_coefficient(&paper_table1()).context("fitting the paper's Table 1")?,
+        ),
+        CalibrationArg::None => Calibration::None,
+    })
+}
+
+/// The trial the arguments describe (checked).
+pub fn trial_config(a: &SimArgs) -> Result<TrialConfig> {
+    let [lat, lon] = parse_numbers::<2>("--home", &a.home)?;
+    let home = LatLon::new(lat, lon).map_err(|e| InputError::Arg(format!("--home: {e}")))?;
+    let kind: GuidanceKind = a
+        .guidance
+        .parse()
+        .map_err(|e: String| InputError::Arg(format!("--guidance: {e}")))?;
+    let pattern = FieldPattern {
+        start: home,
+        bearing_deg: a.bearing,
+        lines: a.lines,
+        length_m: a.length,
+        spacing_m: a.spacing,
+        side: Side::Right,
+    };
+    pattern.mission().map_err(|e| {
+        InputError::Arg(format!(
+            "field pattern (--lines/--length/--spacing/--bearing): {e}"
+        ))
+    })?;
+    let mut cfg = TrialConfig::new(pattern);
+    cfg.seed = a.seed;
+    cfg.terrain = match a.terrain {
+        TerrainArg::Paper => TerrainPlan::Paper,
+        TerrainArg::Rough => TerrainPlan::Rough,
+        TerrainArg::Smooth => TerrainPlan::Smooth,
+    };
+    cfg.autopilot.guidance = Guidance::with_defaults(kind).with_cruise_speed(a.speed);
+    cfg.autopilot.calibration = calibration(a.calibration)?;
+    cfg.autopilot
+        .validate()
+        .map_err(|e| InputError::Arg(format!("--speed: {e}")))?;
+    Ok(cfg)
+}
+
+/// Runs the trial with a progress bar on standard error (hidden when it is not a terminal).
+pub fn run(cfg: &TrialConfig, show_progress: bool) -> Result<(TrialResult, Vec<TrialRecord>)> {
+    let lines = u64::from(cfg.pattern.lines);
+    let bar = if show_progress {
+        ProgressBar::new(lines)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} line {pos}/{len} [{bar:30}] {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut records = Vec::with_capacity(8192);
+    let mut done = 0u64;
+    let result = run_trial(cfg, |r| {
+        if matches!(
+            r.output.state,
+            tramline_core::autopilot::AutopilotState::Arrived
+                | tramline_core::autopilot::AutopilotState::Done
+        ) && r.output.line.is_some()
+        {
+            done += 1;
+            bar.set_position(done.min(lines));
+        }
+        if records.len() % 600 == 0 {
+            bar.set_message(format!("{:.0} s simulated", r.time_s));
+        }
+        records.push(*r);
+    })?;
+    bar.finish_and_clear();
+    Ok((result, records))
+}
+
+/// The lines of the picture.
+pub fn plot_lines(
+    cfg: &TrialConfig,
+    result: &TrialResult,
+    records: &[TrialRecord],
+) -> Result<Vec<PlotLine>> {
+    let mission = cfg.pattern.mission()?;
+    let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
+    let table = paper::table2();
+    let mut out = Vec::new();
+    for (leg_index, leg) in mission.legs().iter().enumerate() {
+        let Some(line) = leg.line else { continue };
+        let (start, end) = (frame.to_local(leg.from), frame.to_local(leg.to));
+        let ticks = records.iter().filter(|r| r.output.leg_index == leg_index);
+        let mut track = Vec::new();
+        let mut xte = Vec::new();
+        for r in ticks {
+            track.push(r.truth.position);
+            if let Ok(a) = along_track_m(r.truth.position, start, end) {
+                xte.push((a, r.xte_true_m * 100.0));
+            }
+        }
+        let mean_cm = result
+            .lines
+            .iter()
+            .find(|l| l.line == line)
+            .map_or(0.0, |l| l.stats.mean_xte_cm);
+        out.push(PlotLine {
+            line,
+            start,
+            end,
+            track,
+            xte,
+            mean_cm,
+            paper_mean_cm: table.iter().find(|r| r.line == line).map(|r| r.mean_xte_cm),
+        });
+    }
+    Ok(out)
+}
+
+/// Writes report.json, tracks.csv, tracks.geojson and tracks.png into `dir`.
+pub fn write_outputs(
+    dir: &Path,
+    cfg: &TrialConfig,
+    report: &Report,
+    result: &TrialResult,
+    records: &[TrialRecord],
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mission = cfg.pattern.mission()?;
+    let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
+    write_atomic(&dir.join("tracks.csv"), &csv_bytes(&frame, records)?)?;
+    let gj = geojson(&frame, &mission, records);
+    write_atomic(
+        &dir.join("tracks.geojson"),
+        serde_json::to_string(&gj)?.as_bytes(),
+    )?;
+    let title = format!(
+        "Tramline sim: {} lines of {} m, bearing {}°, {} guidance, seed {} — mean of means {:.2} cm (paper 4.14 cm)",
+        cfg.pattern.lines,
+        cfg.pattern.length_m,
+        cfg.pattern.bearing_deg,
+        cfg.autopilot.guidance.kind().name(),
+        cfg.seed,
+        report.summary.mean_of_means_cm
+    );
+    render(
+        &dir.join("tracks.png"),
+        &title,
+        &plot_lines(cfg, result, records)?,
+    )?;
+    // The report last: its presence means every other file is complete.
+    write_atomic(
+        &dir.join("report.json"),
+        serde_json::to_string_pretty(report)?.as_bytes(),
+    )?;
+    Ok(())
+}
+
+/// `tramline sim`.
+pub fn main(a: &SimArgs) -> Result<()> {
+    let cfg = trial_config(a)?;
+    let started = std::time::Instant::now();
+    let (result, records) = run(&cfg, !a.json)?;
+    let wall = started.elapsed().as_secs_f64();
+    let config = serde_json::to_value(&cfg)?;
+    let report = Report::from_trial(config, &result);
+    write_outputs(&a.out, &cfg, &report, &result, &records)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.table());
+        println!(
+            "simulated {:.0} s in {:.3} s of wall time ({:.0}× real time); wrote {}/{{report.json,tracks.csv,tracks.geojson,tracks.png}}",
+            result.duration_s,
+            wall,
+            result.duration_s / wall.max(1e-9),
+            a.out.display()
+        );
+    }
+    if !result.completed {
+        anyhow::bail!(
+            "the mission did not complete within {} s of simulated time ({} of {} lines)",
+            cfg.time_limit_s,
+            result.lines.len(),
+            cfg.pattern.lines
+        );
+    }
+    Ok(())
+}

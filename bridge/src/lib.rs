@@ -1,0 +1,25 @@
+//! # tramline-bridge
+//!
+//! The `tramline` program: the simulator and analysis tools now; the robot's companion process
+//! (drivers, MAVLink, flight log) as those land. Everything that steers is in `tramline-core`;
+//! this crate is IO around it.
+//!
+//! # Layout
+//!
+//! | module | what |
+//! |---|---|
+//! | [`cli`] | the command line (clap) |
+//! | [`commands`] | one module per subcommand: `sim`, `calibrate`, `xte` |
+//! | [`report`] | `report.json` and the table beside the paper's Table 2 |
+//! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
+//! | [`plot`] | `tracks.png` |
+//! | [`input`] | users' CSV files, with errors naming file, line and column |
+//! | [`error`] | the user-input error (exit status 2) |
+
+pub mod cli;
+pub mod commands;
+pub mod error;
+pub mod input;
+pub mod plot;
+pub mod report;
+pub mod tracks;

@@ -1,0 +1,189 @@
+//! `tracks.png`: the paper's Fig. 9 and 10 as one picture, drawn with plotters.
+//!
+//! Left, every driven track over its reference line (east and north in metres). Top right,
+//! XTE along every line (the paper's Fig. 10, all lines at once). Bottom right, the mean XTE of
+//! every line beside the paper's Table 2.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, anyhow};
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use tramline_core::geo::En;
+
+/// DejaVu Sans, embedded so that the picture has text on any machine (see
+/// `assets/DejaVuSans-LICENSE.txt`).
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+/// One line to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotLine {
+    /// Line number.
+    pub line: u32,
+    /// Start of the reference line, local metres.
+    pub start: En,
+    /// End of the reference line, local metres.
+    pub end: En,
+    /// The driven track, local metres.
+    pub track: Vec<En>,
+    /// (along-track distance m, signed XTE cm) samples.
+    pub xte: Vec<(f64, f64)>,
+    /// Mean |XTE| of the line, cm.
+    pub mean_cm: f64,
+    /// The paper's mean for the same line, cm.
+    pub paper_mean_cm: Option<f64>,
+}
+
+fn register_font() -> Result<()> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *ONCE.get_or_init(|| {
+        plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the embedded font could not be loaded"))
+    }
+}
+
+fn line_colour(i: usize, n: usize) -> HSLColor {
+    HSLColor(0.75 * i as f64 / n.max(1) as f64, 0.8, 0.42)
+}
+
+/// Draws `lines` into the PNG at `path` (written to a temporary name, then renamed).
+pub fn render(path: &Path, title: &str, lines: &[PlotLine]) -> Result<()> {
+    register_font()?;
+    let tmp = path.with_file_name(".tracks.tmp.png");
+    draw(&tmp, title, lines).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        anyhow!("drawing {}: {e}", path.display())
+    })?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+fn draw(path: &Path, title: &str, lines: &[PlotLine]) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (1800, 1100)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 28))?;
+    let (left, right) = root.split_horizontally(620);
+    let (top, bottom) = right.split_vertically(560);
+    let n = lines.len();
+
+    // Map: reference lines and tracks, equal scales.
+    let pts = lines
+        .iter()
+        .flat_map(|l| l.track.iter().copied().chain([l.start, l.end]));
+    let (mut e0, mut e1, mut n0, mut n1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for p in pts {
+        e0 = e0.min(p.east_m);
+        e1 = e1.max(p.east_m);
+        n0 = n0.min(p.north_m);
+        n1 = n1.max(p.north_m);
+    }
+    if e0 > e1 {
+        (e0, e1, n0, n1) = (-1.0, 1.0, -1.0, 1.0);
+    }
+    let span = (e1 - e0).max(n1 - n0) * 0.55 + 0.5;
+    let (ce, cn) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    let mut map = ChartBuilder::on(&left)
+        .caption("Tracks over the reference lines", ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(ce - span * 0.6..ce + span * 0.6, cn - span..cn + span)?;
+    map.configure_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    for (i, l) in lines.iter().enumerate() {
+        map.draw_series(LineSeries::new(
+            [
+                (l.start.east_m, l.start.north_m),
+                (l.end.east_m, l.end.north_m),
+            ],
+            ShapeStyle::from(&RGBColor(170, 170, 170)).stroke_width(1),
+        ))?;
+        map.draw_series(LineSeries::new(
+            l.track.iter().map(|p| (p.east_m, p.north_m)),
+            ShapeStyle::from(&line_colour(i, n)).stroke_width(2),
+        ))?;
+    }
+
+    // XTE along every line.
+    let max_along = lines
+        .iter()
+        .flat_map(|l| l.xte.iter().map(|x| x.0))
+        .fold(1.0, f64::max);
+    let max_xte = lines
+        .iter()
+        .flat_map(|l| l.xte.iter().map(|x| x.1.abs()))
+        .fold(1.0, f64::max)
+        * 1.1;
+    let mut xte = ChartBuilder::on(&top)
+        .caption(
+            "Cross-track error along each line (true position, + = right of the line)",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..max_along, -max_xte..max_xte)?;
+    xte.configure_mesh()
+        .x_desc("distance along the line (m)")
+        .y_desc("XTE (cm)")
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    for (i, l) in lines.iter().enumerate() {
+        xte.draw_series(LineSeries::new(
+            l.xte.iter().copied(),
+            ShapeStyle::from(&line_colour(i, n)).stroke_width(1),
+        ))?
+        .label(format!("line {}", l.line))
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], line_colour(i, n)));
+    }
+    if n <= 20 {
+        xte.configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 12))
+            .draw()?;
+    }
+
+    // Mean XTE per line, ours beside the paper's.
+    let top_mean = lines
+        .iter()
+        .flat_map(|l| [l.mean_cm, l.paper_mean_cm.unwrap_or(0.0)])
+        .fold(1.0, f64::max)
+        * 1.15;
+    let mut bars = ChartBuilder::on(&bottom)
+        .caption(
+            "Mean |XTE| per line: simulated (blue) and the paper's Table 2 (orange)",
+            ("sans-serif", 22),
+        )
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..(n as f64 + 1.0), 0.0..top_mean)?;
+    bars.configure_mesh()
+        .x_desc("line")
+        .y_desc("mean |XTE| (cm)")
+        .x_labels(n.min(30) + 2)
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    let blue = RGBColor(40, 90, 200);
+    let orange = RGBColor(235, 130, 30);
+    for (i, l) in lines.iter().enumerate() {
+        let x = i as f64 + 1.0;
+        bars.draw_series([Rectangle::new(
+            [(x - 0.38, 0.0), (x, l.mean_cm)],
+            blue.filled(),
+        )])?;
+        if let Some(p) = l.paper_mean_cm {
+            bars.draw_series([Rectangle::new([(x, 0.0), (x + 0.38, p)], orange.filled())])?;
+        }
+    }
+    root.present()?;
+    Ok(())
+}

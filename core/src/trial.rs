@@ -1,0 +1,335 @@
+//! The paper's field trial replayed in software: the simulated robot driven by the autopilot
+//! step through a field pattern, and the paper's Table 2 statistics of every line.
+//!
+//! The loop runs the autopilot at the control rate (10 Hz, as the paper's GPS and compass) and
+//! the plant at its finer step: at each control tick it samples the GPS and the compass, calls
+//! [`Autopilot::step`] — the same step the FMU and the bridge call — and lets the plant run
+//! with that command until the next tick. XTE is measured from the true position at every tick,
+//! as the paper measured it from RTK fixes, and also from the GPS fixes as the robot saw them.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::analysis::{AnalysisError, LineStats, line_stats, signed_xte_m};
+use crate::autopilot::{
+    Autopilot, AutopilotConfig, AutopilotError, AutopilotInput, AutopilotOutput, AutopilotState,
+};
+use crate::error::{InvalidValue, in_range};
+use crate::geo::{En, EnuFrame, GeoError};
+use crate::kinematics::Pose;
+use crate::mission::{FieldPattern, MissionError};
+use crate::sensors::{CompassReading, GpsFix};
+use crate::sim::{Plant, SimConfig, SimError, Terrain};
+
+/// Why a trial could not run.
+#[derive(Debug, Error)]
+pub enum TrialError {
+    /// A configuration value was wrong.
+    #[error(transparent)]
+    Invalid(#[from] InvalidValue),
+    /// The field pattern is not a valid mission.
+    #[error("field pattern: {0}")]
+    Mission(#[from] MissionError),
+    /// The autopilot configuration is wrong.
+    #[error("autopilot: {0}")]
+    Autopilot(#[from] AutopilotError),
+    /// The simulator configuration is wrong.
+    #[error("simulator: {0}")]
+    Sim(#[from] SimError),
+    /// A position was wrong.
+    #[error(transparent)]
+    Geo(#[from] GeoError),
+    /// A line's statistics could not be computed.
+    #[error("line {line}: {source}")]
+    Analysis {
+        /// The line number.
+        line: u32,
+        /// What went wrong.
+        source: AnalysisError,
+    },
+}
+
+/// Which terrain each line is driven on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerrainPlan {
+    /// The paper's trial: lines 1–9 rugged, the rest smoother.
+    Paper,
+    /// Every line rough.
+    Rough,
+    /// Every line smooth.
+    Smooth,
+}
+
+impl TerrainPlan {
+    /// The terrain of line `line` (1-based).
+    pub fn terrain_of(self, line: u32) -> Terrain {
+        match self {
+            Self::Paper if line <= 9 => Terrain::Rough,
+            Self::Paper | Self::Smooth => Terrain::Smooth,
+            Self::Rough => Terrain::Rough,
+        }
+    }
+}
+
+/// A trial: the field, the autopilot, the simulator and the seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialConfig {
+    /// The lines to drive.
+    pub pattern: FieldPattern,
+    /// The autopilot under test.
+    pub autopilot: AutopilotConfig,
+    /// The simulated robot and sensors.
+    pub sim: SimConfig,
+    /// Terrain per line.
+    pub terrain: TerrainPlan,
+    /// The seed of every random process: the same seed gives a bit-identical run.
+    pub seed: u64,
+    /// The control period, seconds (the paper: 100 ms).
+    pub control_dt_s: f64,
+    /// The robot starts at the first line's start, turned this far from the line's bearing,
+    /// degrees, so that the first leg begins with the paper's in-place turn.
+    pub start_heading_offset_deg: f64,
+    /// Give up after this much simulated time, seconds.
+    pub time_limit_s: f64,
+}
+
+impl TrialConfig {
+    /// The paper's trial from `pattern` with default models and autopilot.
+    pub fn new(pattern: FieldPattern) -> Self {
+        Self {
+            pattern,
+            autopilot: AutopilotConfig::default(),
+            sim: SimConfig::default(),
+            terrain: TerrainPlan::Paper,
+            seed: 1,
+            control_dt_s: 0.1,
+            start_heading_offset_deg: 20.0,
+            time_limit_s: 7200.0,
+        }
+    }
+}
+
+/// One control tick of a trial: what was true, what was sensed, what was commanded.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Simulated time, seconds.
+    pub time_s: f64,
+    /// The true pose of the turning centre, local frame.
+    pub truth: Pose,
+    /// The GPS fix the autopilot received.
+    pub gps: GpsFix,
+    /// The GPS fix in the local frame.
+    pub gps_local: En,
+    /// The compass reading the autopilot received.
+    pub compass: CompassReading,
+    /// Everything the autopilot step returned.
+    pub output: AutopilotOutput,
+    /// Signed XTE of the true position to the current leg, metres.
+    pub xte_true_m: f64,
+    /// Signed XTE of the GPS fix to the current leg, metres (NaN without a fix).
+    pub xte_gps_m: f64,
+}
+
+/// The statistics of one line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LineResult {
+    /// Line number, 1-based.
+    pub line: u32,
+    /// XTE of the true positions (the paper's measure).
+    pub stats: LineStats,
+    /// XTE of the GPS fixes, as the robot saw them (`None` with fewer than 3 fixes).
+    pub gps_stats: Option<LineStats>,
+    /// Time from the start of the line's leg to its arrival, seconds.
+    pub duration_s: f64,
+    /// The terrain it was driven on.
+    pub terrain: Terrain,
+}
+
+/// The outcome of a trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialResult {
+    /// Every line that was completed, in order.
+    pub lines: Vec<LineResult>,
+    /// True when the whole mission was completed within the time limit.
+    pub completed: bool,
+    /// Simulated time at the end, seconds.
+    pub duration_s: f64,
+    /// The true position at the end, local frame.
+    pub final_position: En,
+    /// Distance from the final true position to the last target, metres.
+    pub final_distance_to_target_m: f64,
+    /// Control ticks in which the autopilot reported a fault.
+    pub fault_ticks: u64,
+}
+
+impl TrialResult {
+    /// The mean of the per-line mean |XTE|, cm (the paper: 4.14 cm).
+    pub fn mean_of_means_cm(&self) -> f64 {
+        mean(self.lines.iter().map(|l| l.stats.mean_xte_cm))
+    }
+
+    /// The mean of the per-line R² (the paper: 0.990).
+    pub fn mean_r2(&self) -> f64 {
+        mean(self.lines.iter().map(|l| l.stats.r2))
+    }
+
+    /// The largest |XTE| over all lines, cm.
+    pub fn max_xte_cm(&self) -> f64 {
+        self.lines
+            .iter()
+            .map(|l| l.stats.max_xte_cm)
+            .fold(0.0, f64::max)
+    }
+
+    /// The number of XTE samples over all lines.
+    pub fn total_points(&self) -> usize {
+        self.lines.iter().map(|l| l.stats.n).sum()
+    }
+}
+
+fn mean(it: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = it.fold((0.0, 0u32), |(s, n), x| (s + x, n + 1));
+    if n == 0 { 0.0 } else { s / f64::from(n) }
+}
+
+/// Points collected for the line being driven.
+struct OpenLine {
+    line: u32,
+    leg: usize,
+    start_s: f64,
+    truth: Vec<En>,
+    gps: Vec<En>,
+    start: En,
+    end: En,
+}
+
+/// Runs a trial, calling `on_tick` with every control tick (for tracks, progress and logs).
+pub fn run_trial(
+    cfg: &TrialConfig,
+    mut on_tick: impl FnMut(&TrialRecord),
+) -> Result<TrialResult, TrialError> {
+    in_range("control_dt_s", cfg.control_dt_s, 1e-3, 10.0)?;
+    in_range("time_limit_s", cfg.time_limit_s, 0.0, 1e7)?;
+    in_range(
+        "start_heading_offset_deg",
+        cfg.start_heading_offset_deg,
+        -180.0,
+        180.0,
+    )?;
+    let mission = cfg.pattern.mission()?;
+    let mut ap = Autopilot::new(cfg.autopilot, mission)?;
+    let frame: EnuFrame = *ap.frame();
+    let (first_start, _, _) = ap
+        .current_leg_local()
+        .ok_or(MissionError::TooFewWaypoints(0))?;
+    let start = Pose {
+        position: first_start,
+        heading_deg: crate::angle::wrap_360(cfg.pattern.bearing_deg + cfg.start_heading_offset_deg),
+    };
+    let mut plant = Plant::new(&cfg.sim, frame, start, cfg.seed)?;
+    plant.set_terrain(cfg.terrain.terrain_of(1));
+
+    let mut result = TrialResult {
+        lines: Vec::new(),
+        completed: false,
+        duration_s: 0.0,
+        final_position: start.position,
+        final_distance_to_target_m: f64::NAN,
+        fault_ticks: 0,
+    };
+    let mut open: Option<OpenLine> = None;
+    let mut tick: u64 = 0;
+    loop {
+        // Integer ticks, so the times do not accumulate rounding.
+        let t = tick as f64 * cfg.control_dt_s;
+        let gps = plant.gps();
+        let compass = plant.compass();
+        let out = ap.step(&AutopilotInput {
+            time_s: t,
+            gps: Some(gps),
+            compass: Some(compass),
+        });
+        if out.fault.is_some() {
+            result.fault_ticks += 1;
+        }
+        let truth = plant.truth();
+        let gps_local = frame.to_local(gps.position);
+        let (leg_start, leg_end, _) = ap.current_leg_local().unwrap_or_default();
+        let xte_true_m = signed_xte_m(truth.position, leg_start, leg_end).unwrap_or(f64::NAN);
+        let xte_gps_m = if gps.quality.is_measurement() {
+            signed_xte_m(gps_local, leg_start, leg_end).unwrap_or(f64::NAN)
+        } else {
+            f64::NAN
+        };
+
+        // Line bookkeeping: a line's points are its leg's ticks from the in-place turn to the
+        // arrival; the arrival tick closes it.
+        let on_leg = !matches!(out.state, AutopilotState::Idle | AutopilotState::Done);
+        if let (Some(line), true) = (out.line, on_leg) {
+            let same = open.as_ref().is_some_and(|o| o.leg == out.leg_index);
+            if !same {
+                open = Some(OpenLine {
+                    line,
+                    leg: out.leg_index,
+                    start_s: t,
+                    truth: Vec::with_capacity(512),
+                    gps: Vec::with_capacity(512),
+                    start: leg_start,
+                    end: leg_end,
+                });
+                plant.set_terrain(cfg.terrain.terrain_of(line));
+            }
+            if let Some(o) = open.as_mut() {
+                o.truth.push(truth.position);
+                if gps.quality.is_measurement() {
+                    o.gps.push(gps_local);
+                }
+            }
+        }
+        let closes = matches!(out.state, AutopilotState::Arrived | AutopilotState::Done);
+        if closes && let Some(o) = open.take() {
+            result.lines.push(close_line(cfg, o, t)?);
+        }
+
+        on_tick(&TrialRecord {
+            time_s: t,
+            truth,
+            gps,
+            gps_local,
+            compass,
+            output: out,
+            xte_true_m,
+            xte_gps_m,
+        });
+
+        result.duration_s = t;
+        result.final_position = truth.position;
+        result.final_distance_to_target_m = crate::geo::distance_m(truth.position, leg_end);
+        if out.state == AutopilotState::Done {
+            result.completed = true;
+            break;
+        }
+        if t >= cfg.time_limit_s {
+            break;
+        }
+        tick += 1;
+        plant.advance(tick as f64 * cfg.control_dt_s, out.wheels.speeds())?;
+    }
+    Ok(result)
+}
+
+fn close_line(cfg: &TrialConfig, o: OpenLine, t: f64) -> Result<LineResult, TrialError> {
+    let stats = line_stats(&o.truth, o.start, o.end).map_err(|source| TrialError::Analysis {
+        line: o.line,
+        source,
+    })?;
+    let gps_stats = line_stats(&o.gps, o.start, o.end).ok();
+    Ok(LineResult {
+        line: o.line,
+        stats,
+        gps_stats,
+        duration_s: t - o.start_s,
+        terrain: cfg.terrain.terrain_of(o.line),
+    })
+}
