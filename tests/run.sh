@@ -34,4 +34,32 @@ fi
 say "doc tests"
 cargo test --workspace --locked --doc
 
+say "python clients (target/pyenv)"
+if ! python3 -c 'import venv, ensurepip' >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    apt-get update -qq && apt-get install -y -qq python3-venv
+  else
+    echo "python3 with venv is needed: install python3-venv and run this again" >&2
+    exit 1
+  fi
+fi
+PYENV=target/pyenv
+if [ ! -x "$PYENV/bin/python" ] || ! cmp -s tests/python/requirements.txt "$PYENV/requirements.txt"; then
+  rm -rf "$PYENV"
+  python3 -m venv "$PYENV"
+  "$PYENV/bin/pip" install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+  cp tests/python/requirements.txt "$PYENV/requirements.txt"
+fi
+
+say "artefacts for the end-to-end suites"
+cargo build --locked --workspace --bins
+export TRAMLINE_BIN="$PWD/target/debug/tramline"
+export TRAMLINE_FMU_DIR="$PWD/target/fmu"
+
+say "python end-to-end suites"
+# (until the first suite lands there is nothing to collect; pytest would exit 5)
+if compgen -G 'tests/python/test_*.py' >/dev/null; then
+  "$PYENV/bin/python" -m pytest -q tests/python
+fi
+
 say "all checks passed"
