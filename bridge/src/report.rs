@@ -71,6 +71,15 @@ impl LineReport {
     }
 }
 
+fn gps_mean_of_means_cm(r: &TrialResult) -> Option<f64> {
+    let means: Vec<f64> = r
+        .lines
+        .iter()
+        .filter_map(|l| l.gps_stats.map(|g| g.mean_xte_cm))
+        .collect();
+    (!means.is_empty()).then(|| means.iter().sum::<f64>() / means.len() as f64)
+}
+
 /// The summary of `report.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -82,6 +91,10 @@ pub struct Summary {
     pub max_xte_cm: f64,
     /// XTE samples over all lines.
     pub total_points: usize,
+    /// Mean of the per-line mean |XTE| of the GPS fixes, as the robot saw them, cm (`None`
+    /// when no line had fixes, as in a report from a recorded track).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub gps_mean_of_means_cm: Option<f64>,
     /// Simulated (or logged) time of the whole run, seconds.
     pub duration_s: f64,
     /// True when every line was completed.
@@ -127,6 +140,7 @@ impl Report {
                 mean_r2: r.mean_r2(),
                 max_xte_cm: r.max_xte_cm(),
                 total_points: r.total_points(),
+                gps_mean_of_means_cm: gps_mean_of_means_cm(r),
                 duration_s: r.duration_s,
                 completed: r.completed,
                 lines_completed: r.lines.len(),
@@ -202,6 +216,9 @@ impl Report {
             "\nmean of means: {:.2} cm (paper {:.2} cm)   mean R²: {:.3} (paper {:.3})   max XTE: {:.2} cm",
             m.mean_of_means_cm, m.paper.mean_of_means_cm, m.mean_r2, m.paper.mean_r2, m.max_xte_cm
         );
+        if let Some(g) = m.gps_mean_of_means_cm {
+            let _ = writeln!(s, "as the GPS saw it: mean of means {g:.2} cm");
+        }
         let _ = writeln!(
             s,
             "{} of the lines completed in {:.1} s, {} XTE samples; ended {:.3} m from the last target{}",

@@ -47,6 +47,12 @@ fn the_paper_trial_completes_and_writes_every_file() {
     assert_eq!(s["completed"], Value::Bool(true));
     assert!(f(s, "final_distance_to_target_m") <= 0.20, "{s}");
     assert_eq!(f(&s["paper"], "mean_of_means_cm"), 4.14);
+    // The GPS's view differs from the truth by the RTK noise (1–2 cm), not by more.
+    let (truth, seen) = (f(s, "mean_of_means_cm"), f(s, "gps_mean_of_means_cm"));
+    assert!(
+        (truth - seen).abs() < 3.0,
+        "truth {truth} cm, GPS {seen} cm"
+    );
     for (i, l) in lines.iter().enumerate() {
         assert_eq!(l["line"].as_u64(), Some(i as u64 + 1));
         for k in [

@@ -69,7 +69,7 @@ impl Line {
         finite("line_end_north_m", end.north_m)?;
         let de = end.east_m - start.east_m;
         let dn = end.north_m - start.north_m;
-        let length_m = finite("line_length_m", de.hypot(dn))?;
+        let length_m = finite("line_length_m", crate::geo::distance_m(start, end))?;
         if length_m < MIN_LINE_LENGTH_M {
             return Err(AnalysisError::ZeroLengthLine);
         }

@@ -11,6 +11,11 @@
 /// assert_eq!(wrap_360(720.5), 0.5);
 /// ```
 pub fn wrap_360(deg: f64) -> f64 {
+    // Fast path: most angles are already in range, and `rem_euclid` goes through a slow `fmod`.
+    // For these inputs the result is the same bit for bit.
+    if (0.0..360.0).contains(&deg) {
+        return deg;
+    }
     let w = deg.rem_euclid(360.0);
     // rem_euclid can return exactly 360.0 for tiny negative inputs (rounding): fold it back.
     if w >= 360.0 { 0.0 } else { w }
@@ -45,7 +50,13 @@ pub fn diff_deg(a: f64, b: f64) -> f64 {
 /// Wraps radians to `[-π, π)`.
 pub fn wrap_pi(rad: f64) -> f64 {
     use core::f64::consts::{PI, TAU};
-    let w = (rad + PI).rem_euclid(TAU) - PI;
+    let shifted = rad + PI;
+    // Same fast path as `wrap_360`, bit-identical to the general one.
+    let w = if (0.0..TAU).contains(&shifted) {
+        shifted - PI
+    } else {
+        shifted.rem_euclid(TAU) - PI
+    };
     if w >= PI { w - TAU } else { w }
 }
 

@@ -333,3 +333,131 @@ fn close_line(cfg: &TrialConfig, o: OpenLine, t: f64) -> Result<LineResult, Tria
         terrain: cfg.terrain.terrain_of(o.line),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::angle::diff_deg;
+    use crate::calibrate::Calibration;
+    use crate::geo::LatLon;
+
+    fn paper_field(bearing_deg: f64) -> FieldPattern {
+        let home = LatLon::new(36.94, 30.84).expect("valid");
+        FieldPattern {
+            bearing_deg,
+            ..FieldPattern::paper(home)
+        }
+    }
+
+    /// The steady heading bias the calibration leaves on a line of bearing `bearing_deg`:
+    /// the simulated compass adds its deviation, the autopilot takes its correction off.
+    fn residual_bias_deg(cfg: &TrialConfig, bearing_deg: f64) -> f64 {
+        let reading = bearing_deg + cfg.sim.compass.deviation.deviation_deg(bearing_deg);
+        diff_deg(cfg.autopilot.calibration.correct(reading), bearing_deg)
+    }
+
+    /// The physical ceiling of a line's max |XTE|: aiming at the target with a steady angle α
+    /// bends the path by up to about L·sin(α)/e; α is the deadband plus the calibration's
+    /// residual bias plus 1° for the compass's noise and lag. Added to it is the reach of
+    /// everything else: the start up to one arrival radius off the line (the previous leg ended
+    /// anywhere inside it) and 10 cm for the cross-slope slip, the bumps and the GPS noise.
+    fn xte_ceiling_m(cfg: &TrialConfig, bearing_deg: f64) -> f64 {
+        let g = match cfg.autopilot.guidance {
+            crate::guide::Guidance::Paper(p) => p.params,
+        };
+        let alpha_deg = g.deadband_deg + residual_bias_deg(cfg, bearing_deg).abs() + 1.0;
+        let bend = cfg.pattern.length_m * alpha_deg.to_radians().sin() / std::f64::consts::E;
+        bend + g.arrival_radius_m + 0.10
+    }
+
+    fn check_consistent(cfg: &TrialConfig) -> TrialResult {
+        let r = run_trial(cfg, |_| {}).expect("the trial runs");
+        assert!(
+            r.completed,
+            "the field was not completed in {} s",
+            r.duration_s
+        );
+        assert_eq!(r.lines.len() as u32, cfg.pattern.lines);
+        assert_eq!(
+            r.fault_ticks, 0,
+            "no fault is expected on the default field"
+        );
+        for l in &r.lines {
+            // Odd lines are driven along the bearing, even lines back.
+            let bearing = if l.line % 2 == 1 {
+                cfg.pattern.bearing_deg
+            } else {
+                cfg.pattern.bearing_deg + 180.0
+            };
+            let ceiling_cm = 100.0 * xte_ceiling_m(cfg, bearing);
+            assert!(
+                l.stats.max_xte_cm <= ceiling_cm,
+                "line {}: max XTE {:.1} cm beyond the physical ceiling {:.1} cm",
+                l.line,
+                l.stats.max_xte_cm,
+                ceiling_cm
+            );
+        }
+        r
+    }
+
+    #[test]
+    fn the_paper_field_completes_within_the_physical_ceiling() {
+        let cfg = TrialConfig::new(paper_field(0.0));
+        let r = check_consistent(&cfg);
+        assert!(r.final_distance_to_target_m <= 0.2 + 0.05);
+        // The 9.21° offset is the north pair's mean: on south–north lines the bias is small.
+        assert!(residual_bias_deg(&cfg, 0.0).abs() < 0.5);
+    }
+
+    #[test]
+    fn east_west_lines_with_the_single_offset_stay_within_their_larger_ceiling() {
+        let cfg = TrialConfig::new(paper_field(90.0));
+        // Table 1's deviation leaves about 5° at east and west after the 9.21° offset.
+        let bias = residual_bias_deg(&cfg, 90.0)
+            .abs()
+            .max(residual_bias_deg(&cfg, 270.0).abs());
+        assert!(bias > 2.5, "bias {bias}");
+        let offset = check_consistent(&cfg);
+        let five = check_consistent(&TrialConfig {
+            autopilot: AutopilotConfig {
+                calibration: Calibration::FiveCoefficient(cfg.sim.compass.deviation),
+                ..cfg.autopilot
+            },
+            ..cfg.clone()
+        });
+        // The bias shows: the single offset bends east–west lines more.
+        assert!(
+            offset.mean_of_means_cm() > 1.5 * five.mean_of_means_cm(),
+            "offset {:.1} cm, five-coefficient {:.1} cm",
+            offset.mean_of_means_cm(),
+            five.mean_of_means_cm()
+        );
+    }
+
+    #[test]
+    fn the_same_seed_gives_the_same_trial() {
+        let cfg = TrialConfig {
+            pattern: FieldPattern {
+                lines: 2,
+                ..paper_field(0.0)
+            },
+            ..TrialConfig::new(paper_field(0.0))
+        };
+        let a = run_trial(&cfg, |_| {}).expect("runs");
+        let b = run_trial(&cfg, |_| {}).expect("runs");
+        assert_eq!(a, b);
+        let c = run_trial(&TrialConfig { seed: 2, ..cfg }, |_| {}).expect("runs");
+        assert_ne!(a, c);
+    }
+
+    #[test]
+    fn bad_trial_settings_are_named() {
+        let cfg = TrialConfig {
+            control_dt_s: f64::NAN,
+            ..TrialConfig::new(paper_field(0.0))
+        };
+        let e = run_trial(&cfg, |_| {}).expect_err("NaN period");
+        assert!(e.to_string().contains("control_dt_s"), "{e}");
+    }
+}

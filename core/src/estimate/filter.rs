@@ -342,7 +342,7 @@ impl KalmanFilter {
         what: &'static str,
     ) -> Result<Gated, EstimateError> {
         let s = h * self.p * h.transpose() + r;
-        if !s.iter().all(|v| v.is_finite()) {
+        if !all_finite(s.as_slice()) {
             return Err(self.not_positive_definite(what));
         }
         let Some(chol) = Cholesky::<f64, Const<M>>::new(s) else {
@@ -423,10 +423,10 @@ impl KalmanFilter {
 
     /// Finite, variances not negative, standard deviations of known parts within limits.
     fn health(&self) -> Result<(), Divergence> {
-        if !self.x.iter().all(|v| v.is_finite()) {
+        if !all_finite(self.x.as_slice()) {
             return Err(Divergence::NonFiniteState);
         }
-        if !self.p.iter().all(|v| v.is_finite()) {
+        if !all_finite(self.p.as_slice()) {
             return Err(Divergence::NonFiniteCovariance);
         }
         for index in 0..5 {
@@ -461,7 +461,10 @@ impl KalmanFilter {
         let a = self.p[(E, E)];
         let b = self.p[(E, N)];
         let d = self.p[(N, N)];
-        let lambda = 0.5 * (a + d) + (0.5 * (a - d)).hypot(b);
+        let h = 0.5 * (a - d);
+        // sqrt(h² + b²) rather than `hypot`: variances in m² cannot overflow when squared before
+        // the state has long failed its limits, and glibc's hypot costs a tenth of a step.
+        let lambda = 0.5 * (a + d) + (h * h + b * b).sqrt();
         lambda.max(0.0).sqrt()
     }
 
@@ -476,5 +479,29 @@ fn clear(p: &mut Mat5, i: usize) {
     for j in 0..5 {
         p[(i, j)] = 0.0;
         p[(j, i)] = 0.0;
+    }
+}
+
+/// True when every value is finite. `v − v` is 0 for a finite value and NaN for an infinite or
+/// NaN one, so the sum is 0 exactly when all are finite: branch-free over the contiguous slice,
+/// where nalgebra's element iterator with `all` cost a fifth of a filter step.
+#[allow(clippy::eq_op)] // `v - v` is the point: it is NaN exactly for non-finite `v`.
+fn all_finite(values: &[f64]) -> bool {
+    values.iter().map(|v| v - v).sum::<f64>() == 0.0
+}
+
+#[cfg(test)]
+mod finite_tests {
+    use super::all_finite;
+
+    #[test]
+    fn all_finite_spots_every_kind_of_non_finite_value() {
+        assert!(all_finite(&[0.0, -1.0, 1e300, -1e-300, f64::MAX, f64::MIN]));
+        assert!(all_finite(&[]));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(!all_finite(&[1.0, bad, 2.0]), "{bad}");
+        }
+        // Infinities of both signs do not cancel.
+        assert!(!all_finite(&[f64::INFINITY, f64::NEG_INFINITY]));
     }
 }

@@ -117,7 +117,10 @@ impl En {
 /// assert_eq!(distance_m(En::new(0.0, 0.0), En::new(3.0, 4.0)), 5.0);
 /// ```
 pub fn distance_m(from: En, to: En) -> f64 {
-    (to.east_m - from.east_m).hypot(to.north_m - from.north_m)
+    let (de, dn) = (to.east_m - from.east_m, to.north_m - from.north_m);
+    // sqrt(de² + dn²) rather than `hypot`, which is several times slower: local-frame distances
+    // are metres to thousands of kilometres, far from overflow or underflow.
+    (de * de + dn * dn).sqrt()
 }
 
 /// Azimuth from `from` to `to`, degrees clockwise from north in `[0, 360)`: the paper's Eq. 6.
