@@ -1,4 +1,4 @@
-//! The command line: `tramline sim | calibrate | xte`.
+//! The command line: `tramline sim | calibrate | xte | bench`.
 
 use std::path::PathBuf;
 
@@ -23,6 +23,43 @@ pub enum Command {
     Calibrate(CalibrateArgs),
     /// The paper's XTE analysis (Eq. 8, Table 2 columns) of a recorded track.
     Xte(XteArgs),
+    /// Side-by-side benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+/// `tramline bench …`.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Every guidance law on the 18-line replica, identical seeds and disturbances, on three
+    /// layouts (south–north, east–west, diagonal); writes bench.json.
+    Guidance(BenchGuidanceArgs),
+}
+
+/// `tramline bench guidance`.
+#[derive(Debug, Args)]
+pub struct BenchGuidanceArgs {
+    /// Seeds per law and layout (1..=N).
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=10_000))]
+    pub seeds: u64,
+    /// Number of parallel lines.
+    #[arg(long, default_value_t = 18)]
+    pub lines: u32,
+    /// Length of each line, metres.
+    #[arg(long, default_value_t = 30.0)]
+    pub length: f64,
+    /// Distance between lines, metres.
+    #[arg(long, default_value_t = 0.70)]
+    pub spacing: f64,
+    /// Start of the first line, `LAT,LON` in degrees.
+    #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
+    pub home: String,
+    /// Directory for bench.json.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    /// Print bench.json to standard output instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// How compass readings are corrected.
@@ -74,7 +111,7 @@ pub struct SimArgs {
     /// Seed of every random process: the same seed gives the same run, bit for bit.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Guidance law (paper).
+    /// Guidance law: paper, pure-pursuit, stanley or tramline.
     #[arg(long, default_value = "paper")]
     pub guidance: String,
     /// Compass calibration the robot uses.

@@ -20,6 +20,9 @@ fn main() -> ExitCode {
         Command::Sim(a) => commands::sim::main(a),
         Command::Calibrate(a) => commands::calibrate::main(a),
         Command::Xte(a) => commands::xte::main(a),
+        Command::Bench(tramline_bridge::cli::BenchCommand::Guidance(a)) => {
+            commands::bench::guidance(a)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -309,6 +309,17 @@ fn bad_input_is_named_and_exits_2() {
         &["sim", "--out", o, "--guidance", "bogus"],
         "unknown guidance law 'bogus'",
     );
+    fails_with_2(
+        &["bench", "guidance", "--out", o, "--home", "95,30"],
+        "--home",
+    );
+    fails_with_2(&["bench", "guidance", "--out", o, "--lines", "0"], "lines");
+    assert_eq!(
+        tramline(&["bench", "guidance", "--out", o, "--seeds", "0"])
+            .status
+            .code(),
+        Some(2)
+    );
     assert!(!out_dir.exists(), "nothing written for refused input");
     // clap's own usage errors also exit 2.
     assert_eq!(tramline(&["sim", "--lines", "many"]).status.code(), Some(2));
@@ -340,5 +351,69 @@ fn help_lists_the_commands() {
         "--json",
     ] {
         assert!(text.contains(flag), "{flag} in {text}");
+    }
+}
+
+#[test]
+fn bench_guidance_writes_every_layout_and_law() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = tramline(&[
+        "bench",
+        "guidance",
+        "--seeds",
+        "1",
+        "--lines",
+        "2",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        table.contains("tramline") && table.contains("÷ paper"),
+        "{table}"
+    );
+    let bench: Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("bench.json")).unwrap()).unwrap();
+    for layout in ["south-north", "east-west", "diagonal"] {
+        let laws = &bench["layouts"][layout];
+        for law in ["paper", "pure-pursuit", "stanley", "tramline"] {
+            let l = &laws[law];
+            for k in [
+                "mean_xte_cm",
+                "p95_xte_cm",
+                "max_xte_cm",
+                "mean_of_means_cm",
+                "duration_s",
+                "ratio_to_paper",
+            ] {
+                assert!(f(l, k).is_finite(), "{layout} {law} {k}");
+            }
+            assert!(f(l, "mean_xte_cm") <= f(l, "p95_xte_cm"));
+            assert!(f(l, "p95_xte_cm") <= f(l, "max_xte_cm"));
+        }
+        assert_eq!(f(&laws["paper"], "ratio_to_paper"), 1.0);
+        // The line follower's whole point: far less XTE than the paper's law.
+        assert!(
+            f(&laws["tramline"], "ratio_to_paper") < 0.25,
+            "{layout}: {laws}"
+        );
+    }
+}
+
+#[test]
+fn sim_drives_every_guidance_law_to_the_end() {
+    for law in ["pure-pursuit", "stanley", "tramline"] {
+        let dir = tempfile::tempdir().unwrap();
+        let r = sim(dir.path(), &["--guidance", law, "--lines", "3"]);
+        let s = &r["summary"];
+        assert_eq!(s["completed"], Value::Bool(true), "{law}: {s}");
+        // They end on the finish line, not within the paper's 20 cm.
+        assert!(f(s, "final_distance_to_target_m") < 0.10, "{law}: {s}");
+        assert!(f(s, "mean_of_means_cm") < 5.0, "{law}: {s}");
     }
 }

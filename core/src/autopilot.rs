@@ -29,7 +29,7 @@ use thiserror::Error;
 
 use crate::analysis::signed_xte_m;
 use crate::calibrate::Calibration;
-use crate::error::{InvalidValue, finite, positive};
+use crate::error::{InvalidValue, finite, in_range, positive};
 use crate::estimate::{Estimate, EstimateError, FilterParams, KalmanFilter, UpdateOutcome};
 use crate::geo::{En, EnuFrame, GeoError, LatLon};
 use crate::guide::{Guidance, GuideError, GuideEvent, GuideInput, LegPhase};
@@ -80,6 +80,12 @@ pub struct AutopilotConfig {
     pub gps_timeout_s: f64,
     /// Stop when no valid compass heading has arrived for this long, seconds.
     pub compass_timeout_s: f64,
+    /// The compass's own output filter delays its heading by about this much, seconds; the
+    /// reading is advanced by `lag × estimated yaw rate` before it reaches the Kalman filter.
+    /// Default 0 (the paper compensates nothing); [`AutopilotConfig::for_guidance`] sets 0.29 s
+    /// for the line-following laws, the first-order lag of the HMR3000's default filter.
+    /// Without it an in-place pivot at 20°/s ends some 5° past the bearing.
+    pub compass_lag_s: f64,
 }
 
 impl Default for AutopilotConfig {
@@ -92,11 +98,31 @@ impl Default for AutopilotConfig {
             max_wheel_speed_mps: Drivetrain::default().max_wheel_speed_mps(),
             gps_timeout_s: 1.0,
             compass_timeout_s: 1.0,
+            compass_lag_s: 0.0,
         }
     }
 }
 
 impl AutopilotConfig {
+    /// The HMR3000's output lag, seconds (see [`AutopilotConfig::compass_lag_s`]).
+    pub const HMR3000_LAG_S: f64 = 0.29;
+
+    /// The configuration that goes with a guidance law, with its default parameters: the
+    /// paper's law keeps the paper's estimation; the line-following laws also compensate the
+    /// compass's lag. The calibration stays the paper's offset: choose it separately.
+    pub fn for_guidance(kind: crate::guide::GuidanceKind) -> Self {
+        let guidance = Guidance::with_defaults(kind);
+        let compass_lag_s = match kind {
+            crate::guide::GuidanceKind::Paper => 0.0,
+            _ => Self::HMR3000_LAG_S,
+        };
+        Self {
+            guidance,
+            compass_lag_s,
+            ..Self::default()
+        }
+    }
+
     /// Checks every field; the error names the one that is wrong.
     pub fn validate(self) -> Result<Self, AutopilotError> {
         self.guidance.validate()?;
@@ -105,6 +131,7 @@ impl AutopilotConfig {
         positive("max_wheel_speed_mps", self.max_wheel_speed_mps)?;
         positive("gps_timeout_s", self.gps_timeout_s)?;
         positive("compass_timeout_s", self.compass_timeout_s)?;
+        in_range("compass_lag_s", self.compass_lag_s, 0.0, 5.0)?;
         Ok(self)
     }
 }
@@ -472,7 +499,12 @@ impl Autopilot {
         if let Some(c) = input.compass.filter(|c| c.valid) {
             match finite("compass_heading_deg", c.heading_deg) {
                 Ok(h) => {
-                    let corrected = self.config.calibration.correct(h);
+                    let mut corrected = self.config.calibration.correct(h);
+                    if self.config.compass_lag_s > 0.0
+                        && let Some(e) = self.filter.estimate()
+                    {
+                        corrected += self.config.compass_lag_s * e.yaw_rate_dps;
+                    }
                     out.calibrated_heading_deg = Some(corrected);
                     self.last_compass_s = Some(t);
                     match self.filter.update_compass(corrected) {
@@ -533,6 +565,8 @@ impl Autopilot {
                 phase: phase.unwrap_or(LegPhase::Drive),
                 speed_mps: speed,
                 drive: self.drive,
+                dt_s: dt,
+                max_wheel_speed_mps: self.config.max_wheel_speed_mps,
             };
             let g = self.guidance.step(&g_in);
             out.tracking = Some(Tracking {

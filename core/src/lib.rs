@@ -31,6 +31,7 @@ pub mod analysis;
 pub mod angle;
 pub mod autopilot;
 pub mod calibrate;
+pub mod compare;
 pub mod error;
 pub mod estimate;
 pub mod geo;

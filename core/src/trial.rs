@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::analysis::{AnalysisError, LineStats, line_stats, signed_xte_m};
+use crate::analysis::{AnalysisError, LineStats, line_stats, signed_xte_m, xte_m};
 use crate::autopilot::{
     Autopilot, AutopilotConfig, AutopilotError, AutopilotInput, AutopilotOutput, AutopilotState,
 };
@@ -144,6 +144,10 @@ pub struct LineResult {
     pub duration_s: f64,
     /// The terrain it was driven on.
     pub terrain: Terrain,
+    /// Every |XTE| sample of the true positions, cm, in order (for pooled statistics; not in
+    /// the serialised form).
+    #[serde(skip)]
+    pub abs_xte_cm: Vec<f64>,
 }
 
 /// The outcome of a trial.
@@ -325,7 +329,17 @@ fn close_line(cfg: &TrialConfig, o: OpenLine, t: f64) -> Result<LineResult, Tria
         source,
     })?;
     let gps_stats = line_stats(&o.gps, o.start, o.end).ok();
+    let abs_xte_cm = o
+        .truth
+        .iter()
+        .map(|p| xte_m(*p, o.start, o.end).map(|x| 100.0 * x))
+        .collect::<Result<Vec<f64>, _>>()
+        .map_err(|source| TrialError::Analysis {
+            line: o.line,
+            source,
+        })?;
     Ok(LineResult {
+        abs_xte_cm,
         line: o.line,
         stats,
         gps_stats,
@@ -362,9 +376,10 @@ mod tests {
     /// everything else: the start up to one arrival radius off the line (the previous leg ended
     /// anywhere inside it) and 10 cm for the cross-slope slip, the bumps and the GPS noise.
     fn xte_ceiling_m(cfg: &TrialConfig, bearing_deg: f64) -> f64 {
-        let g = match cfg.autopilot.guidance {
-            crate::guide::Guidance::Paper(p) => p.params,
+        let crate::guide::Guidance::Paper(g) = cfg.autopilot.guidance else {
+            panic!("the ceiling is for the paper's law");
         };
+        let g = g.params;
         let alpha_deg = g.deadband_deg + residual_bias_deg(cfg, bearing_deg).abs() + 1.0;
         let bend = cfg.pattern.length_m * alpha_deg.to_radians().sin() / std::f64::consts::E;
         bend + g.arrival_radius_m + 0.10

@@ -5,9 +5,10 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use tramline_core::analysis::along_track_m;
+use tramline_core::autopilot::AutopilotConfig;
 use tramline_core::calibrate::{Calibration, fit_five_coefficient, paper_table1};
 use tramline_core::geo::LatLon;
-use tramline_core::guide::{Guidance, GuidanceKind};
+use tramline_core::guide::GuidanceKind;
 use tramline_core::mission::{FieldPattern, Side};
 use tramline_core::paper;
 use tramline_core::trial::{TerrainPlan, TrialConfig, TrialRecord, TrialResult, run_trial};
@@ -58,7 +59,8 @@ pub fn trial_config(a: &SimArgs) -> Result<TrialConfig> {
         TerrainArg::Rough => TerrainPlan::Rough,
         TerrainArg::Smooth => TerrainPlan::Smooth,
     };
-    cfg.autopilot.guidance = Guidance::with_defaults(kind).with_cruise_speed(a.speed);
+    cfg.autopilot = AutopilotConfig::for_guidance(kind);
+    cfg.autopilot.guidance = cfg.autopilot.guidance.with_cruise_speed(a.speed);
     cfg.autopilot.calibration = calibration(a.calibration)?;
     cfg.autopilot
         .validate()

@@ -9,6 +9,9 @@
 //!    * `Δ < −3°` (pointing left of the target): the right wheels 10 % slower;
 //! 3. the leg is done when the robot is within 0.20 m of the target.
 //!
+//! Beside it, [`lines`] holds the line-following laws: the peer baselines [`PurePursuit`] and
+//! [`Stanley`], and Tramline's own [`TramlineLaw`].
+//!
 //! Laws sit behind the [`Guidance`] enum (an enum, not a trait object, so that the state stays
 //! plain data and the step allocates nothing); another law is another variant, and the faces
 //! select one with [`GuidanceKind`].
@@ -21,6 +24,12 @@ use crate::error::{InvalidValue, in_range, positive};
 use crate::geo::{En, azimuth_deg, distance_m};
 use crate::kinematics::{DiffDrive, Pose, Twist, WheelSpeeds};
 
+pub mod lines;
+pub use lines::{
+    LineCommon, PivotState, PurePursuit, PurePursuitParams, Stanley, StanleyParams, TramlineLaw,
+    TramlineParams,
+};
+
 /// Bad guidance parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Error)]
 pub enum GuideError {
@@ -28,7 +37,7 @@ pub enum GuideError {
     #[error(transparent)]
     Invalid(#[from] InvalidValue),
     /// A guidance law name or number that does not exist.
-    #[error("unknown guidance law {0:?}; known: paper")]
+    #[error("unknown guidance law {0:?}; known: 0 paper, 1 pure-pursuit, 2 stanley, 3 tramline")]
     UnknownLaw(UnknownName),
 }
 
@@ -61,6 +70,10 @@ pub struct GuideInput {
     pub speed_mps: f64,
     /// The drive, for turning rates into wheel speeds.
     pub drive: DiffDrive,
+    /// Time since the previous step, seconds (for laws with state).
+    pub dt_s: f64,
+    /// The top wheel speed the actuators can give, m/s.
+    pub max_wheel_speed_mps: f64,
 }
 
 /// Something guidance noticed that moves the leg on.
@@ -245,16 +258,30 @@ impl AngularCorrection {
 pub enum GuidanceKind {
     /// 0, `paper`: the paper's angular correction.
     Paper,
+    /// 1, `pure-pursuit`: AgOpenGPS-style pure pursuit of the AB line.
+    PurePursuit,
+    /// 2, `stanley`: the Stanley law.
+    Stanley,
+    /// 3, `tramline`: Tramline's own line follower.
+    Tramline,
 }
 
 impl GuidanceKind {
     /// Every law, in number order.
-    pub const ALL: [GuidanceKind; 1] = [GuidanceKind::Paper];
+    pub const ALL: [GuidanceKind; 4] = [
+        GuidanceKind::Paper,
+        GuidanceKind::PurePursuit,
+        GuidanceKind::Stanley,
+        GuidanceKind::Tramline,
+    ];
 
     /// The law's name as the CLI and files spell it.
     pub fn name(self) -> &'static str {
         match self {
             Self::Paper => "paper",
+            Self::PurePursuit => "pure-pursuit",
+            Self::Stanley => "stanley",
+            Self::Tramline => "tramline",
         }
     }
 
@@ -262,6 +289,9 @@ impl GuidanceKind {
     pub fn number(self) -> i64 {
         match self {
             Self::Paper => 0,
+            Self::PurePursuit => 1,
+            Self::Stanley => 2,
+            Self::Tramline => 3,
         }
     }
 
@@ -294,6 +324,12 @@ impl core::str::FromStr for GuidanceKind {
 pub enum Guidance {
     /// The paper's angular correction.
     Paper(AngularCorrection),
+    /// Pure pursuit of the AB line.
+    PurePursuit(PurePursuit),
+    /// The Stanley law.
+    Stanley(Stanley),
+    /// Tramline's line follower.
+    Tramline(TramlineLaw),
 }
 
 impl Default for Guidance {
@@ -307,6 +343,9 @@ impl Guidance {
     pub fn with_defaults(kind: GuidanceKind) -> Self {
         match kind {
             GuidanceKind::Paper => Self::Paper(AngularCorrection::default()),
+            GuidanceKind::PurePursuit => Self::PurePursuit(PurePursuit::default()),
+            GuidanceKind::Stanley => Self::Stanley(Stanley::default()),
+            GuidanceKind::Tramline => Self::Tramline(TramlineLaw::default()),
         }
     }
 
@@ -314,6 +353,9 @@ impl Guidance {
     pub fn kind(&self) -> GuidanceKind {
         match self {
             Self::Paper(_) => GuidanceKind::Paper,
+            Self::PurePursuit(_) => GuidanceKind::PurePursuit,
+            Self::Stanley(_) => GuidanceKind::Stanley,
+            Self::Tramline(_) => GuidanceKind::Tramline,
         }
     }
 
@@ -321,6 +363,9 @@ impl Guidance {
     pub fn arrival_radius_m(&self) -> f64 {
         match self {
             Self::Paper(a) => a.params.arrival_radius_m,
+            Self::PurePursuit(l) => l.params.common.arrival_radius_m,
+            Self::Stanley(l) => l.params.common.arrival_radius_m,
+            Self::Tramline(l) => l.params.common.arrival_radius_m,
         }
     }
 
@@ -328,6 +373,9 @@ impl Guidance {
     pub fn cruise_speed_mps(&self) -> f64 {
         match self {
             Self::Paper(a) => a.params.cruise_speed_mps,
+            Self::PurePursuit(l) => l.params.common.cruise_speed_mps,
+            Self::Stanley(l) => l.params.common.cruise_speed_mps,
+            Self::Tramline(l) => l.params.common.cruise_speed_mps,
         }
     }
 
@@ -338,6 +386,18 @@ impl Guidance {
                 a.params.cruise_speed_mps = speed_mps;
                 Self::Paper(a)
             }
+            Self::PurePursuit(mut l) => {
+                l.params.common.cruise_speed_mps = speed_mps;
+                Self::PurePursuit(l)
+            }
+            Self::Stanley(mut l) => {
+                l.params.common.cruise_speed_mps = speed_mps;
+                Self::Stanley(l)
+            }
+            Self::Tramline(mut l) => {
+                l.params.common.cruise_speed_mps = speed_mps;
+                Self::Tramline(l)
+            }
         }
     }
 
@@ -345,6 +405,9 @@ impl Guidance {
     pub fn validate(self) -> Result<Self, GuideError> {
         Ok(match self {
             Self::Paper(a) => Self::Paper(AngularCorrection::new(a.params)?),
+            Self::PurePursuit(l) => Self::PurePursuit(PurePursuit::new(l.params)?),
+            Self::Stanley(l) => Self::Stanley(Stanley::new(l.params)?),
+            Self::Tramline(l) => Self::Tramline(TramlineLaw::new(l.params)?),
         })
     }
 
@@ -352,6 +415,9 @@ impl Guidance {
     pub fn reset_leg(&mut self) {
         match self {
             Self::Paper(_) => {}
+            Self::PurePursuit(l) => l.pivot = PivotState::default(),
+            Self::Stanley(l) => l.pivot = PivotState::default(),
+            Self::Tramline(l) => l.reset_leg(),
         }
     }
 
@@ -359,6 +425,9 @@ impl Guidance {
     pub fn step(&mut self, input: &GuideInput) -> GuideOutput {
         match self {
             Self::Paper(a) => a.step(input),
+            Self::PurePursuit(l) => l.step(input),
+            Self::Stanley(l) => l.step(input),
+            Self::Tramline(l) => l.step(input),
         }
     }
 }
@@ -378,6 +447,8 @@ mod tests {
             phase,
             speed_mps: 1.08,
             drive: DiffDrive::new(1.4).unwrap(),
+            dt_s: 0.1,
+            max_wheel_speed_mps: 1.5,
         }
     }
 

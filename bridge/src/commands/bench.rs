@@ -1,0 +1,167 @@
+//! `tramline bench guidance`: every guidance law on the 18-line replica, identical seeds and
+//! disturbances, on three layouts; the table and `bench.json`.
+//!
+//! `bench.json` is shaped `{"config": {…}, "layouts": {LAYOUT: {LAW: {"mean_xte_cm",
+//! "p95_xte_cm", "max_xte_cm", "mean_of_means_cm", "duration_s", "ratio_to_paper", …}}}}` with
+//! LAYOUT one of `south-north`, `east-west`, `diagonal` and LAW one of `paper`,
+//! `pure-pursuit`, `stanley`, `tramline`. These names are a contract.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::IsTerminal;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use tramline_core::compare::{LawSummary, Layout, run_law, set_ratios};
+use tramline_core::geo::LatLon;
+use tramline_core::guide::GuidanceKind;
+use tramline_core::mission::{FieldPattern, Side};
+
+use crate::cli::BenchGuidanceArgs;
+use crate::error::InputError;
+use crate::input::parse_numbers;
+use crate::tracks::write_atomic;
+
+/// `bench.json`.
+#[derive(Debug, Serialize)]
+pub struct BenchReport {
+    /// What was run.
+    pub config: BenchConfig,
+    /// Layout name → law name → figures.
+    pub layouts: BTreeMap<&'static str, BTreeMap<&'static str, LawSummary>>,
+}
+
+/// The configuration part of `bench.json`.
+#[derive(Debug, Serialize)]
+pub struct BenchConfig {
+    /// Seeds 1..=this.
+    pub seeds: u64,
+    /// The field pattern (its bearing is set per layout).
+    pub pattern: FieldPattern,
+    /// How each law was configured.
+    pub estimation: &'static str,
+}
+
+/// Runs the comparison and returns the report.
+pub fn run(a: &BenchGuidanceArgs, show_progress: bool) -> Result<BenchReport> {
+    let [lat, lon] = parse_numbers::<2>("--home", &a.home)?;
+    let home = LatLon::new(lat, lon).map_err(|e| InputError::Arg(format!("--home: {e}")))?;
+    let pattern = FieldPattern {
+        start: home,
+        bearing_deg: 0.0,
+        lines: a.lines,
+        length_m: a.length,
+        spacing_m: a.spacing,
+        side: Side::Right,
+    };
+    pattern
+        .mission()
+        .map_err(|e| InputError::Arg(format!("field pattern (--lines/--length/--spacing): {e}")))?;
+    let seeds: Vec<u64> = (1..=a.seeds).collect();
+    let total = (Layout::ALL.len() * GuidanceKind::ALL.len()) as u64 * a.seeds;
+    let bar = if show_progress {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg:28} [{bar:30}] {pos}/{len} trials, {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    let mut layouts = BTreeMap::new();
+    for layout in Layout::ALL {
+        let mut laws = Vec::new();
+        for kind in GuidanceKind::ALL {
+            bar.set_message(format!("{} {}", layout.name(), kind.name()));
+            let s = run_law(kind, layout, pattern, &seeds, |_| bar.inc(1))?;
+            laws.push((kind, s));
+        }
+        set_ratios(&mut laws);
+        layouts.insert(
+            layout.name(),
+            laws.into_iter().map(|(k, s)| (k.name(), s)).collect(),
+        );
+    }
+    bar.finish_and_clear();
+    Ok(BenchReport {
+        config: BenchConfig {
+            seeds: a.seeds,
+            pattern,
+            estimation: "paper: the paper's 9.21° offset, no compass-lag compensation; \
+                         pure-pursuit, stanley, tramline: five-coefficient calibration fitted \
+                         to the paper's Table 1, compass-lag compensation",
+        },
+        layouts,
+    })
+}
+
+/// The table a user reads.
+pub fn table(r: &BenchReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{} seeds × {} lines × {} m per law and layout; |XTE| of the true position every 100 ms\n",
+        r.config.seeds, r.config.pattern.lines, r.config.pattern.length_m
+    );
+    let _ = writeln!(
+        s,
+        "{:<12} {:<13} {:>9} {:>9} {:>9} {:>12} {:>10} {:>9} {:>8}",
+        "layout",
+        "law",
+        "mean cm",
+        "p95 cm",
+        "max cm",
+        "smooth max",
+        "mean/line",
+        "time s",
+        "÷ paper"
+    );
+    for layout in Layout::ALL {
+        let Some(laws) = r.layouts.get(layout.name()) else {
+            continue;
+        };
+        for kind in GuidanceKind::ALL {
+            let Some(l) = laws.get(kind.name()) else {
+                continue;
+            };
+            let incomplete = if l.completed < l.trials {
+                format!("  ({} of {} incomplete)", l.trials - l.completed, l.trials)
+            } else {
+                String::new()
+            };
+            let _ = writeln!(
+                s,
+                "{:<12} {:<13} {:>9.2} {:>9.2} {:>9.1} {:>12.1} {:>10.2} {:>9.1} {:>8.3}{incomplete}",
+                layout.name(),
+                kind.name(),
+                l.mean_xte_cm,
+                l.p95_xte_cm,
+                l.max_xte_cm,
+                l.max_xte_smooth_cm,
+                l.mean_of_means_cm,
+                l.duration_s,
+                l.ratio_to_paper
+            );
+        }
+    }
+    s
+}
+
+/// `tramline bench guidance`.
+pub fn guidance(a: &BenchGuidanceArgs) -> Result<()> {
+    let report = run(a, std::io::stderr().is_terminal())?;
+    let json = serde_json::to_string_pretty(&report).context("serialising bench.json")?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating the output directory {}", a.out.display()))?;
+    let path = a.out.join("bench.json");
+    write_atomic(&path, json.as_bytes())?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", table(&report));
+        println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}
