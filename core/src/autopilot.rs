@@ -30,7 +30,10 @@ use thiserror::Error;
 use crate::analysis::signed_xte_m;
 use crate::calibrate::Calibration;
 use crate::error::{InvalidValue, finite, in_range, positive};
-use crate::estimate::{Estimate, EstimateError, FilterParams, KalmanFilter, UpdateOutcome};
+use crate::estimate::{
+    BiasObservation, CompassBias, CompassBiasParams, Estimate, EstimateError, FilterParams,
+    KalmanFilter, UpdateOutcome,
+};
 use crate::geo::{En, EnuFrame, GeoError, LatLon};
 use crate::guide::{Guidance, GuideError, GuideEvent, GuideInput, LegPhase};
 use crate::kinematics::{DiffDrive, Drivetrain, KinematicsError, Pose, WheelSpeeds};
@@ -86,6 +89,21 @@ pub struct AutopilotConfig {
     /// for the line-following laws, the first-order lag of the HMR3000's default filter.
     /// Without it an in-place pivot at 20°/s ends some 5° past the bearing.
     pub compass_lag_s: f64,
+    /// Where the GPS antenna sits from the turning centre, metres forward (negative: behind).
+    /// Each fix is moved back to the turning centre along the estimated heading before it is
+    /// fused, so a mast off the axle neither shifts the track nor swings it in pivots.
+    pub gps_lever_forward_m: f64,
+    /// Where the GPS antenna sits from the turning centre, metres to the right.
+    pub gps_lever_right_m: f64,
+    /// A skid-steer robot turns slower than Eq. 2 says: the filter predicts the yaw rate as
+    /// `(v_L − v_R) / (track × factor)`. 1.0 (Eq. 2) in the paper's configuration. Measure it
+    /// with a spin test: command an in-place turn and divide Eq. 2's rate by the compass's.
+    /// [`AutopilotConfig::for_guidance`] uses 1.2 for the line-following laws, typical of a
+    /// four-wheel skid-steer on soil (an assumption, and the simulator's own default).
+    pub skid_factor: f64,
+    /// The online compass-bias learner ([`CompassBias`]): off in the paper's configuration,
+    /// on for the line-following laws ([`AutopilotConfig::for_guidance`]).
+    pub compass_bias: CompassBiasParams,
 }
 
 impl Default for AutopilotConfig {
@@ -99,6 +117,10 @@ impl Default for AutopilotConfig {
             gps_timeout_s: 1.0,
             compass_timeout_s: 1.0,
             compass_lag_s: 0.0,
+            gps_lever_forward_m: 0.0,
+            gps_lever_right_m: 0.0,
+            compass_bias: CompassBiasParams::default(),
+            skid_factor: 1.0,
         }
     }
 }
@@ -109,16 +131,19 @@ impl AutopilotConfig {
 
     /// The configuration that goes with a guidance law, with its default parameters: the
     /// paper's law keeps the paper's estimation; the line-following laws also compensate the
-    /// compass's lag. The calibration stays the paper's offset: choose it separately.
+    /// compass's lag, model the skid-steer's slower turns and learn the compass's residual bias
+    /// online. The calibration stays the paper's offset: choose it separately.
     pub fn for_guidance(kind: crate::guide::GuidanceKind) -> Self {
         let guidance = Guidance::with_defaults(kind);
-        let compass_lag_s = match kind {
-            crate::guide::GuidanceKind::Paper => 0.0,
-            _ => Self::HMR3000_LAG_S,
-        };
+        let line_law = kind != crate::guide::GuidanceKind::Paper;
         Self {
             guidance,
-            compass_lag_s,
+            compass_lag_s: if line_law { Self::HMR3000_LAG_S } else { 0.0 },
+            skid_factor: if line_law { 1.2 } else { 1.0 },
+            compass_bias: CompassBiasParams {
+                enabled: line_law,
+                ..CompassBiasParams::default()
+            },
             ..Self::default()
         }
     }
@@ -132,6 +157,10 @@ impl AutopilotConfig {
         positive("gps_timeout_s", self.gps_timeout_s)?;
         positive("compass_timeout_s", self.compass_timeout_s)?;
         in_range("compass_lag_s", self.compass_lag_s, 0.0, 5.0)?;
+        in_range("gps_lever_forward_m", self.gps_lever_forward_m, -10.0, 10.0)?;
+        in_range("gps_lever_right_m", self.gps_lever_right_m, -10.0, 10.0)?;
+        self.compass_bias.validate()?;
+        in_range("skid_factor", self.skid_factor, 0.5, 3.0)?;
         Ok(self)
     }
 }
@@ -338,6 +367,7 @@ pub struct Autopilot {
     sequencer: Sequencer,
     guidance: Guidance,
     filter: KalmanFilter,
+    bias: CompassBias,
     speed_mps: Option<f64>,
     last_time_s: Option<f64>,
     last_gps_s: Option<f64>,
@@ -359,6 +389,7 @@ impl Autopilot {
             mission: mission.clone(),
             guidance: config.guidance,
             filter: KalmanFilter::new(config.filter)?,
+            bias: CompassBias::new(config.compass_bias)?,
             speed_mps: None,
             last_time_s: None,
             last_gps_s: None,
@@ -415,6 +446,11 @@ impl Autopilot {
     /// The local east–north frame the autopilot works in.
     pub fn frame(&self) -> &EnuFrame {
         &self.frame
+    }
+
+    /// The online compass-bias learner.
+    pub fn compass_bias(&self) -> &CompassBias {
+        &self.bias
     }
 
     /// The filter.
@@ -477,15 +513,20 @@ impl Autopilot {
         self.last_time_s = Some(t);
 
         let mut diverged = false;
-        let commanded = self.drive.forward(self.last_command.speeds());
+        let mut commanded = self.drive.forward(self.last_command.speeds());
+        commanded.yaw_rate_dps /= self.config.skid_factor;
         if self.filter.predict(dt, commanded).is_err() {
             diverged = true;
         }
 
+        let mut rtk_centre = None;
         if let Some(fix) = input.gps {
             match self.gps_position(&fix) {
                 Ok(Some(p)) => {
                     self.last_gps_s = Some(t);
+                    if fix.quality == crate::sensors::FixQuality::RtkFixed {
+                        rtk_centre = Some(p);
+                    }
                     match self.filter.update_gps(p, fix.quality, fix.sigma_m) {
                         Ok(o) => out.gps = o,
                         Err(EstimateError::Invalid(e)) => out.rejected_input = Some(e),
@@ -496,10 +537,13 @@ impl Autopilot {
                 Err(e) => out.rejected_input = Some(e),
             }
         }
+        let mut calibrated_for_bias = None;
         if let Some(c) = input.compass.filter(|c| c.valid) {
             match finite("compass_heading_deg", c.heading_deg) {
                 Ok(h) => {
-                    let mut corrected = self.config.calibration.correct(h);
+                    let calibrated = self.config.calibration.correct(h);
+                    calibrated_for_bias = Some(calibrated);
+                    let mut corrected = calibrated - self.bias.residual_deg(calibrated);
                     if self.config.compass_lag_s > 0.0
                         && let Some(e) = self.filter.estimate()
                     {
@@ -519,6 +563,17 @@ impl Autopilot {
 
         let estimate = self.filter.estimate();
         out.estimate = estimate;
+        match (rtk_centre, calibrated_for_bias, estimate) {
+            (Some(position), Some(heading_deg), Some(e)) => {
+                self.bias.observe(&BiasObservation {
+                    position,
+                    heading_deg,
+                    speed_mps: e.speed_mps,
+                    yaw_rate_dps: e.yaw_rate_dps,
+                });
+            }
+            _ => self.bias.interrupt(),
+        }
         let stale = |last: Option<f64>, limit: f64| last.is_none_or(|s| t - s > limit);
         let fault = if diverged {
             Some(Fault::Diverged)
@@ -604,7 +659,25 @@ impl Autopilot {
         if let Some(s) = fix.sigma_m {
             crate::error::in_range("gps_sigma_m", s, 0.0, 1.0e4)?;
         }
-        Ok(Some(self.frame.to_local(fix.position)))
+        let antenna = self.frame.to_local(fix.position);
+        let (fwd, right) = (
+            self.config.gps_lever_forward_m,
+            self.config.gps_lever_right_m,
+        );
+        if fwd == 0.0 && right == 0.0 {
+            return Ok(Some(antenna));
+        }
+        // Without a heading yet the lever cannot be taken off; the position stays uncertain by
+        // its length anyway until the compass seeds the heading.
+        let Some(est) = self.filter.estimate() else {
+            return Ok(Some(antenna));
+        };
+        let (s, c) = est.heading_deg.to_radians().sin_cos();
+        // Forward is (sin ψ, cos ψ) in (east, north); right is (cos ψ, −sin ψ).
+        Ok(Some(En::new(
+            antenna.east_m - fwd * s - right * c,
+            antenna.north_m - fwd * c + right * s,
+        )))
     }
 }
 

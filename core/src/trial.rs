@@ -451,6 +451,48 @@ mod tests {
     }
 
     #[test]
+    fn the_antenna_lever_arm_is_taken_off_every_fix() {
+        // A mast 60 cm ahead of the axle and 20 cm right of the centre line.
+        let mut cfg = TrialConfig::new(FieldPattern {
+            lines: 3,
+            ..paper_field(0.0)
+        });
+        cfg.sim.gps.lever_forward_m = 0.6;
+        cfg.sim.gps.lever_right_m = 0.2;
+        cfg.autopilot = AutopilotConfig::for_guidance(crate::guide::GuidanceKind::Tramline);
+        cfg.autopilot.calibration = Calibration::FiveCoefficient(cfg.sim.compass.deviation);
+        let blind = run_trial(&cfg, |_| {}).expect("runs");
+        cfg.autopilot.gps_lever_forward_m = 0.6;
+        cfg.autopilot.gps_lever_right_m = 0.2;
+        let told = run_trial(&cfg, |_| {}).expect("runs");
+        assert!(blind.completed && told.completed);
+        // Not told, the robot puts the antenna on the line: its centre runs 20 cm to the left.
+        assert!(
+            blind.mean_of_means_cm() > 15.0,
+            "{}",
+            blind.mean_of_means_cm()
+        );
+        assert!(told.mean_of_means_cm() < 3.0, "{}", told.mean_of_means_cm());
+    }
+
+    #[test]
+    fn a_stale_calibration_heals_by_itself() {
+        // The paper's 9.21° offset on east–west lines leaves about 5° of bias.
+        let mut cfg = TrialConfig::new(FieldPattern {
+            lines: 4,
+            ..paper_field(90.0)
+        });
+        cfg.autopilot = AutopilotConfig::for_guidance(crate::guide::GuidanceKind::Tramline);
+        assert_eq!(cfg.autopilot.calibration, Calibration::PAPER);
+        let learning = run_trial(&cfg, |_| {}).expect("runs");
+        cfg.autopilot.compass_bias.enabled = false;
+        let trusting = run_trial(&cfg, |_| {}).expect("runs");
+        assert!(learning.completed && trusting.completed);
+        let (l, t) = (learning.mean_of_means_cm(), trusting.mean_of_means_cm());
+        assert!(l < 0.7 * t, "learning {l:.2} cm, trusting {t:.2} cm");
+    }
+
+    #[test]
     fn the_same_seed_gives_the_same_trial() {
         let cfg = TrialConfig {
             pattern: FieldPattern {

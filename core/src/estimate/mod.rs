@@ -93,6 +93,7 @@
 //! assert!(est.position_sigma_m < 0.02);
 //! ```
 
+pub mod bias;
 mod filter;
 mod model;
 mod params;
@@ -106,6 +107,7 @@ use thiserror::Error;
 use crate::error::InvalidValue;
 use crate::geo::En;
 
+pub use bias::{BiasObservation, CompassBias, CompassBiasParams};
 pub use filter::KalmanFilter;
 pub use params::FilterParams;
 

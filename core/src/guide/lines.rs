@@ -124,8 +124,9 @@ pub struct LineCommon {
     /// The leg ends this many seconds of the commanded speed before the finish line: the
     /// motors' first-order lag (0.3 s) carries the robot that far after the stop command.
     pub coast_s: f64,
-    /// After a pivot the robot stands still this long, seconds, so the compass (whose own
-    /// filter lags 0.3 s) and the estimate settle before it drives off.
+    /// After a pivot the robot stays on the spot this long, seconds, turning only slowly to
+    /// take out the pivot's overshoot, so the compass (whose own filter lags 0.3 s) and the
+    /// estimate settle before it drives off.
     pub settle_s: f64,
 }
 
@@ -241,7 +242,18 @@ fn common_step(
             }
             pivot.rate_dps = 0.0;
             if pivot.settle_left_s > 0.0 {
+                // Settling: the robot stays on the spot and takes out what the pivot's end
+                // left, slowly (the gain, capped at the pivot's slowest rate), while the
+                // compass and the estimate catch up.
                 pivot.settle_left_s -= input.dt_s.max(0.0);
+                let err = g.heading_error_deg;
+                let rate = -(c.pivot_gain_per_s * err.abs())
+                    .min(c.pivot_min_rate_dps)
+                    .copysign(err);
+                out.wheels = input.drive.inverse(Twist {
+                    v_mps: 0.0,
+                    yaw_rate_dps: rate,
+                });
                 return Err(());
             }
             let approach = c.approach_gain_per_s * to_go_m;
@@ -695,11 +707,19 @@ mod tests {
                 .yaw_rate_dps;
         }
         assert!((rate + c.pivot_rate_dps).abs() < 1e-9, "{rate}");
-        // Within the accuracy: facing, and the robot stands to settle before it drives.
+        // Within the accuracy: facing, and the robot settles on the spot before it drives,
+        // turning only slowly to take out the rest.
         let o = law.step(&input(0.0, 0.0, 1.0, LegPhase::Rotate));
         assert_eq!(o.event, Some(GuideEvent::Facing));
         let o = law.step(&input(0.0, 0.0, 1.0, LegPhase::Drive));
-        assert_eq!(o.wheels, WheelSpeeds::STOP);
+        let t = drive.forward(o.wheels);
+        assert!(t.v_mps.abs() < 1e-12, "{t:?}");
+        assert!(t.yaw_rate_dps < 0.0 && t.yaw_rate_dps >= -c.pivot_min_rate_dps - 1e-9);
+        for _ in 0..10 {
+            law.step(&input(0.0, 0.0, 1.0, LegPhase::Drive));
+        }
+        let o = law.step(&input(0.0, 5.0, 1.0, LegPhase::Drive));
+        assert!(drive.forward(o.wheels).v_mps > 0.5, "drives after settling");
         // Driving, an error past the pivot angle turns in place again.
         let o = law.step(&input(0.0, 5.0, 70.0, LegPhase::Drive));
         assert_eq!(o.event, Some(GuideEvent::Reorient));

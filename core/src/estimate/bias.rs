@@ -1,0 +1,320 @@
+//! The online compass-bias learner: what is left of the compass deviation after calibration,
+//! learned from the GPS track while the robot drives straight.
+//!
+//! Over a straight stretch the GPS gives the course over ground to a fraction of a degree
+//! (2 m between RTK fixes of 1.5 cm noise: 0.6°). The difference between the mean calibrated
+//! compass heading over the stretch and that course is one sample of the residual deviation at
+//! that heading. The residual is modelled like the deviation itself,
+//! `r(θ) = A + B sin θ + C cos θ + D sin 2θ + E cos 2θ`, and its five coefficients are a small
+//! Kalman filter of their own (a random walk, so an old calibration is forgotten at the pace
+//! the process noise sets, and directions never driven keep their prior instead of winding up
+//! as plain recursive least squares with forgetting would). The autopilot takes `r(θ)` off
+//! every calibrated reading before the heading is fused, so a stale calibration heals by
+//! itself after a few metres of each direction.
+//!
+//! What it learns is the compass against the course over ground, so a steady crab angle (the
+//! cross slope) is learned too: for following a line the course is what counts.
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::angle::diff_deg;
+use crate::error::{InvalidValue, in_range, positive};
+use crate::geo::{En, azimuth_deg, distance_m};
+
+type Vec5 = SVector<f64, 5>;
+type Mat5 = SMatrix<f64, 5, 5>;
+
+/// Settings of the bias learner.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CompassBiasParams {
+    /// Learn at all. Off by default: the paper trusts its calibration.
+    pub enabled: bool,
+    /// Length of one straight stretch, metres (2 m: 0.6° of course noise from RTK fixes).
+    pub baseline_m: f64,
+    /// Slowest speed that counts as driving, m/s.
+    pub min_speed_mps: f64,
+    /// Fastest estimated yaw rate that counts as straight, degrees per second.
+    pub max_yaw_rate_dps: f64,
+    /// Standard deviation of one residual sample, degrees (course noise, compass noise,
+    /// wander within the stretch).
+    pub sample_sigma_deg: f64,
+    /// Prior standard deviation of each coefficient, degrees.
+    pub prior_sigma_deg: f64,
+    /// Random-walk standard deviation of each coefficient per sample, degrees.
+    pub walk_sigma_deg: f64,
+    /// The learned correction is never larger than this, degrees.
+    pub max_correction_deg: f64,
+}
+
+impl Default for CompassBiasParams {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            baseline_m: 2.0,
+            min_speed_mps: 0.5,
+            max_yaw_rate_dps: 3.0,
+            sample_sigma_deg: 1.0,
+            prior_sigma_deg: 5.0,
+            walk_sigma_deg: 0.05,
+            max_correction_deg: 15.0,
+        }
+    }
+}
+
+impl CompassBiasParams {
+    /// Checks every field; the error names the one that is wrong.
+    pub fn validate(self) -> Result<Self, InvalidValue> {
+        in_range("bias.baseline_m", self.baseline_m, 0.1, 100.0)?;
+        in_range("bias.min_speed_mps", self.min_speed_mps, 0.0, 10.0)?;
+        positive("bias.max_yaw_rate_dps", self.max_yaw_rate_dps)?;
+        in_range("bias.sample_sigma_deg", self.sample_sigma_deg, 0.01, 45.0)?;
+        in_range("bias.prior_sigma_deg", self.prior_sigma_deg, 0.01, 90.0)?;
+        in_range("bias.walk_sigma_deg", self.walk_sigma_deg, 0.0, 45.0)?;
+        in_range(
+            "bias.max_correction_deg",
+            self.max_correction_deg,
+            0.0,
+            90.0,
+        )?;
+        Ok(self)
+    }
+}
+
+/// A straight stretch being measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+struct Stretch {
+    start: En,
+    /// Sum of the unit vectors of the calibrated headings (a circular mean).
+    sin_sum: f64,
+    cos_sum: f64,
+}
+
+/// The learner and its state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CompassBias {
+    params: CompassBiasParams,
+    coefficients: Vec5,
+    covariance: Mat5,
+    stretch: Option<Stretch>,
+    samples: u64,
+}
+
+/// One observation for the learner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BiasObservation {
+    /// The turning centre from an RTK-fixed GPS fix, local frame.
+    pub position: En,
+    /// The calibrated compass heading, degrees (before the learned correction).
+    pub heading_deg: f64,
+    /// Estimated speed, m/s.
+    pub speed_mps: f64,
+    /// Estimated yaw rate, degrees per second.
+    pub yaw_rate_dps: f64,
+}
+
+fn regressor(heading_deg: f64) -> Vec5 {
+    let t = heading_deg.to_radians();
+    Vec5::new(1.0, t.sin(), t.cos(), (2.0 * t).sin(), (2.0 * t).cos())
+}
+
+impl CompassBias {
+    /// A learner that knows nothing yet.
+    pub fn new(params: CompassBiasParams) -> Result<Self, InvalidValue> {
+        let params = params.validate()?;
+        Ok(Self {
+            params,
+            coefficients: Vec5::zeros(),
+            covariance: Mat5::identity() * params.prior_sigma_deg.powi(2),
+            stretch: None,
+            samples: 0,
+        })
+    }
+
+    /// Its settings.
+    pub fn params(&self) -> &CompassBiasParams {
+        &self.params
+    }
+
+    /// The learned residual coefficients `[A, B, C, D, E]`, degrees.
+    pub fn coefficients(&self) -> [f64; 5] {
+        [
+            self.coefficients[0],
+            self.coefficients[1],
+            self.coefficients[2],
+            self.coefficients[3],
+            self.coefficients[4],
+        ]
+    }
+
+    /// Straight stretches learned from.
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// The residual deviation at calibrated heading `heading_deg`: subtract it from the
+    /// reading. Zero while disabled.
+    pub fn residual_deg(&self, heading_deg: f64) -> f64 {
+        if !self.params.enabled || !heading_deg.is_finite() {
+            return 0.0;
+        }
+        let m = self.params.max_correction_deg;
+        regressor(heading_deg).dot(&self.coefficients).clamp(-m, m)
+    }
+
+    /// Forgets the stretch in progress (the robot turned, stopped or lost RTK).
+    pub fn interrupt(&mut self) {
+        self.stretch = None;
+    }
+
+    /// Feeds one step's observation; returns true when a stretch was completed and learned.
+    pub fn observe(&mut self, o: &BiasObservation) -> bool {
+        let p = self.params;
+        let usable = p.enabled
+            && o.position.east_m.is_finite()
+            && o.position.north_m.is_finite()
+            && o.heading_deg.is_finite()
+            && o.speed_mps >= p.min_speed_mps
+            && o.yaw_rate_dps.abs() <= p.max_yaw_rate_dps;
+        if !usable {
+            self.stretch = None;
+            return false;
+        }
+        let (s, c) = o.heading_deg.to_radians().sin_cos();
+        let Some(st) = self.stretch.as_mut() else {
+            self.stretch = Some(Stretch {
+                start: o.position,
+                sin_sum: s,
+                cos_sum: c,
+            });
+            return false;
+        };
+        st.sin_sum += s;
+        st.cos_sum += c;
+        if distance_m(st.start, o.position) < p.baseline_m {
+            return false;
+        }
+        let course = azimuth_deg(st.start, o.position);
+        let heading = st.sin_sum.atan2(st.cos_sum).to_degrees();
+        let residual = diff_deg(heading, course);
+        self.stretch = Some(Stretch {
+            start: o.position,
+            sin_sum: s,
+            cos_sum: c,
+        });
+        self.update(course, residual);
+        true
+    }
+
+    /// One scalar Kalman update of the coefficients with the residual seen at `course_deg`.
+    fn update(&mut self, course_deg: f64, residual_deg: f64) {
+        let p = self.params;
+        let h = regressor(course_deg);
+        self.covariance += Mat5::identity() * p.walk_sigma_deg.powi(2);
+        let ph = self.covariance * h;
+        let s = h.dot(&ph) + p.sample_sigma_deg.powi(2);
+        let innovation = residual_deg - h.dot(&self.coefficients);
+        // A stretch that disagrees by more than 4σ is an outlier (a bump, a slip): skipped.
+        if innovation * innovation > 16.0 * s {
+            return;
+        }
+        let k = ph / s;
+        self.coefficients += k * innovation;
+        self.covariance -= k * ph.transpose();
+        self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
+        self.samples += 1;
+    }
+}
+
+impl Default for CompassBias {
+    fn default() -> Self {
+        let params = CompassBiasParams::default();
+        Self {
+            params,
+            coefficients: Vec5::zeros(),
+            covariance: Mat5::identity() * params.prior_sigma_deg.powi(2),
+            stretch: None,
+            samples: 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn drive(learner: &mut CompassBias, bearing_deg: f64, bias: impl Fn(f64) -> f64, metres: f64) {
+        let steps = (metres / 0.108) as usize;
+        let (s, c) = bearing_deg.to_radians().sin_cos();
+        for k in 0..steps {
+            let d = k as f64 * 0.108;
+            learner.observe(&BiasObservation {
+                position: En::new(d * s, d * c),
+                heading_deg: bearing_deg + bias(bearing_deg),
+                speed_mps: 1.08,
+                yaw_rate_dps: 0.0,
+            });
+        }
+        learner.interrupt();
+    }
+
+    #[test]
+    fn learns_a_stale_offset_in_the_directions_driven() {
+        let mut l = CompassBias::new(CompassBiasParams {
+            enabled: true,
+            ..CompassBiasParams::default()
+        })
+        .unwrap();
+        // The compass reads 5° high going east and 3° low going west, after calibration.
+        let bias = |b: f64| if b == 90.0 { 5.0 } else { -3.0 };
+        for _ in 0..3 {
+            drive(&mut l, 90.0, bias, 30.0);
+            drive(&mut l, 270.0, bias, 30.0);
+        }
+        assert!(l.samples() > 40);
+        assert!(
+            (l.residual_deg(90.0) - 5.0).abs() < 0.3,
+            "{}",
+            l.residual_deg(90.0)
+        );
+        assert!(
+            (l.residual_deg(270.0) + 3.0).abs() < 0.3,
+            "{}",
+            l.residual_deg(270.0)
+        );
+    }
+
+    #[test]
+    fn learns_nothing_while_turning_slow_or_disabled() {
+        let mut l = CompassBias::default();
+        drive(&mut l, 0.0, |_| 5.0, 30.0);
+        assert_eq!(l.samples(), 0);
+        assert_eq!(l.residual_deg(0.0), 0.0);
+        let mut l = CompassBias::new(CompassBiasParams {
+            enabled: true,
+            ..CompassBiasParams::default()
+        })
+        .unwrap();
+        for k in 0..500 {
+            let d = k as f64 * 0.1;
+            l.observe(&BiasObservation {
+                position: En::new(0.0, d),
+                heading_deg: 5.0,
+                speed_mps: 1.0,
+                yaw_rate_dps: 10.0,
+            });
+        }
+        assert_eq!(l.samples(), 0);
+    }
+
+    #[test]
+    fn bad_settings_are_named() {
+        let e = CompassBias::new(CompassBiasParams {
+            baseline_m: f64::NAN,
+            ..CompassBiasParams::default()
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("bias.baseline_m"), "{e}");
+    }
+}
