@@ -1,0 +1,213 @@
+//! The controller model: the core's [`Autopilot::step`] behind the controller's variable table.
+//!
+//! The controller is a sampled-data system with direct feedthrough: its outputs at a
+//! communication point are the autopilot step of the inputs at that point. The state before
+//! the step is `committed`; an evaluation steps a copy of it, so the master may read the
+//! outputs, change an input and read them again at the same time without the step being
+//! counted twice. `doStep` commits the last evaluation (evaluating first if the outputs were
+//! never read) and moves the time on. That is the reference loop of `run_trial`: sample, step,
+//! let the plant run with the command until the next tick.
+
+use serde::{Deserialize, Serialize};
+use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotInput, AutopilotState, Fault};
+use tramline_core::calibrate::{Calibration, FiveCoefficient};
+use tramline_core::estimate::FilterParams;
+use tramline_core::geo::LatLon;
+use tramline_core::guide::{AngularCorrection, AngularCorrectionParams, Guidance, GuidanceKind};
+use tramline_core::mission::{Leg, Mission};
+use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
+
+use crate::values::Values;
+
+macro_rules! c {
+    ($n:literal) => {
+        crate::vr!(CONTROLLER, $n)
+    };
+}
+
+/// Everything the controller carries from one step to the next.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControllerState {
+    /// The autopilot (configuration, mission, filter, sequencer).
+    pub autopilot: Autopilot,
+    /// The leg it drives: start lat, lon, end lat, lon (degrees) and the line number.
+    pub leg: ([f64; 4], i32),
+}
+
+/// The autopilot configuration the parameters describe.
+///
+/// # Errors
+///
+/// A message naming the parameter that is out of range.
+pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
+    let kind = GuidanceKind::from_number(i64::from(v.int(c!("guidance"))))
+        .map_err(|e| format!("guidance: {e}"))?;
+    let guidance = match kind {
+        GuidanceKind::Paper => {
+            let params = AngularCorrectionParams {
+                deadband_deg: v.real(c!("deadband_deg")),
+                correction_ratio: v.real(c!("correction_ratio")),
+                arrival_radius_m: v.real(c!("arrival_radius_m")),
+                cruise_speed_mps: v.real(c!("cruise_speed_mps")),
+                turn_rate_dps: v.real(c!("turn_rate_dps")),
+                facing_tolerance_deg: v.real(c!("facing_tolerance_deg")),
+                reorient_threshold_deg: v.real(c!("reorient_threshold_deg")),
+                ..AngularCorrectionParams::default()
+            };
+            Guidance::Paper(AngularCorrection::new(params).map_err(|e| e.to_string())?)
+        }
+    };
+    let calibration = match v.int(c!("calibration")) {
+        0 => Calibration::PaperOffset {
+            offset_deg: v.real(c!("compass_offset_deg")),
+        },
+        1 => Calibration::FiveCoefficient(FiveCoefficient {
+            a_deg: v.real(c!("compass_deviation_a_deg")),
+            b_deg: v.real(c!("compass_deviation_b_deg")),
+            c_deg: v.real(c!("compass_deviation_c_deg")),
+            d_deg: v.real(c!("compass_deviation_d_deg")),
+            e_deg: v.real(c!("compass_deviation_e_deg")),
+        }),
+        2 => Calibration::None,
+        n => {
+            return Err(format!(
+                "calibration must be 0 (paper offset), 1 (five-coefficient) or 2 (none), got {n}"
+            ));
+        }
+    };
+    calibration.validate().map_err(|e| e.to_string())?;
+    let filter = FilterParams {
+        gps_sigma_rtk_fixed_m: v.real(c!("gps_sigma_m")),
+        compass_sigma_deg: v.real(c!("compass_sigma_deg")),
+        use_receiver_sigma: v.boolean(c!("use_receiver_sigma")),
+        ..FilterParams::default()
+    };
+    AutopilotConfig {
+        guidance,
+        filter,
+        calibration,
+        track_width_m: v.real(c!("track_width_m")),
+        max_wheel_speed_mps: v.real(c!("max_wheel_speed_mps")),
+        gps_timeout_s: v.real(c!("gps_timeout_s")),
+        compass_timeout_s: v.real(c!("compass_timeout_s")),
+    }
+    .validate()
+    .map_err(|e| e.to_string())
+}
+
+fn leg_inputs(v: &Values) -> ([f64; 4], i32) {
+    (
+        [
+            v.real(c!("line_start_lat_deg")),
+            v.real(c!("line_start_lon_deg")),
+            v.real(c!("line_end_lat_deg")),
+            v.real(c!("line_end_lon_deg")),
+        ],
+        v.int(c!("line_number")),
+    )
+}
+
+fn mission(leg: ([f64; 4], i32)) -> Result<Mission, String> {
+    let ([a, b, c, d], n) = leg;
+    Mission::from_legs(vec![Leg {
+        from: LatLon {
+            lat_deg: a,
+            lon_deg: b,
+        },
+        to: LatLon {
+            lat_deg: c,
+            lon_deg: d,
+        },
+        line: u32::try_from(n).ok().filter(|&n| n > 0),
+    }])
+    .map_err(|e| format!("the leg (line_start_*, line_end_*): {e}"))
+}
+
+/// A controller at rest for the parameters and the leg in `v`.
+///
+/// # Errors
+///
+/// A message naming the bad parameter or leg.
+pub fn build(v: &Values) -> Result<ControllerState, String> {
+    let leg = leg_inputs(v);
+    let autopilot = Autopilot::new(config(v)?, mission(leg)?).map_err(|e| e.to_string())?;
+    Ok(ControllerState { autopilot, leg })
+}
+
+fn fault_code(f: Option<Fault>) -> i32 {
+    match f {
+        None => 0,
+        Some(Fault::NoEstimate) => 1,
+        Some(Fault::GpsLost) => 2,
+        Some(Fault::CompassLost) => 3,
+        Some(Fault::Diverged) => 4,
+        Some(Fault::BadTime) => 5,
+    }
+}
+
+/// One autopilot step at `time_s` from `committed` with the inputs in `v`; writes the
+/// outputs into `v` and returns the state after the step. A changed leg replaces the mission
+/// first (the filter and the local frame are kept).
+///
+/// # Errors
+///
+/// A message when a changed leg is not a valid one (the inputs are then not used).
+pub fn evaluate(
+    committed: &ControllerState,
+    v: &mut Values,
+    time_s: f64,
+) -> Result<ControllerState, String> {
+    let mut next = committed.clone();
+    let leg = leg_inputs(v);
+    if leg != next.leg {
+        next.autopilot.set_mission(mission(leg)?);
+        next.leg = leg;
+    }
+    let quality = u8::try_from(v.int(c!("gps_fix_quality")))
+        .ok()
+        .and_then(FixQuality::from_gga)
+        .unwrap_or(FixQuality::Invalid);
+    let sigma = v.real(c!("gps_reported_sigma_m"));
+    let input = AutopilotInput {
+        time_s,
+        gps: Some(GpsFix {
+            position: LatLon {
+                lat_deg: v.real(c!("gps_lat_deg")),
+                lon_deg: v.real(c!("gps_lon_deg")),
+            },
+            quality,
+            hdop: None,
+            sigma_m: (sigma > 0.0).then_some(sigma),
+        }),
+        compass: Some(CompassReading {
+            heading_deg: v.real(c!("compass_heading_deg")),
+            valid: v.boolean(c!("compass_valid")),
+        }),
+    };
+    let out = next.autopilot.step(&input);
+    let (lc, rc) = out.wheels.roboteq();
+    v.set_real(c!("left_wheel_speed_mps"), out.wheels.left_mps);
+    v.set_real(c!("right_wheel_speed_mps"), out.wheels.right_mps);
+    v.set_int(c!("left_motor_cmd"), lc);
+    v.set_int(c!("right_motor_cmd"), rc);
+    if let (Some(e), Some(ll)) = (out.estimate, next.autopilot.estimate_lat_lon()) {
+        v.set_real(c!("est_lat_deg"), ll.lat_deg);
+        v.set_real(c!("est_lon_deg"), ll.lon_deg);
+        v.set_real(c!("est_heading_deg"), e.heading_deg);
+    }
+    if let Some(h) = out.calibrated_heading_deg {
+        v.set_real(c!("calibrated_heading_deg"), h);
+    }
+    if let Some(t) = out.tracking {
+        v.set_real(c!("heading_error_deg"), t.heading_error_deg);
+        v.set_real(c!("xte_m"), t.xte_m);
+        v.set_real(c!("distance_to_target_m"), t.distance_to_target_m);
+    }
+    v.set_int(c!("state"), out.state.code());
+    v.set_int(c!("fault"), fault_code(out.fault));
+    v.set_bool(
+        c!("arrived"),
+        matches!(out.state, AutopilotState::Arrived | AutopilotState::Done),
+    );
+    Ok(next)
+}

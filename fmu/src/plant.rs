@@ -1,0 +1,172 @@
+//! The plant model: the core's simulated robot and sensors ([`Plant`]) behind the plant's
+//! variable table.
+//!
+//! The outputs at a communication point are the GPS fix and compass reading sampled there
+//! (once: sampling draws from the seeded noise streams, as `run_trial` does once per tick) and
+//! the true pose. `doStep` sends the wheel command of the inputs, integrates to the end of the
+//! step and samples again.
+//!
+//! The plant's state is not serialisable data; a serialised FMU state keeps the parameters and
+//! the log of steps instead, and deserialising replays them: the same seed and the same
+//! commands give the bit-identical plant.
+
+use serde::{Deserialize, Serialize};
+use tramline_core::calibrate::FiveCoefficient;
+use tramline_core::geo::{En, EnuFrame, LatLon};
+use tramline_core::kinematics::{Pose, WheelSpeeds};
+use tramline_core::sim::{Plant, SimConfig, Terrain};
+
+use crate::values::Values;
+
+macro_rules! p {
+    ($n:literal) => {
+        crate::vr!(PLANT, $n)
+    };
+}
+
+/// One `doStep` as the plant saw it: enough to replay it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// The time it integrated to, seconds.
+    pub until_s: f64,
+    /// The left wheel command, m/s.
+    pub left_mps: f64,
+    /// The right wheel command, m/s.
+    pub right_mps: f64,
+    /// The terrain code during the step.
+    pub terrain: i32,
+}
+
+/// The plant and the steps that led to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantState {
+    /// The simulated robot and sensors.
+    pub plant: Plant,
+    /// Every step since the start.
+    pub log: Vec<StepRecord>,
+}
+
+/// The terrain of a `terrain` code.
+///
+/// # Errors
+///
+/// A message for a code other than 0 and 1.
+pub fn terrain(code: i32) -> Result<Terrain, String> {
+    match code {
+        0 => Ok(Terrain::Rough),
+        1 => Ok(Terrain::Smooth),
+        n => Err(format!("terrain must be 0 (rough) or 1 (smooth), got {n}")),
+    }
+}
+
+/// The simulator configuration the parameters describe.
+///
+/// # Errors
+///
+/// A message naming the parameter that is out of range.
+pub fn sim_config(v: &Values) -> Result<SimConfig, String> {
+    let mut c = SimConfig::paper();
+    c.robot.track_width_m = v.real(p!("track_width_m"));
+    c.robot.skid_track_factor = v.real(p!("skid_track_factor"));
+    c.robot.motor_time_constant_s = v.real(p!("motor_time_constant_s"));
+    c.robot.left_gain = v.real(p!("left_gain"));
+    c.robot.right_gain = v.real(p!("right_gain"));
+    c.latency_s = v.real(p!("latency_s"));
+    c.plant_dt_s = v.real(p!("plant_dt_s"));
+    c.terrain.initial = terrain(v.int(p!("terrain")))?;
+    c.gps.white_sigma_m = v.real(p!("gps_noise_m"));
+    c.gps.multipath_sigma_m = v.real(p!("gps_multipath_m"));
+    c.gps.lever_forward_m = v.real(p!("gps_lever_forward_m"));
+    c.compass.noise_sigma_deg = v.real(p!("compass_noise_deg"));
+    if !v.boolean(p!("compass_deviation")) {
+        c.compass.deviation = FiveCoefficient::default();
+    }
+    c.validate().map_err(|e| e.to_string())?;
+    Ok(c)
+}
+
+fn sample(plant: &mut Plant, v: &mut Values) {
+    let gps = plant.gps();
+    let compass = plant.compass();
+    v.set_real(p!("gps_lat_deg"), gps.position.lat_deg);
+    v.set_real(p!("gps_lon_deg"), gps.position.lon_deg);
+    v.set_int(p!("gps_fix_quality"), i32::from(gps.quality.gga_code()));
+    v.set_real(p!("gps_reported_sigma_m"), gps.sigma_m.unwrap_or(0.0));
+    v.set_real(p!("gps_hdop"), gps.hdop.unwrap_or(0.0));
+    v.set_real(p!("compass_heading_deg"), compass.heading_deg);
+    v.set_bool(p!("compass_valid"), compass.valid);
+    let truth = plant.truth();
+    let ll = plant.frame().to_geodetic(truth.position);
+    v.set_real(p!("true_lat_deg"), ll.lat_deg);
+    v.set_real(p!("true_lon_deg"), ll.lon_deg);
+    v.set_real(p!("true_heading_deg"), truth.heading_deg);
+    v.set_real(p!("true_east_m"), truth.position.east_m);
+    v.set_real(p!("true_north_m"), truth.position.north_m);
+}
+
+/// A plant at rest at its start for the parameters in `v`, sampled at time 0 (the outputs in
+/// `v` are written).
+///
+/// # Errors
+///
+/// A message naming the bad parameter.
+pub fn build(v: &mut Values) -> Result<PlantState, String> {
+    let config = sim_config(v)?;
+    let origin = LatLon::new(v.real(p!("origin_lat_deg")), v.real(p!("origin_lon_deg")))
+        .map_err(|e| format!("origin_lat_deg / origin_lon_deg: {e}"))?;
+    let frame = EnuFrame::new(origin).map_err(|e| e.to_string())?;
+    let start = Pose {
+        position: En::new(v.real(p!("start_east_m")), v.real(p!("start_north_m"))),
+        heading_deg: v.real(p!("initial_heading_deg")),
+    };
+    let seed = u64::try_from(v.int(p!("seed")))
+        .map_err(|_| format!("seed must not be negative, got {}", v.int(p!("seed"))))?;
+    let mut plant = Plant::new(&config, frame, start, seed).map_err(|e| e.to_string())?;
+    plant.set_terrain(config.terrain.initial);
+    sample(&mut plant, v);
+    Ok(PlantState {
+        plant,
+        log: Vec::new(),
+    })
+}
+
+/// Runs the plant to `until_s` with the wheel command and terrain in `v`, then samples.
+///
+/// # Errors
+///
+/// A message when the command is not finite or the time goes backwards (nothing changed).
+pub fn step(state: &mut PlantState, v: &mut Values, until_s: f64) -> Result<(), String> {
+    let record = StepRecord {
+        until_s,
+        left_mps: v.real(p!("left_wheel_speed_mps")),
+        right_mps: v.real(p!("right_wheel_speed_mps")),
+        terrain: v.int(p!("terrain")),
+    };
+    apply(state, v, record)?;
+    state.log.push(record);
+    Ok(())
+}
+
+fn apply(state: &mut PlantState, v: &mut Values, r: StepRecord) -> Result<(), String> {
+    state.plant.set_terrain(terrain(r.terrain)?);
+    state
+        .plant
+        .advance(r.until_s, WheelSpeeds::new(r.left_mps, r.right_mps))
+        .map_err(|e| e.to_string())?;
+    sample(&mut state.plant, v);
+    Ok(())
+}
+
+/// The plant after replaying `log` from the start, with the parameters in `v`.
+///
+/// # Errors
+///
+/// A message when the parameters or a logged step are not valid.
+pub fn replay(v: &mut Values, log: Vec<StepRecord>) -> Result<PlantState, String> {
+    let mut state = build(v)?;
+    for &r in &log {
+        apply(&mut state, v, r)?;
+    }
+    state.log = log;
+    Ok(state)
+}

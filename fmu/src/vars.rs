@@ -1,0 +1,1044 @@
+//! The variable tables: one per model, the single source of the FMI 2 and FMI 3
+//! `modelDescription.xml`, the documentation page and the C ABI's value references.
+//!
+//! A variable's value reference is its position in its model's table (`time` is 0), so the
+//! binary looks a variable up by indexing and the XML cannot name a reference the binary does
+//! not know. Names are a contract: each output of one model feeds the input of the same name
+//! of the other.
+
+/// What a variable is for (FMI `causality`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Causality {
+    /// Set before initialisation (or, when tunable, between steps).
+    Parameter,
+    /// Set by the master before each step.
+    Input,
+    /// Computed by the FMU.
+    Output,
+    /// The simulation time.
+    Independent,
+}
+
+impl Causality {
+    /// The FMI attribute value.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Parameter => "parameter",
+            Self::Input => "input",
+            Self::Output => "output",
+            Self::Independent => "independent",
+        }
+    }
+}
+
+/// When a variable may change (FMI `variability`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variability {
+    /// Only before the end of initialisation.
+    Fixed,
+    /// Between steps too (parameters).
+    Tunable,
+    /// Only at communication points.
+    Discrete,
+    /// At any time.
+    Continuous,
+}
+
+impl Variability {
+    /// The FMI attribute value.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Fixed => "fixed",
+            Self::Tunable => "tunable",
+            Self::Discrete => "discrete",
+            Self::Continuous => "continuous",
+        }
+    }
+}
+
+/// A value of one of the three types the models use (FMI 2 Real, Integer, Boolean; FMI 3
+/// Float64, Int32, Boolean).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Value {
+    /// A real number.
+    Real(f64),
+    /// A 32-bit integer.
+    Integer(i32),
+    /// A boolean.
+    Boolean(bool),
+}
+
+impl Value {
+    /// The FMI 2 element name of the type.
+    pub fn fmi2_type(&self) -> &'static str {
+        match self {
+            Self::Real(_) => "Real",
+            Self::Integer(_) => "Integer",
+            Self::Boolean(_) => "Boolean",
+        }
+    }
+
+    /// The FMI 3 element name of the type.
+    pub fn fmi3_type(&self) -> &'static str {
+        match self {
+            Self::Real(_) => "Float64",
+            Self::Integer(_) => "Int32",
+            Self::Boolean(_) => "Boolean",
+        }
+    }
+
+    /// The value as an XML `start` attribute (reals round-trip exactly).
+    pub fn xml(&self) -> String {
+        match self {
+            Self::Real(x) => format!("{x:?}"),
+            Self::Integer(i) => i.to_string(),
+            Self::Boolean(b) => b.to_string(),
+        }
+    }
+}
+
+/// One variable of a model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Var {
+    /// The name (the contract with masters and the other model).
+    pub name: &'static str,
+    /// Value reference: the position in the table.
+    pub vr: u32,
+    /// What it is for.
+    pub causality: Causality,
+    /// When it may change.
+    pub variability: Variability,
+    /// The type and start value (for outputs the value before the first computation; it is
+    /// not written to the XML, where outputs are `initial="calculated"`).
+    pub start: Value,
+    /// The unit, one of [`UNITS`], if it has one.
+    pub unit: Option<&'static str>,
+    /// What it means.
+    pub description: &'static str,
+}
+
+impl Var {
+    /// True when the XML carries a `start` (parameters and inputs).
+    pub fn has_start(&self) -> bool {
+        matches!(self.causality, Causality::Parameter | Causality::Input)
+    }
+}
+
+/// The units the variables use: name, SI base-unit exponents (m, s, rad) and factor.
+pub const UNITS: [(&str, [i32; 3], f64); 4] = [
+    ("m", [1, 0, 0], 1.0),
+    ("m/s", [1, -1, 0], 1.0),
+    ("deg", [0, 0, 1], std::f64::consts::PI / 180.0),
+    ("s", [0, 1, 0], 1.0),
+];
+
+/// Codes of the controller's `state` output (the core's [`AutopilotState::code`]).
+///
+/// [`AutopilotState::code`]: tramline_core::autopilot::AutopilotState::code
+pub const STATE_CODES: [(i32, &str, &str); 6] = [
+    (0, "idle", "not started: no leg yet"),
+    (
+        1,
+        "rotate",
+        "turning in place towards the target (the start of every leg)",
+    ),
+    (2, "drive", "driving the leg with the angular correction"),
+    (
+        3,
+        "arrived",
+        "within the arrival radius of the target (this step)",
+    ),
+    (
+        4,
+        "done",
+        "the leg is complete; stopped until the master gives the next one",
+    ),
+    (
+        5,
+        "fault",
+        "stopped: no estimate yet, GPS or compass lost, filter reset, bad time (see `fault`)",
+    ),
+];
+
+/// Codes of the controller's `fault` output.
+pub const FAULT_CODES: [(i32, &str); 6] = [
+    (0, "no fault"),
+    (
+        1,
+        "no estimate yet (waiting for a GPS fix and a compass heading)",
+    ),
+    (2, "GPS lost (no usable fix for gps_timeout_s)"),
+    (3, "compass lost (no valid heading for compass_timeout_s)"),
+    (4, "estimator diverged and was reset"),
+    (5, "time went backwards or was not finite"),
+];
+
+const fn v(
+    name: &'static str,
+    causality: Causality,
+    variability: Variability,
+    start: Value,
+    unit: Option<&'static str>,
+    description: &'static str,
+) -> Var {
+    Var {
+        name,
+        vr: 0,
+        causality,
+        variability,
+        start,
+        unit,
+        description,
+    }
+}
+
+const fn numbered<const N: usize>(mut vars: [Var; N]) -> [Var; N] {
+    let mut i = 0;
+    while i < N {
+        // Tables have a few dozen entries.
+        vars[i].vr = i as u32;
+        i += 1;
+    }
+    vars
+}
+
+const fn same(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// The value reference of `name` in `table`, at compile time (an unknown name does not
+/// compile when used through [`vr!`](crate::vr)).
+pub const fn index_of(table: &[Var], name: &str) -> usize {
+    let mut i = 0;
+    while i < table.len() {
+        if same(table[i].name, name) {
+            return i;
+        }
+        i += 1;
+    }
+    panic!("no such variable")
+}
+
+/// The value reference (table index) of a variable, checked at compile time:
+/// `vr!(CONTROLLER, "xte_m")`.
+#[macro_export]
+macro_rules! vr {
+    ($table:ident, $name:literal) => {
+        const { $crate::vars::index_of($crate::vars::$table, $name) }
+    };
+}
+
+use Causality::{Independent, Input, Output, Parameter};
+use Value::{Boolean as B, Integer as I, Real as R};
+use Variability::{Continuous, Discrete, Fixed, Tunable};
+
+/// The core's default drivetrain's full wheel speed, m/s, computed as the core does
+/// (1440 rpm / 20 · τ · 0.20 m / 60 s).
+pub const MAX_WHEEL_SPEED_MPS: f64 = 1440.0 / 20.0 * std::f64::consts::TAU * 0.20 / 60.0;
+
+const M: Option<&str> = Some("m");
+const MPS: Option<&str> = Some("m/s");
+const DEG: Option<&str> = Some("deg");
+const S: Option<&str> = Some("s");
+
+const fn time() -> Var {
+    v(
+        "time",
+        Independent,
+        Continuous,
+        R(0.0),
+        S,
+        "Simulation time",
+    )
+}
+
+/// The controller's table: the autopilot step (calibration, Kalman filter, the paper's
+/// angular correction) for one leg at a time.
+pub const CONTROLLER: &[Var] = &numbered([
+    time(),
+    // Parameters.
+    v(
+        "deadband_deg",
+        Parameter,
+        Fixed,
+        R(3.0),
+        DEG,
+        "Half-width of the band of heading error in which both sides run at the same speed (paper: 3)",
+    ),
+    v(
+        "correction_ratio",
+        Parameter,
+        Fixed,
+        R(0.1),
+        None,
+        "Fraction by which the side towards the target is slowed outside the band (paper: 0.1)",
+    ),
+    v(
+        "arrival_radius_m",
+        Parameter,
+        Fixed,
+        R(0.2),
+        M,
+        "The leg is complete within this distance of its end (paper: 0.2)",
+    ),
+    v(
+        "cruise_speed_mps",
+        Parameter,
+        Fixed,
+        R(1.08),
+        MPS,
+        "Forward speed while driving (paper: 1.08)",
+    ),
+    v(
+        "turn_rate_dps",
+        Parameter,
+        Fixed,
+        R(15.0),
+        None,
+        "Highest in-place turn rate, degrees per second",
+    ),
+    v(
+        "facing_tolerance_deg",
+        Parameter,
+        Fixed,
+        R(1.0),
+        DEG,
+        "The in-place turn ends when the heading error is at most this",
+    ),
+    v(
+        "reorient_threshold_deg",
+        Parameter,
+        Fixed,
+        R(90.0),
+        DEG,
+        "While driving, a heading error beyond this means the target was missed: turn in place again",
+    ),
+    v(
+        "track_width_m",
+        Parameter,
+        Fixed,
+        R(1.40),
+        M,
+        "Distance between the left and right wheels",
+    ),
+    v(
+        "max_wheel_speed_mps",
+        Parameter,
+        Fixed,
+        R(MAX_WHEEL_SPEED_MPS),
+        MPS,
+        "Wheel speed at full motor command (RoboteQ 1000)",
+    ),
+    v(
+        "compass_offset_deg",
+        Parameter,
+        Fixed,
+        R(9.21),
+        DEG,
+        "The paper's compass offset, subtracted from every reading when calibration = 0 (paper: 9.21)",
+    ),
+    v(
+        "compass_deviation_a_deg",
+        Parameter,
+        Fixed,
+        R(0.0),
+        DEG,
+        "5-coefficient deviation model, A (constant), used when calibration = 1",
+    ),
+    v(
+        "compass_deviation_b_deg",
+        Parameter,
+        Fixed,
+        R(0.0),
+        DEG,
+        "5-coefficient deviation model, B (sin heading)",
+    ),
+    v(
+        "compass_deviation_c_deg",
+        Parameter,
+        Fixed,
+        R(0.0),
+        DEG,
+        "5-coefficient deviation model, C (cos heading)",
+    ),
+    v(
+        "compass_deviation_d_deg",
+        Parameter,
+        Fixed,
+        R(0.0),
+        DEG,
+        "5-coefficient deviation model, D (sin 2 heading)",
+    ),
+    v(
+        "compass_deviation_e_deg",
+        Parameter,
+        Fixed,
+        R(0.0),
+        DEG,
+        "5-coefficient deviation model, E (cos 2 heading)",
+    ),
+    v(
+        "calibration",
+        Parameter,
+        Fixed,
+        I(0),
+        None,
+        "Compass calibration: 0 the paper's offset, 1 five-coefficient model, 2 none",
+    ),
+    v(
+        "guidance",
+        Parameter,
+        Fixed,
+        I(0),
+        None,
+        "Guidance law: 0 the paper's angular correction",
+    ),
+    v(
+        "gps_sigma_m",
+        Parameter,
+        Fixed,
+        R(0.02),
+        M,
+        "Kalman filter: GPS standard deviation per axis for RTK fixed, when the receiver reports none",
+    ),
+    v(
+        "compass_sigma_deg",
+        Parameter,
+        Fixed,
+        R(0.5),
+        DEG,
+        "Kalman filter: standard deviation of a calibrated compass heading",
+    ),
+    v(
+        "use_receiver_sigma",
+        Parameter,
+        Fixed,
+        B(true),
+        None,
+        "Kalman filter: use gps_reported_sigma_m, when given, instead of the per-quality figure",
+    ),
+    v(
+        "gps_timeout_s",
+        Parameter,
+        Fixed,
+        R(1.0),
+        S,
+        "Stop (fault) when no usable GPS fix arrived for this long",
+    ),
+    v(
+        "compass_timeout_s",
+        Parameter,
+        Fixed,
+        R(1.0),
+        S,
+        "Stop (fault) when no valid compass heading arrived for this long",
+    ),
+    // Inputs.
+    v(
+        "gps_lat_deg",
+        Input,
+        Discrete,
+        R(36.94),
+        DEG,
+        "GPS fix: antenna latitude",
+    ),
+    v(
+        "gps_lon_deg",
+        Input,
+        Discrete,
+        R(30.84),
+        DEG,
+        "GPS fix: antenna longitude",
+    ),
+    v(
+        "gps_fix_quality",
+        Input,
+        Discrete,
+        I(4),
+        None,
+        "GPS fix quality, NMEA GGA code (0 no fix, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float, ...)",
+    ),
+    v(
+        "gps_reported_sigma_m",
+        Input,
+        Discrete,
+        R(0.0),
+        M,
+        "The receiver's own position standard deviation (GST); 0 when it reports none",
+    ),
+    v(
+        "compass_heading_deg",
+        Input,
+        Discrete,
+        R(0.0),
+        DEG,
+        "Compass heading as the compass reports it (uncalibrated), clockwise from north",
+    ),
+    v(
+        "compass_valid",
+        Input,
+        Discrete,
+        B(true),
+        None,
+        "False when the compass flagged an alarm or sent no heading",
+    ),
+    v(
+        "line_start_lat_deg",
+        Input,
+        Discrete,
+        R(36.94),
+        DEG,
+        "Start of the leg to drive: latitude (the master may change the leg between steps)",
+    ),
+    v(
+        "line_start_lon_deg",
+        Input,
+        Discrete,
+        R(30.84),
+        DEG,
+        "Start of the leg to drive: longitude",
+    ),
+    v(
+        "line_end_lat_deg",
+        Input,
+        Discrete,
+        R(36.940_27),
+        DEG,
+        "End (target) of the leg: latitude",
+    ),
+    v(
+        "line_end_lon_deg",
+        Input,
+        Discrete,
+        R(30.84),
+        DEG,
+        "End (target) of the leg: longitude",
+    ),
+    v(
+        "line_number",
+        Input,
+        Discrete,
+        I(1),
+        None,
+        "Line number of the leg for the records; 0 for a transit between lines",
+    ),
+    // Outputs.
+    v(
+        "left_wheel_speed_mps",
+        Output,
+        Discrete,
+        R(0.0),
+        MPS,
+        "Left wheel speed command",
+    ),
+    v(
+        "right_wheel_speed_mps",
+        Output,
+        Discrete,
+        R(0.0),
+        MPS,
+        "Right wheel speed command",
+    ),
+    v(
+        "left_motor_cmd",
+        Output,
+        Discrete,
+        I(0),
+        None,
+        "Left motor command in RoboteQ units, -1000..1000 (!G 1 n)",
+    ),
+    v(
+        "right_motor_cmd",
+        Output,
+        Discrete,
+        I(0),
+        None,
+        "Right motor command in RoboteQ units, -1000..1000 (!G 2 n)",
+    ),
+    v(
+        "est_lat_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "Kalman estimate of the turning centre: latitude (0 until the first estimate)",
+    ),
+    v(
+        "est_lon_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "Kalman estimate of the turning centre: longitude (0 until the first estimate)",
+    ),
+    v(
+        "est_heading_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "Kalman estimate of the true heading, clockwise from north",
+    ),
+    v(
+        "calibrated_heading_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "The last valid compass reading after calibration",
+    ),
+    v(
+        "heading_error_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "Estimated heading minus the azimuth to the target, in [-180, 180)",
+    ),
+    v(
+        "xte_m",
+        Output,
+        Discrete,
+        R(0.0),
+        M,
+        "Signed cross-track error of the estimate to the leg (positive right of the direction of travel)",
+    ),
+    v(
+        "distance_to_target_m",
+        Output,
+        Discrete,
+        R(0.0),
+        M,
+        "Distance from the estimate to the leg's end",
+    ),
+    v(
+        "state",
+        Output,
+        Discrete,
+        I(0),
+        None,
+        "0 idle, 1 rotate, 2 drive, 3 arrived, 4 done, 5 fault",
+    ),
+    v(
+        "fault",
+        Output,
+        Discrete,
+        I(0),
+        None,
+        "0 none, 1 no estimate yet, 2 GPS lost, 3 compass lost, 4 estimator reset, 5 bad time",
+    ),
+    v(
+        "arrived",
+        Output,
+        Discrete,
+        B(false),
+        None,
+        "True once the leg's end is reached (state 3 or 4): the master may give the next leg",
+    ),
+]);
+
+/// The plant's table: the simulated robot (skid-steer drive, terrain, latency) with its RTK
+/// GPS and HMR3000 compass.
+pub const PLANT: &[Var] = &numbered([
+    time(),
+    // Parameters.
+    v(
+        "origin_lat_deg",
+        Parameter,
+        Fixed,
+        R(36.94),
+        DEG,
+        "Origin of the field's local frame: latitude",
+    ),
+    v(
+        "origin_lon_deg",
+        Parameter,
+        Fixed,
+        R(30.84),
+        DEG,
+        "Origin of the field's local frame: longitude",
+    ),
+    v(
+        "start_east_m",
+        Parameter,
+        Fixed,
+        R(0.0),
+        M,
+        "Start of the turning centre, east of the origin",
+    ),
+    v(
+        "start_north_m",
+        Parameter,
+        Fixed,
+        R(0.0),
+        M,
+        "Start of the turning centre, north of the origin",
+    ),
+    v(
+        "initial_heading_deg",
+        Parameter,
+        Fixed,
+        R(20.0),
+        DEG,
+        "True heading at the start, clockwise from north",
+    ),
+    v(
+        "track_width_m",
+        Parameter,
+        Fixed,
+        R(1.40),
+        M,
+        "Distance between the left and right tyre centres",
+    ),
+    v(
+        "skid_track_factor",
+        Parameter,
+        Fixed,
+        R(1.2),
+        None,
+        "Effective / geometric track width of the skid steer (1 = ideal differential drive)",
+    ),
+    v(
+        "motor_time_constant_s",
+        Parameter,
+        Fixed,
+        R(0.3),
+        S,
+        "Time constant of each motor's response to a speed step",
+    ),
+    v(
+        "left_gain",
+        Parameter,
+        Fixed,
+        R(1.005),
+        None,
+        "Ground speed / delivered speed, left",
+    ),
+    v(
+        "right_gain",
+        Parameter,
+        Fixed,
+        R(0.995),
+        None,
+        "Ground speed / delivered speed, right",
+    ),
+    v(
+        "latency_s",
+        Parameter,
+        Fixed,
+        R(0.05),
+        S,
+        "Delay from a wheel command to the motors",
+    ),
+    v(
+        "plant_dt_s",
+        Parameter,
+        Fixed,
+        R(0.01),
+        S,
+        "Integration step of the plant (at most this; a communication step is split evenly)",
+    ),
+    v(
+        "terrain",
+        Parameter,
+        Tunable,
+        I(0),
+        None,
+        "Ground profile: 0 rough (the paper's lines 1-9), 1 smooth (lines 10-18); may change between steps",
+    ),
+    v(
+        "gps_noise_m",
+        Parameter,
+        Fixed,
+        R(0.015),
+        M,
+        "GPS white noise per axis, 1 sigma",
+    ),
+    v(
+        "gps_multipath_m",
+        Parameter,
+        Fixed,
+        R(0.01),
+        M,
+        "GPS multipath (Gauss-Markov, 30 s) per axis, 1 sigma",
+    ),
+    v(
+        "gps_lever_forward_m",
+        Parameter,
+        Fixed,
+        R(0.0),
+        M,
+        "GPS antenna ahead of the turning centre",
+    ),
+    v(
+        "compass_noise_deg",
+        Parameter,
+        Fixed,
+        R(0.5),
+        DEG,
+        "Compass white noise, 1 sigma",
+    ),
+    v(
+        "compass_deviation",
+        Parameter,
+        Fixed,
+        B(true),
+        None,
+        "Apply the robot's own compass deviation (the paper's Table 1 fit)",
+    ),
+    v(
+        "seed",
+        Parameter,
+        Fixed,
+        I(1),
+        None,
+        "Seed of every random process: the same seed gives a bit-identical run",
+    ),
+    // Inputs.
+    v(
+        "left_wheel_speed_mps",
+        Input,
+        Discrete,
+        R(0.0),
+        MPS,
+        "Left wheel speed command",
+    ),
+    v(
+        "right_wheel_speed_mps",
+        Input,
+        Discrete,
+        R(0.0),
+        MPS,
+        "Right wheel speed command",
+    ),
+    // Outputs.
+    v(
+        "gps_lat_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "GPS fix: antenna latitude",
+    ),
+    v(
+        "gps_lon_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "GPS fix: antenna longitude",
+    ),
+    v(
+        "gps_fix_quality",
+        Output,
+        Discrete,
+        I(0),
+        None,
+        "GPS fix quality, NMEA GGA code (4 RTK fixed, 5 RTK float, 1 autonomous, 0 no fix)",
+    ),
+    v(
+        "gps_reported_sigma_m",
+        Output,
+        Discrete,
+        R(0.0),
+        M,
+        "The receiver's own position standard deviation (GST); 0 without a fix",
+    ),
+    v(
+        "gps_hdop",
+        Output,
+        Discrete,
+        R(0.0),
+        None,
+        "Horizontal dilution of precision; 0 without a fix",
+    ),
+    v(
+        "compass_heading_deg",
+        Output,
+        Discrete,
+        R(0.0),
+        DEG,
+        "Compass heading as the HMR3000 reports it (with its deviation), clockwise from north",
+    ),
+    v(
+        "compass_valid",
+        Output,
+        Discrete,
+        B(true),
+        None,
+        "False while the compass is in alarm",
+    ),
+    v(
+        "true_lat_deg",
+        Output,
+        Continuous,
+        R(0.0),
+        DEG,
+        "True position of the turning centre: latitude",
+    ),
+    v(
+        "true_lon_deg",
+        Output,
+        Continuous,
+        R(0.0),
+        DEG,
+        "True position of the turning centre: longitude",
+    ),
+    v(
+        "true_heading_deg",
+        Output,
+        Continuous,
+        R(0.0),
+        DEG,
+        "True heading, clockwise from north",
+    ),
+    v(
+        "true_east_m",
+        Output,
+        Continuous,
+        R(0.0),
+        M,
+        "True position east of the origin",
+    ),
+    v(
+        "true_north_m",
+        Output,
+        Continuous,
+        R(0.0),
+        M,
+        "True position north of the origin",
+    ),
+]);
+
+/// Index of `name` in `table` (the value reference); `None` if it is not there.
+pub fn vr_of(table: &[Var], name: &str) -> Option<u32> {
+    table.iter().find(|v| v.name == name).map(|v| v.vr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn value_references_are_positions_and_names_unique() {
+        assert_eq!(
+            MAX_WHEEL_SPEED_MPS,
+            tramline_core::kinematics::Drivetrain::default().max_wheel_speed_mps()
+        );
+        assert_eq!(
+            crate::vr!(CONTROLLER, "xte_m"),
+            vr_of(CONTROLLER, "xte_m").unwrap() as usize
+        );
+        for table in [CONTROLLER, PLANT] {
+            for (i, v) in table.iter().enumerate() {
+                assert_eq!(v.vr as usize, i);
+                assert_eq!(vr_of(table, v.name), Some(v.vr), "{} is not unique", v.name);
+                if let Some(u) = v.unit {
+                    assert!(UNITS.iter().any(|x| x.0 == u), "{u}");
+                }
+            }
+            assert_eq!(table[0].name, "time");
+        }
+    }
+
+    #[test]
+    fn every_plant_output_feeds_a_controller_input_of_the_same_name_and_back() {
+        let find = |t: &[Var], n: &str, c: Causality| {
+            t.iter().find(|v| v.name == n && v.causality == c).cloned()
+        };
+        let mut coupled = 0;
+        for o in PLANT.iter().filter(|v| v.causality == Output) {
+            if let Some(i) = find(CONTROLLER, o.name, Input) {
+                assert_eq!(i.start.fmi2_type(), o.start.fmi2_type());
+                assert_eq!(i.unit, o.unit);
+                coupled += 1;
+            }
+        }
+        assert_eq!(
+            coupled, 6,
+            "gps lat, lon, quality, sigma; compass heading, valid"
+        );
+        for name in ["left_wheel_speed_mps", "right_wheel_speed_mps"] {
+            assert!(find(CONTROLLER, name, Output).is_some());
+            assert!(find(PLANT, name, Input).is_some());
+        }
+    }
+
+    #[test]
+    fn the_issue_s_names_are_all_there() {
+        let c = [
+            "deadband_deg",
+            "correction_ratio",
+            "arrival_radius_m",
+            "cruise_speed_mps",
+            "track_width_m",
+            "compass_offset_deg",
+            "compass_deviation_a_deg",
+            "compass_deviation_e_deg",
+            "calibration",
+            "guidance",
+            "gps_sigma_m",
+            "compass_sigma_deg",
+            "gps_lat_deg",
+            "gps_lon_deg",
+            "gps_fix_quality",
+            "compass_heading_deg",
+            "compass_valid",
+            "line_start_lat_deg",
+            "line_start_lon_deg",
+            "line_end_lat_deg",
+            "line_end_lon_deg",
+            "left_wheel_speed_mps",
+            "right_wheel_speed_mps",
+            "left_motor_cmd",
+            "right_motor_cmd",
+            "est_lat_deg",
+            "est_lon_deg",
+            "est_heading_deg",
+            "heading_error_deg",
+            "xte_m",
+            "distance_to_target_m",
+            "state",
+            "arrived",
+        ];
+        let p = [
+            "origin_lat_deg",
+            "origin_lon_deg",
+            "initial_heading_deg",
+            "track_width_m",
+            "terrain",
+            "gps_noise_m",
+            "compass_noise_deg",
+            "seed",
+            "left_wheel_speed_mps",
+            "right_wheel_speed_mps",
+            "gps_lat_deg",
+            "gps_lon_deg",
+            "gps_fix_quality",
+            "compass_heading_deg",
+            "compass_valid",
+            "true_lat_deg",
+            "true_lon_deg",
+            "true_heading_deg",
+            "true_east_m",
+            "true_north_m",
+        ];
+        for n in c {
+            assert!(vr_of(CONTROLLER, n).is_some(), "controller {n}");
+        }
+        for n in p {
+            assert!(vr_of(PLANT, n).is_some(), "plant {n}");
+        }
+    }
+}

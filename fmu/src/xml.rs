@@ -1,0 +1,290 @@
+//! `modelDescription.xml` for FMI 2.0 and FMI 3.0, and the documentation page, generated from
+//! the variable tables ([`crate::vars`]).
+
+use std::fmt::Write as _;
+
+use crate::model::Model;
+use crate::vars::{Causality, FAULT_CODES, STATE_CODES, UNITS, Var};
+
+/// The FMI version of a description.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FmiVersion {
+    /// FMI 2.0 co-simulation.
+    V2,
+    /// FMI 3.0 co-simulation.
+    V3,
+}
+
+/// The communication step of the default experiment, seconds (the paper's 10 Hz).
+pub const DEFAULT_STEP_S: f64 = 0.1;
+/// The stop time of the default experiment, seconds.
+pub const DEFAULT_STOP_S: f64 = 60.0;
+
+/// `s` with the five XML special characters escaped (for attribute values).
+pub fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+fn units(x: &mut String) {
+    x.push_str("  <UnitDefinitions>\n");
+    for (name, [m, s, rad], factor) in UNITS {
+        let mut base = String::new();
+        for (k, e) in [("m", m), ("s", s), ("rad", rad)] {
+            if e != 0 {
+                let _ = write!(base, " {k}=\"{e}\"");
+            }
+        }
+        if factor != 1.0 {
+            let _ = write!(base, " factor=\"{factor:?}\"");
+        }
+        let _ = writeln!(
+            x,
+            "    <Unit name=\"{}\">\n      <BaseUnit{base}/>\n    </Unit>",
+            escape(name)
+        );
+    }
+    x.push_str("  </UnitDefinitions>\n");
+}
+
+fn log_categories(x: &mut String) {
+    x.push_str("  <LogCategories>\n");
+    for (name, what) in [
+        (
+            "logEvents",
+            "State changes of the instance (logged when debug logging is on)",
+        ),
+        ("logStatusWarning", "Calls that returned Warning"),
+        (
+            "logStatusError",
+            "Calls that returned Error, with the reason",
+        ),
+    ] {
+        let _ = writeln!(x, "    <Category name=\"{name}\" description=\"{what}\"/>");
+    }
+    x.push_str("  </LogCategories>\n");
+}
+
+fn common_attrs(v: &Var) -> String {
+    let mut a = format!(
+        "name=\"{}\" valueReference=\"{}\" description=\"{}\" causality=\"{}\" variability=\"{}\"",
+        escape(v.name),
+        v.vr,
+        escape(v.description),
+        v.causality.as_str(),
+        v.variability.as_str()
+    );
+    match v.causality {
+        Causality::Parameter => a.push_str(" initial=\"exact\""),
+        Causality::Output => a.push_str(" initial=\"calculated\""),
+        Causality::Input | Causality::Independent => {}
+    }
+    a
+}
+
+fn type_attrs(v: &Var) -> String {
+    let mut a = String::new();
+    if let Some(u) = v.unit {
+        let _ = write!(a, " unit=\"{}\"", escape(u));
+    }
+    if v.has_start() {
+        let _ = write!(a, " start=\"{}\"", v.start.xml());
+    }
+    a
+}
+
+/// The model description of `model` for `version`.
+pub fn model_description(model: Model, version: FmiVersion) -> String {
+    let table = model.table();
+    let id = model.identifier();
+    let pkg = env!("CARGO_PKG_VERSION");
+    let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let (fmi, guid_attr, state_caps) = match version {
+        FmiVersion::V2 => (
+            "2.0",
+            "guid",
+            "canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" canNotUseMemoryManagementFunctions=\"true\"",
+        ),
+        FmiVersion::V3 => (
+            "3.0",
+            "instantiationToken",
+            "canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" hasEventMode=\"false\"",
+        ),
+    };
+    let _ = writeln!(
+        x,
+        "<fmiModelDescription fmiVersion=\"{fmi}\" modelName=\"{id}\" {guid_attr}=\"{}\" description=\"{}\" author=\"Tramline developers\" version=\"{pkg}\" license=\"MIT OR Apache-2.0\" generationTool=\"tramline-fmu {pkg}\" variableNamingConvention=\"flat\"{}>",
+        model.guid(),
+        escape(model.description()),
+        if version == FmiVersion::V2 {
+            " numberOfEventIndicators=\"0\""
+        } else {
+            ""
+        }
+    );
+    let _ = writeln!(
+        x,
+        "  <CoSimulation modelIdentifier=\"{id}\" canHandleVariableCommunicationStepSize=\"true\" {state_caps}/>"
+    );
+    units(&mut x);
+    log_categories(&mut x);
+    let _ = writeln!(
+        x,
+        "  <DefaultExperiment startTime=\"0.0\" stopTime=\"{DEFAULT_STOP_S:?}\" stepSize=\"{DEFAULT_STEP_S:?}\"/>"
+    );
+    x.push_str("  <ModelVariables>\n");
+    for v in table {
+        match version {
+            FmiVersion::V2 => {
+                let _ = writeln!(
+                    x,
+                    "    <ScalarVariable {}>\n      <{}{}/>\n    </ScalarVariable>",
+                    common_attrs(v),
+                    v.start.fmi2_type(),
+                    type_attrs(v)
+                );
+            }
+            FmiVersion::V3 => {
+                let _ = writeln!(
+                    x,
+                    "    <{} {}{}/>",
+                    v.start.fmi3_type(),
+                    common_attrs(v),
+                    type_attrs(v)
+                );
+            }
+        }
+    }
+    x.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    // The plant's outputs at a communication point are its state: they depend on no input
+    // directly. The controller's depend on all of its inputs (direct feedthrough).
+    let deps = match model {
+        Model::Plant => " dependencies=\"\"",
+        Model::Controller => "",
+    };
+    let outputs: Vec<&Var> = table
+        .iter()
+        .filter(|v| v.causality == Causality::Output)
+        .collect();
+    match version {
+        FmiVersion::V2 => {
+            x.push_str("    <Outputs>\n");
+            for v in &outputs {
+                let _ = writeln!(x, "      <Unknown index=\"{}\"{deps}/>", v.vr + 1);
+            }
+            x.push_str("    </Outputs>\n    <InitialUnknowns>\n");
+            for v in &outputs {
+                let _ = writeln!(x, "      <Unknown index=\"{}\"/>", v.vr + 1);
+            }
+            x.push_str("    </InitialUnknowns>\n");
+        }
+        FmiVersion::V3 => {
+            for v in &outputs {
+                let _ = writeln!(x, "    <Output valueReference=\"{}\"{deps}/>", v.vr);
+            }
+            for v in &outputs {
+                let _ = writeln!(x, "    <InitialUnknown valueReference=\"{}\"/>", v.vr);
+            }
+        }
+    }
+    x.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
+    x
+}
+
+fn md_table(out: &mut String, table: &[Var], causality: Causality) {
+    out.push_str("| name | vr | type | variability | unit | start | meaning |\n");
+    out.push_str("|---|---|---|---|---|---|---|\n");
+    for v in table.iter().filter(|v| v.causality == causality) {
+        let start = if v.has_start() {
+            v.start.xml()
+        } else {
+            String::from("(calculated)")
+        };
+        let _ = writeln!(
+            out,
+            "| `{}` | {} | {} / {} | {} | {} | {} | {} |",
+            v.name,
+            v.vr,
+            v.start.fmi2_type(),
+            v.start.fmi3_type(),
+            v.variability.as_str(),
+            v.unit.unwrap_or(""),
+            start,
+            v.description.replace('|', "\\|")
+        );
+    }
+    out.push('\n');
+}
+
+/// The documentation page `docs/fmu.md`: how to build and couple the FMUs and every
+/// variable (generated; the tests check that the committed page equals this).
+pub fn docs_page() -> String {
+    let mut o = String::new();
+    o.push_str(
+        "<!-- Generated by `cargo run -p tramline-fmu -- --docs docs/fmu.md` from fmu/src/vars.rs: do not edit. -->\n\
+# Tramline FMUs\n\n\
+Two FMI co-simulation models, each as an FMI 2.0 and an FMI 3.0 FMU, built by\n\
+`cargo run --release -p tramline-fmu` into `target/fmu/`:\n\n\
+| file | FMI | model | binary |\n\
+|---|---|---|---|\n\
+| `tramline_controller.fmu` | 2.0 CS | the autopilot step | `binaries/linux64/tramline_controller.so` |\n\
+| `tramline_plant.fmu` | 2.0 CS | the simulated robot and sensors | `binaries/linux64/tramline_plant.so` |\n\
+| `tramline_controller_fmi3.fmu` | 3.0 CS | the autopilot step | `binaries/x86_64-linux/tramline_controller.so` |\n\
+| `tramline_plant_fmi3.fmu` | 3.0 CS | the simulated robot and sensors | `binaries/x86_64-linux/tramline_plant.so` |\n\n\
+The controller is the core's autopilot step (compass calibration, Kalman filter, the paper's\n\
+angular correction) for one leg, which the master gives as the `line_*` inputs and may change\n\
+between steps; the plant is the core's simulator (skid-steer drive, terrain, command latency,\n\
+RTK GPS, HMR3000 compass), seeded. Each output of one feeds the input of the same name of\n\
+the other. The default experiment steps 0.1 s (the paper's 10 Hz).\n\n\
+## Coupling\n\n\
+At each communication point `t`: read the plant's outputs, set them on the controller, read\n\
+the controller's wheel speeds (its outputs are the autopilot step of its inputs at `t`:\n\
+direct feedthrough), set them on the plant, then `doStep(t, h)` both. This is the reference\n\
+loop of `tramline sim`, and with the same scenario, seed and step it gives the same\n\
+trajectory (`tests/python/test_fmu_closed_loop.py`, `fmu/tests/closed_loop.rs`).\n\
+`fmu/examples/field.py` drives the paper's 18-line field this way and writes `report.json`.\n\n\
+The plant's outputs depend on no input directly (`dependencies=\"\"`), so there is no\n\
+algebraic loop. Both FMUs can get, set, serialise and deserialise their state, and take any\n\
+communication step size (the plant integrates in equal sub-steps of at most `plant_dt_s`).\n\n\
+## Errors\n\n\
+Every call checks its arguments and the standard's state machine. A wrong call returns\n\
+Error, logs the reason through the host's logger (category `logStatusError`), and leaves\n\
+the instance in the error state, from which reset, set-state and free are allowed. A wrong\n\
+GUID / instantiation token makes instantiate return NULL with a message. Reals set to NaN\n\
+or infinity, unknown codes, a fixed parameter set after initialisation, a step from a time\n\
+that is not the FMU's: all Error, never a crash of the host.\n\n",
+    );
+    o.push_str("## `state` codes (controller)\n\n| code | state | meaning |\n|---|---|---|\n");
+    for (c, n, m) in STATE_CODES {
+        let _ = writeln!(o, "| {c} | {n} | {m} |");
+    }
+    o.push_str("\n## `fault` codes (controller)\n\n| code | meaning |\n|---|---|\n");
+    for (c, m) in FAULT_CODES {
+        let _ = writeln!(o, "| {c} | {m} |");
+    }
+    o.push('\n');
+    for model in Model::ALL {
+        let _ = writeln!(o, "## {} (`{}`)\n", model.name(), model.identifier());
+        let _ = writeln!(o, "{}.\n", model.description());
+        for (title, c) in [
+            ("Parameters", Causality::Parameter),
+            ("Inputs", Causality::Input),
+            ("Outputs", Causality::Output),
+        ] {
+            let _ = writeln!(o, "### {title}\n");
+            md_table(&mut o, model.table(), c);
+        }
+    }
+    o.push_str("Value reference 0 of both models is `time` (independent). Units: `m`, `m/s`, `deg` (degrees), `s`.\n");
+    o
+}
