@@ -53,6 +53,9 @@ fi
 
 say "artefacts for the end-to-end suites"
 cargo build --locked --workspace --bins
+# The FMUs: the cdylib (not uplifted by a --bins build) and the packager that zips it four times.
+cargo build --locked -p tramline-fmu --lib
+target/debug/tramline-fmu --out target/fmu
 export TRAMLINE_BIN="$PWD/target/debug/tramline"
 export TRAMLINE_FMU_DIR="$PWD/target/fmu"
 
