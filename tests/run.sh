@@ -16,6 +16,16 @@ if command -v rustup >/dev/null 2>&1; then
   rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 fi
 cargo --version
+# libclang: the `fmi` crate (the second FMU importer in fmu/tests/fmi_crate.rs) runs bindgen.
+if ! compgen -G '/usr/lib/llvm-*/lib/libclang.so*' >/dev/null \
+  && ! compgen -G '/usr/lib/x86_64-linux-gnu/libclang-[0-9]*.so*' >/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    apt-get update -qq && apt-get install -y -qq libclang-dev
+  else
+    echo "libclang is needed by the fmi crate's bindgen: install libclang-dev and run this again" >&2
+    exit 1
+  fi
+fi
 
 say "format"
 cargo fmt --all -- --check
