@@ -42,6 +42,9 @@ pub struct ControllerState {
 pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
     let kind = GuidanceKind::from_number(i64::from(v.int(c!("guidance"))))
         .map_err(|e| format!("guidance: {e}"))?;
+    // The configuration that goes with the law (the line-following laws bring Tramline's
+    // estimation); the FMU's variables then override what they name.
+    let base = AutopilotConfig::for_guidance(kind);
     let guidance = match kind {
         GuidanceKind::Paper => {
             let params = AngularCorrectionParams {
@@ -56,6 +59,11 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
             };
             Guidance::Paper(AngularCorrection::new(params).map_err(|e| e.to_string())?)
         }
+        // The paper's band, ratio and turn variables do not apply to the line laws; their own
+        // defaults do, at the FMU's cruise speed.
+        _ => base
+            .guidance
+            .with_cruise_speed(v.real(c!("cruise_speed_mps"))),
     };
     let calibration = match v.int(c!("calibration")) {
         0 => Calibration::PaperOffset {
@@ -90,6 +98,7 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
         max_wheel_speed_mps: v.real(c!("max_wheel_speed_mps")),
         gps_timeout_s: v.real(c!("gps_timeout_s")),
         compass_timeout_s: v.real(c!("compass_timeout_s")),
+        ..base
     }
     .validate()
     .map_err(|e| e.to_string())

@@ -414,7 +414,7 @@ fn check(var: &Var, value: Value) -> Res<()> {
             let range = match var.name {
                 "gps_fix_quality" => Some((0, 8)),
                 "calibration" => Some((0, 2)),
-                "guidance" => Some((0, 0)),
+                "guidance" => Some((0, 3)),
                 "terrain" => Some((0, 1)),
                 "seed" => Some((0, i32::MAX)),
                 _ => None,

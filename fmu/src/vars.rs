@@ -402,7 +402,7 @@ pub const CONTROLLER: &[Var] = &numbered([
         Fixed,
         I(0),
         None,
-        "Guidance law: 0 the paper's angular correction",
+        "Guidance law: 0 the paper's angular correction, 1 pure pursuit, 2 Stanley, 3 Tramline's line follower (1-3 also bring Tramline's estimation)",
     ),
     v(
         "gps_sigma_m",

@@ -7,6 +7,7 @@
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
 
 use tramline_core::geo::LatLon;
+use tramline_core::guide::GuidanceKind;
 use tramline_core::mission::FieldPattern;
 use tramline_core::trial::{TrialConfig, TrialRecord, run_trial};
 use tramline_fmu::fmi2::{self, CallbackFunctions};
@@ -252,13 +253,19 @@ fn home() -> LatLon {
 }
 
 /// The reference: `run_trial` for one 30 m line (as `tramline sim --lines 1 --seed <seed>`).
-fn reference(seed: u64, bearing_deg: f64) -> (TrialConfig, Vec<TrialRecord>) {
+fn reference(
+    seed: u64,
+    bearing_deg: f64,
+    guidance: GuidanceKind,
+) -> (TrialConfig, Vec<TrialRecord>) {
     let mut cfg = TrialConfig::new(FieldPattern {
         lines: 1,
         bearing_deg,
         ..FieldPattern::paper(home())
     });
     cfg.seed = seed;
+    // As `tramline sim --guidance NAME` configures it.
+    cfg.autopilot = tramline_core::autopilot::AutopilotConfig::for_guidance(guidance);
     let mut records = Vec::new();
     let result = run_trial(&cfg, |r| records.push(*r)).unwrap();
     assert!(result.completed);
@@ -282,6 +289,8 @@ fn setup(cfg: &TrialConfig, ctrl: &mut dyn Fmu, plant: &mut dyn Fmu) {
     assert_eq!(plant.set_real("initial_heading_deg", heading), 0);
     assert_eq!(plant.set_int("seed", i32::try_from(cfg.seed).unwrap()), 0);
     assert_eq!(plant.set_int("terrain", 0), 0);
+    let law = i32::try_from(cfg.autopilot.guidance.kind().number()).unwrap();
+    assert_eq!(ctrl.set_int("guidance", law), 0);
     assert_eq!(ctrl.init(), 0);
     assert_eq!(plant.init(), 0);
 }
@@ -308,8 +317,13 @@ fn exchange(ctrl: &mut dyn Fmu, plant: &mut dyn Fmu) {
 }
 
 /// Drives the reference scenario through the FMUs and checks every tick bit for bit.
-fn closed_loop_equals_reference(ctrl: &mut dyn Fmu, plant: &mut dyn Fmu, seed: u64) {
-    let (cfg, records) = reference(seed, 0.0);
+fn closed_loop_equals_reference(
+    ctrl: &mut dyn Fmu,
+    plant: &mut dyn Fmu,
+    seed: u64,
+    guidance: GuidanceKind,
+) {
+    let (cfg, records) = reference(seed, 0.0, guidance);
     setup(&cfg, ctrl, plant);
     let dt = cfg.control_dt_s;
     for (k, r) in records.iter().enumerate() {
@@ -366,14 +380,27 @@ fn closed_loop_equals_reference(ctrl: &mut dyn Fmu, plant: &mut dyn Fmu, seed: u
 fn fmi2_closed_loop_equals_run_trial_bit_for_bit() {
     let mut c = V2::new(Model::Controller);
     let mut p = V2::new(Model::Plant);
-    closed_loop_equals_reference(&mut c, &mut p, 7);
+    closed_loop_equals_reference(&mut c, &mut p, 7, GuidanceKind::Paper);
+}
+
+#[test]
+fn every_guidance_law_through_the_fmu_equals_run_trial_bit_for_bit() {
+    for law in [
+        GuidanceKind::PurePursuit,
+        GuidanceKind::Stanley,
+        GuidanceKind::Tramline,
+    ] {
+        let mut c = V2::new(Model::Controller);
+        let mut p = V2::new(Model::Plant);
+        closed_loop_equals_reference(&mut c, &mut p, 5, law);
+    }
 }
 
 #[test]
 fn fmi3_closed_loop_equals_run_trial_bit_for_bit() {
     let mut c = V3::new(Model::Controller);
     let mut p = V3::new(Model::Plant);
-    closed_loop_equals_reference(&mut c, &mut p, 11);
+    closed_loop_equals_reference(&mut c, &mut p, 11, GuidanceKind::Paper);
     assert!(
         c.log.is_empty() && p.log.is_empty(),
         "{:?} {:?}",
@@ -386,8 +413,8 @@ fn fmi3_closed_loop_equals_run_trial_bit_for_bit() {
 fn two_pairs_in_one_process_step_different_scenarios_independently() {
     // Interleaved: pair A (seed 3, north) and pair B (seed 5, east), each against its own
     // reference, calls alternating between them.
-    let (cfg_a, rec_a) = reference(3, 0.0);
-    let (cfg_b, rec_b) = reference(5, 90.0);
+    let (cfg_a, rec_a) = reference(3, 0.0, GuidanceKind::Paper);
+    let (cfg_b, rec_b) = reference(5, 90.0, GuidanceKind::Paper);
     let (mut ca, mut pa) = (V2::new(Model::Controller), V2::new(Model::Plant));
     let (mut cb, mut pb) = (V2::new(Model::Controller), V2::new(Model::Plant));
     setup(&cfg_a, &mut ca, &mut pa);
@@ -411,7 +438,7 @@ fn two_pairs_in_one_process_step_different_scenarios_independently() {
 
 #[test]
 fn a_serialised_state_resumes_to_the_same_trajectory() {
-    let (cfg, records) = reference(9, 0.0);
+    let (cfg, records) = reference(9, 0.0, GuidanceKind::Paper);
     let mut c = V2::new(Model::Controller);
     let mut p = V2::new(Model::Plant);
     setup(&cfg, &mut c, &mut p);
