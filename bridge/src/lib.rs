@@ -15,9 +15,11 @@
 //! | [`plot`] | `tracks.png` |
 //! | [`input`] | users' CSV files, with errors naming file, line and column |
 //! | [`error`] | the user-input error (exit status 2) |
+//! | [`devices`] | GPS, HMR3000 and RoboteQ: codecs, drivers, device simulators, `robot.toml` |
 
 pub mod cli;
 pub mod commands;
+pub mod devices;
 pub mod error;
 pub mod input;
 pub mod plot;

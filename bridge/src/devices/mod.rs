@@ -1,0 +1,70 @@
+//! The device layer: the robot's three serial devices (RTK GPS, Honeywell HMR3000 compass,
+//! RoboteQ motor controller) as sans-IO codecs, async drivers over any byte stream, and device
+//! simulators that speak the same bytes.
+//!
+//! # Layout
+//!
+//! | module | what |
+//! |---|---|
+//! | [`framing`] | the `$…*hh` line framer and checksum shared by NMEA and the HMR3000 |
+//! | [`nmea`] | GPS codec: GGA, RMC, VTG, GST, HDT |
+//! | [`hmr3000`] | compass codec: `$PTNTHPR`, `$HCHDG`, `$HCHDT`, `#` configuration |
+//! | [`roboteq`] | motor controller codec: `!G`, `!M`, `!EX`, `!MG`, `^RWD`, `^ECHOF`, queries, replies |
+//!
+//! Codecs know nothing of ports: bytes in, typed messages out; messages in, bytes out. Every
+//! refused line is an error value with its reason, counted in [`DecodeStats`].
+
+pub mod framing;
+pub mod hmr3000;
+pub mod nmea;
+pub mod roboteq;
+
+/// Counts a decoder keeps: lines accepted, lines refused, and the last reason.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct DecodeStats {
+    /// Messages decoded.
+    pub messages: u64,
+    /// Lines or byte runs refused.
+    pub rejected: u64,
+    /// Why the last refusal happened.
+    pub last_error: Option<String>,
+}
+
+impl DecodeStats {
+    /// Counts one outcome.
+    pub fn count(&mut self, r: Result<(), String>) {
+        match r {
+            Ok(()) => self.messages += 1,
+            Err(e) => {
+                self.rejected += 1;
+                self.last_error = Some(e);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testutil {
+    //! Feeding a codec a stream cut every possible way.
+
+    /// Calls `f` with `bytes` cut into two chunks at every position and into three at every
+    /// pair of positions (for streams up to 200 bytes; longer ones get every single
+    /// cut and every chunk size).
+    pub fn for_every_split(bytes: &[u8], mut f: impl FnMut(&[&[u8]])) {
+        let n = bytes.len();
+        for i in 0..=n {
+            f(&[&bytes[..i], &bytes[i..]]);
+        }
+        if n <= 200 {
+            for i in 0..=n {
+                for j in i..=n {
+                    f(&[&bytes[..i], &bytes[i..j], &bytes[j..]]);
+                }
+            }
+        }
+        for size in 1..=n.max(1) {
+            let chunks: Vec<&[u8]> = bytes.chunks(size).collect();
+            f(&chunks);
+        }
+    }
+}
