@@ -10,14 +10,20 @@
 //! | [`nmea`] | GPS codec: GGA, RMC, VTG, GST, HDT |
 //! | [`hmr3000`] | compass codec: `$PTNTHPR`, `$HCHDG`, `$HCHDT`, `#` configuration |
 //! | [`roboteq`] | motor controller codec: `!G`, `!M`, `!EX`, `!MG`, `^RWD`, `^ECHOF`, queries, replies |
+//! | [`port`] | the serial-port connector (tokio-serial) and pseudo-terminals |
+//! | [`simulators`] | an NMEA GPS, an HMR3000 and a RoboteQ that speak the same bytes |
+//! | [`driver`] | the device trait, connectors with reconnection, and the three drivers over tokio |
 //!
 //! Codecs know nothing of ports: bytes in, typed messages out; messages in, bytes out. Every
 //! refused line is an error value with its reason, counted in [`DecodeStats`].
 
+pub mod driver;
 pub mod framing;
 pub mod hmr3000;
 pub mod nmea;
+pub mod port;
 pub mod roboteq;
+pub mod simulators;
 
 /// Counts a decoder keeps: lines accepted, lines refused, and the last reason.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
