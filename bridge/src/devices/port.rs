@@ -68,6 +68,9 @@ impl Connector for SerialConnector {
 pub struct Pty {
     master: AsyncFd<OwnedFd>,
     path: PathBuf,
+    /// A slave descriptor held open for the pty's life, so the master does not see a hang-up
+    /// (and reads do not fail) while no program has the port open.
+    _slave: std::fs::File,
 }
 
 impl Pty {
@@ -83,16 +86,14 @@ impl Pty {
         let path = PathBuf::from(ptsname_r(&master)?);
         // Raw mode on the slave before anyone opens it, so bytes written now are not echoed
         // or translated (the serial driver sets raw mode too when it opens the port).
-        {
-            let slave = std::fs::OpenOptions::new()
-                .read(true)
-                .write(true)
-                .custom_flags_noctty()
-                .open(&path)?;
-            let mut t = tcgetattr(&slave)?;
-            cfmakeraw(&mut t);
-            tcsetattr(&slave, SetArg::TCSANOW, &t)?;
-        }
+        let slave = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags_noctty()
+            .open(&path)?;
+        let mut t = tcgetattr(&slave)?;
+        cfmakeraw(&mut t);
+        tcsetattr(&slave, SetArg::TCSANOW, &t)?;
         let fd: OwnedFd = master.into();
         let flags = OFlag::from_bits_truncate(fcntl(&fd, FcntlArg::F_GETFL)?);
         fcntl(&fd, FcntlArg::F_SETFL(flags | OFlag::O_NONBLOCK))?;
@@ -103,7 +104,11 @@ impl Pty {
         // ownership of; it stays open, and `as_raw_fd` returns the same number, until the
         // `AsyncFd` is dropped.
         let master = unsafe { AsyncFd::register(fd) }.map_err(io::Error::from)?;
-        Ok(Self { master, path })
+        Ok(Self {
+            master,
+            path,
+            _slave: slave,
+        })
     }
 
     /// The slave's path, e.g. `/dev/pts/7`.
@@ -143,7 +148,7 @@ impl AsyncRead for Pty {
                     buf.advance(n);
                     return Poll::Ready(Ok(()));
                 }
-                // EIO: no slave has the port open (never opened, or closed): nothing to read.
+                // EIO: the slave side hung up; read it as the end of the stream.
                 Ok(Err(e)) if e.raw_os_error() == Some(nix::libc::EIO) => {
                     return Poll::Ready(Ok(()));
                 }
