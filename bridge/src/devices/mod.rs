@@ -12,11 +12,13 @@
 //! | [`roboteq`] | motor controller codec: `!G`, `!M`, `!EX`, `!MG`, `^RWD`, `^ECHOF`, queries, replies |
 //! | [`port`] | the serial-port connector (tokio-serial) and pseudo-terminals |
 //! | [`simulators`] | an NMEA GPS, an HMR3000 and a RoboteQ that speak the same bytes |
+//! | [`config`] | `robot.toml`: ports, bauds, geometry; errors naming file, line and field |
 //! | [`driver`] | the device trait, connectors with reconnection, and the three drivers over tokio |
 //!
 //! Codecs know nothing of ports: bytes in, typed messages out; messages in, bytes out. Every
 //! refused line is an error value with its reason, counted in [`DecodeStats`].
 
+pub mod config;
 pub mod driver;
 pub mod framing;
 pub mod hmr3000;
