@@ -37,6 +37,7 @@ pub struct CompassDriver {
     events: mpsc::Sender<CompassEvent>,
     stats: watch::Sender<DecodeStats>,
     backoff: Backoff,
+    configure: bool,
 }
 
 impl CompassDriver {
@@ -51,9 +52,17 @@ impl CompassDriver {
                 events,
                 stats,
                 backoff,
+                configure: true,
             },
             rx,
         )
+    }
+
+    /// Leaves the compass's configuration alone (`configure = false` in `robot.toml`): for a
+    /// compass already set to send `$PTNTHPR`.
+    pub fn without_configuration(mut self) -> Self {
+        self.configure = false;
+        self
     }
 
     /// Runs until `shutdown`, the connector is exhausted, or the event receiver is dropped.
@@ -75,7 +84,12 @@ impl CompassDriver {
             let mut decoder = Hmr3000Decoder::new();
             let mut buf = [0u8; 256];
             let reason = 'session: {
-                for c in hpr_10hz_commands() {
+                let commands = if self.configure {
+                    hpr_10hz_commands().to_vec()
+                } else {
+                    Vec::new()
+                };
+                for c in commands {
                     if let Err(e) = stream.write_all(c.encode().as_bytes()).await {
                         break 'session e.to_string();
                     }

@@ -17,7 +17,10 @@
 //! | [`gps::run`] | [`gps::GpsEpoch`]s | NMEA sentences |
 //! | [`compass::run`] | [`compass::CompassSample`]s and `#` / query commands | `$PTNTHPR`, `#!0000` |
 //! | [`roboteq::run`] | RoboteQ commands | echo, `+`/`-`, `X=…`; the applied [`roboteq::MotorOutput`] |
+//!
+//! [`bench`] starts all three at once, on duplex streams (SITL) or on ptys (bench tests).
 
+pub mod bench;
 pub mod compass;
 pub mod gps;
 pub mod roboteq;
