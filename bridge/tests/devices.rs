@@ -359,3 +359,21 @@ async fn scripted_conversation_rejection_and_missing_reply() {
     let _ = timeout(T, drv).await;
     peer.abort();
 }
+
+/// `left_channel = 2`: the left command goes to channel 2.
+#[tokio::test(start_paused = true)]
+async fn the_left_side_can_be_on_channel_2() {
+    let mut r = robot(RoboteqConfig {
+        left_channel: 2,
+        ..RoboteqConfig::default()
+    });
+    wait_for(&mut r.status, |s| s.watchdog_set).await;
+    r.cmd
+        .send(MotorCommand {
+            left: 100,
+            right: 900,
+        })
+        .unwrap();
+    let m = wait_for(&mut r.motors, |m| m.ch1 != 0).await;
+    assert_eq!((m.ch1, m.ch2), (900, 100));
+}

@@ -356,6 +356,7 @@ impl RobotToml {
             retries: self.motors.retries,
             poll_period: Duration::from_millis(self.motors.poll_period_ms),
             echo_off: self.motors.echo_off,
+            left_channel: self.motors.left_channel,
             backoff: self.backoff(),
         }
     }

@@ -24,8 +24,8 @@ use tokio::sync::{mpsc, watch};
 use super::{Backoff, Connector, Device, LinkEvent, Shutdown, connect};
 use crate::devices::roboteq::{Command, FaultFlags, Query, Reply, RoboteqDecoder};
 
-/// One motor command, RoboteQ units −1000..1000: channel 1 left, channel 2 right (as
-/// `WheelCommand::roboteq()` gives them).
+/// One motor command, RoboteQ units −1000..1000, left and right (as
+/// `WheelCommand::roboteq()` gives them); [`RoboteqConfig::left_channel`] maps them to channels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct MotorCommand {
     /// Channel 1.
@@ -52,6 +52,8 @@ pub struct RoboteqConfig {
     pub poll_period: Duration,
     /// Send `^ECHOF 1` at start (halves the bytes on the wire).
     pub echo_off: bool,
+    /// The controller channel of the left side, 1 or 2 (the right side is on the other).
+    pub left_channel: u8,
     /// Reconnection delays.
     pub backoff: Backoff,
 }
@@ -64,6 +66,7 @@ impl Default for RoboteqConfig {
             retries: 1,
             poll_period: Duration::from_secs(1),
             echo_off: false,
+            left_channel: 1,
             backoff: Backoff::default(),
         }
     }
@@ -309,7 +312,12 @@ impl RoboteqDriver {
                     } else {
                         MotorCommand::STOP
                     };
-                    let c = Command::Motors { ch1: cmd.left, ch2: cmd.right };
+                    let (ch1, ch2) = if cfg.left_channel == 2 {
+                        (cmd.right, cmd.left)
+                    } else {
+                        (cmd.left, cmd.right)
+                    };
+                    let c = Command::Motors { ch1, ch2 };
                     let r = io_or!(link.exchange(c, &cfg).await);
                     match r {
                         Ok(_) => self.status.send_modify(|s| s.acknowledged = Some(cmd)),

@@ -134,6 +134,23 @@ fn every_chunk_split_gives_the_same_messages() {
 }
 
 #[test]
+fn every_three_way_split_of_a_short_stream() {
+    // The golden log is too long for every three-way split; two sentences are not.
+    let log = [GST, GGA_FIXED].concat();
+    assert!(log.len() <= 200);
+    let mut runs = 0;
+    for_every_split(log.as_bytes(), |chunks| {
+        let mut d = NmeaDecoder::new();
+        let got: Vec<_> = chunks.iter().flat_map(|c| d.feed(c)).collect();
+        assert_eq!(got.len(), 2);
+        assert!(matches!(got[0], Ok(GpsMessage::Gst(_))));
+        assert!(matches!(got[1], Ok(GpsMessage::Gga(_))));
+        runs += 1;
+    });
+    assert!(runs > 10_000, "{runs}");
+}
+
+#[test]
 fn the_rtk_fix_converts_to_the_cores_gps_fix() {
     let got = decode_all(GGA_FIXED.as_bytes());
     let Ok(GpsMessage::Gga(g)) = got[0] else {
