@@ -377,3 +377,57 @@ async fn the_left_side_can_be_on_channel_2() {
     let m = wait_for(&mut r.motors, |m| m.ch1 != 0).await;
     assert_eq!((m.ch1, m.ch2), (900, 100));
 }
+
+/// With `echo_off`, the exact start-up, command and shutdown bytes.
+#[tokio::test(start_paused = true)]
+async fn scripted_conversation_echo_off_and_shutdown_stop() {
+    let (a, b) = duplex(4096);
+    let peer = tokio::spawn(script(
+        b,
+        vec![
+            ("^ECHOF 1\r", Some("^ECHOF 1\r+\r")),
+            ("^RWD 250\r", Some("+\r")),
+            ("?FF\r", Some("FF=0\r")),
+            ("?V\r", Some("V=135:241:4980\r")),
+            ("!M 10 20\r", Some("+\r")),
+            ("!M 0 0\r", Some("+\r")),
+        ],
+    ));
+    let (cmd, cmd_rx) = watch::channel(MotorCommand::STOP);
+    let (ev_tx, mut events) = mpsc::channel(64);
+    let cfg = RoboteqConfig {
+        echo_off: true,
+        watchdog_ms: 250,
+        poll_period: Duration::from_secs(3600),
+        ..RoboteqConfig::default()
+    };
+    let (driver, mut status) = RoboteqDriver::new(cmd_rx, ev_tx, cfg);
+    let (trigger, shutdown) = shutdown_pair();
+    let drv = tokio::spawn(driver.run(Once::new("roboteq", a), shutdown));
+    let s = wait_for(&mut status, |s| s.battery_v.is_some()).await;
+    assert_eq!(s.battery_v, Some(24.1));
+    cmd.send(MotorCommand {
+        left: 10,
+        right: 20,
+    })
+    .unwrap();
+    wait_for(&mut status, |s| {
+        s.acknowledged
+            == Some(MotorCommand {
+                left: 10,
+                right: 20,
+            })
+    })
+    .await;
+    trigger.fire();
+    timeout(T, drv).await.unwrap().unwrap();
+    let mut seen = Vec::new();
+    while let Ok(ev) = events.try_recv() {
+        seen.push(ev);
+    }
+    assert!(
+        seen.contains(&MotorEvent::ShutdownStop { acknowledged: true }),
+        "{seen:?}"
+    );
+    peer.abort();
+}

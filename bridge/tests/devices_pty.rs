@@ -199,3 +199,76 @@ async fn roboteq_on_a_pty() {
         .unwrap();
     assert!(!m.watchdog_tripped);
 }
+
+/// `bench::spawn_pty`: the three simulators on ptys, the three drivers on their paths through
+/// the serial-port code path, as `tramline devices --pty` would offer them to other software.
+#[tokio::test]
+async fn the_bench_exposes_all_three_simulators_on_ptys() {
+    use tramline_bridge::devices::simulators::bench::{self, SimOptions};
+    let (mut sims, paths) = bench::spawn_pty(SimOptions::default()).unwrap();
+    for p in [&paths.gps, &paths.compass, &paths.motors] {
+        assert!(p.starts_with("/dev/pts"), "{}", p.display());
+    }
+    let (_trigger, shutdown) = shutdown_pair();
+    let (gtx, mut grx) = mpsc::channel(64);
+    let (g, _) = GpsDriver::new(gtx, FAST);
+    tokio::spawn(g.run(SerialConnector::new(&paths.gps, 115_200), shutdown.clone()));
+    let (ctx, mut crx) = mpsc::channel(64);
+    let (c, _) = CompassDriver::new(ctx, FAST);
+    tokio::spawn(c.run(
+        SerialConnector::new(&paths.compass, 19_200),
+        shutdown.clone(),
+    ));
+    let (cmd, cmd_rx) = watch::channel(MotorCommand::STOP);
+    let (mtx, _mrx) = mpsc::channel(64);
+    let cfg = RoboteqConfig {
+        reply_timeout: Duration::from_secs(2),
+        ..RoboteqConfig::default()
+    };
+    let (m, mut status) = RoboteqDriver::new(cmd_rx, mtx, cfg);
+    tokio::spawn(m.run(SerialConnector::new(&paths.motors, 115_200), shutdown));
+
+    assert_eq!(next(&mut grx).await, GpsEvent::Link(LinkEvent::Connected));
+    sims.gps.send(GpsEpoch::new(5.0, fix(36.95))).await.unwrap();
+    assert!((next_fix(&mut grx).await.position.lat_deg - 36.95).abs() < 1e-7);
+
+    assert_eq!(
+        next(&mut crx).await,
+        CompassEvent::Link(LinkEvent::Connected)
+    );
+    for _ in 0..3 {
+        assert!(matches!(next(&mut crx).await, CompassEvent::Configured(_)));
+    }
+    sims.compass
+        .send(CompassSample::new(
+            CompassReading {
+                heading_deg: 12.3,
+                valid: true,
+            },
+            CompassStatus::Warning,
+        ))
+        .await
+        .unwrap();
+    let CompassEvent::Reading {
+        reading, status: s, ..
+    } = next(&mut crx).await
+    else {
+        panic!("expected a reading")
+    };
+    assert!((reading.heading_deg - 12.3).abs() < 1e-9);
+    assert_eq!(s, CompassStatus::Warning);
+
+    timeout(T, status.wait_for(|s| s.watchdog_set))
+        .await
+        .unwrap()
+        .unwrap();
+    cmd.send(MotorCommand {
+        left: -300,
+        right: 300,
+    })
+    .unwrap();
+    timeout(T, sims.motors.wait_for(|m| (m.ch1, m.ch2) == (-300, 300)))
+        .await
+        .unwrap()
+        .unwrap();
+}
