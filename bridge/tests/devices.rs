@@ -431,3 +431,40 @@ async fn scripted_conversation_echo_off_and_shutdown_stop() {
     );
     peer.abort();
 }
+
+/// A command out of range is not sent: reported, and the motors are stopped.
+#[tokio::test(start_paused = true)]
+async fn an_out_of_range_command_is_refused_and_stops() {
+    let mut r = robot(RoboteqConfig::default());
+    wait_for(&mut r.status, |s| s.watchdog_set).await;
+    r.cmd
+        .send(MotorCommand {
+            left: 500,
+            right: 500,
+        })
+        .unwrap();
+    wait_for(&mut r.motors, |m| m.ch1 == 500).await;
+    r.cmd
+        .send(MotorCommand {
+            left: 1500,
+            right: 0,
+        })
+        .unwrap();
+    loop {
+        match next(&mut r.events).await {
+            MotorEvent::CommandFailed { command, reason } => {
+                assert_eq!(command, "!M 1500 0");
+                assert!(reason.starts_with("not sent: "), "{reason}");
+                break;
+            }
+            MotorEvent::Link(_) | MotorEvent::Faults(_) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(
+        next(&mut r.events).await,
+        MotorEvent::StoppedAfterFailure { acknowledged: true }
+    );
+    let m = wait_for(&mut r.motors, |m| m.ch1 == 0 && m.ch2 == 0).await;
+    assert!(!m.watchdog_tripped);
+}

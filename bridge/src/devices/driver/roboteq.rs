@@ -98,7 +98,7 @@ pub enum MotorEvent {
     CommandFailed {
         /// The command, as sent (without `\r`).
         command: String,
-        /// `rejected (-)` or `no reply`.
+        /// `rejected (-)`, `no reply`, or `not sent: …` for a value out of range.
         reason: String,
     },
     /// After a failure the driver commanded a stop; `acknowledged` says whether the
@@ -118,6 +118,8 @@ pub enum MotorEvent {
 
 #[derive(Debug)]
 enum ExchangeError {
+    /// The command cannot be encoded (a value out of range): nothing was sent.
+    Invalid(crate::devices::roboteq::RoboteqError),
     Rejected,
     NoReply,
     Io(io::Error),
@@ -154,7 +156,7 @@ impl<S: Device> Link<S> {
         cmd: Command,
         cfg: &RoboteqConfig,
     ) -> Result<Reply, ExchangeError> {
-        let bytes = cmd.encode().map_err(|_| ExchangeError::Rejected)?;
+        let bytes = cmd.encode().map_err(ExchangeError::Invalid)?;
         let mut last = ExchangeError::NoReply;
         for _ in 0..=cfg.retries {
             self.pending.clear();
@@ -365,15 +367,16 @@ impl RoboteqDriver {
 
     async fn fail(&self, cmd: Command, r: &Result<Reply, ExchangeError>) {
         let reason = match r {
-            Err(ExchangeError::Rejected) => "rejected (-)",
-            _ => "no reply",
+            Err(ExchangeError::Rejected) => "rejected (-)".to_string(),
+            Err(ExchangeError::Invalid(e)) => format!("not sent: {e}"),
+            _ => "no reply".to_string(),
         };
         self.status.send_modify(|s| s.failures += 1);
-        let command = cmd.encode().unwrap_or_default().trim_end().to_string();
-        self.event(MotorEvent::CommandFailed {
-            command,
-            reason: reason.into(),
-        })
-        .await;
+        let command = match cmd {
+            Command::Motors { ch1, ch2 } => format!("!M {ch1} {ch2}"),
+            other => other.encode().unwrap_or_default().trim_end().to_string(),
+        };
+        self.event(MotorEvent::CommandFailed { command, reason })
+            .await;
     }
 }

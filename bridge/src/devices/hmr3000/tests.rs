@@ -130,6 +130,7 @@ fn bad_lines_are_refused_with_reasons() {
     s += &frame('$', "HCHDG,85.8,0.0,Q,0.0,E");
     s += &frame('$', "XXABC,1");
     s += &frame('#', "!0103");
+    s += &frame('$', &format!("PTNTHPR,{}", "9".repeat(MAX_LINE_LEN)));
     let got = d.feed(s.as_bytes());
     assert!(matches!(
         got[0],
@@ -151,8 +152,13 @@ fn bad_lines_are_refused_with_reasons() {
         got[6],
         Ok(CompassMessage::Reply(ConfigReply::Error("0103".into())))
     );
+    assert_eq!(
+        got[7],
+        Err(HmrError::Frame(FrameError::Overlong { max: MAX_LINE_LEN }))
+    );
+    assert_eq!(got.len(), 8);
     assert_eq!(d.stats().messages, 1);
-    assert_eq!(d.stats().rejected, 6);
+    assert_eq!(d.stats().rejected, 7);
 }
 
 #[test]
