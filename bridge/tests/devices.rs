@@ -468,3 +468,28 @@ async fn an_out_of_range_command_is_refused_and_stops() {
     let m = wait_for(&mut r.motors, |m| m.ch1 == 0 && m.ch2 == 0).await;
     assert!(!m.watchdog_tripped);
 }
+
+/// Line noise, a cut sentence and a bad checksum on the port: skipped and counted by the
+/// driver, and the good sentence after them still gives its fix.
+#[tokio::test]
+async fn the_gps_driver_skips_and_counts_bad_input() {
+    let (a, mut b) = duplex(4096);
+    let (ev_tx, mut ev_rx) = mpsc::channel(64);
+    let (driver, mut stats) = GpsDriver::new(ev_tx, Backoff::default());
+    let (_trigger, shutdown) = shutdown_pair();
+    tokio::spawn(driver.run(Once::new("gps", a), shutdown));
+    assert_eq!(next(&mut ev_rx).await, GpsEvent::Link(LinkEvent::Connected));
+    let good = "$GPGGA,123519.00,3852.1234567,N,03512.7654321,E,4,14,0.7,1075.123,M,36.5,M,1.0,0001*72\r\n";
+    let mut bytes = b"\x00\xff\xfe noise\r\n$GPGGA,1235".to_vec();
+    bytes.extend_from_slice(good.replace("*72", "*71").as_bytes());
+    bytes.extend_from_slice(good.as_bytes());
+    b.write_all(&bytes).await.unwrap();
+    let GpsEvent::Fix(f) = next(&mut ev_rx).await else {
+        panic!("expected the good fix")
+    };
+    assert_eq!(f.quality, FixQuality::RtkFixed);
+    let s = wait_for(&mut stats, |s| s.messages == 1 && s.rejected >= 3).await;
+    assert!(s.last_error.unwrap().contains("checksum"));
+    // Nothing else came out of the bad bytes.
+    assert!(ev_rx.try_recv().is_err());
+}
