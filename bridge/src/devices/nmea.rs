@@ -227,6 +227,8 @@ fn parse_line(line: &Line) -> Result<GpsMessage, NmeaError> {
                 hdop: g.hdop.map(widen),
                 altitude_m: g.altitude.map(widen),
                 geoid_separation_m: g.geoid_separation.map(widen),
+                // Fields 13 and 14 by hand: `nmea::sentences::GgaData` ends at the geoid
+                // separation, and the age of corrections tells a live RTK link from a stale one.
                 age_of_corrections_s: optional_field(&fields, 13, "age of corrections")
                     .map_err(fields_err)?,
                 station_id: optional_field::<u16>(&fields, 14, "station id")

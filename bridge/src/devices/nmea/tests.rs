@@ -322,3 +322,17 @@ fn other_messages_round_trip() {
         assert_eq!(got, vec![Ok(m)]);
     }
 }
+
+#[test]
+fn multi_constellation_talkers_decode_too() {
+    let s = frame(
+        '$',
+        "GNGGA,123519.00,3852.1234567,N,03512.7654321,E,4,14,0.7,1075.123,M,36.5,M,2.0,0042",
+    );
+    let got = decode_all(s.as_bytes());
+    let Ok(GpsMessage::Gga(g)) = got[0] else {
+        panic!("{got:?}")
+    };
+    assert_eq!(g.age_of_corrections_s, Some(2.0));
+    assert_eq!(g.station_id, Some(42));
+}
