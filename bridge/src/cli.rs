@@ -1,4 +1,4 @@
-//! The command line: `tramline sim | calibrate | xte`.
+//! The command line: `tramline sim | calibrate | xte | run | mission`.
 
 use std::path::PathBuf;
 
@@ -23,6 +23,106 @@ pub enum Command {
     Calibrate(CalibrateArgs),
     /// The paper's XTE analysis (Eq. 8, Table 2 columns) of a recorded track.
     Xte(XteArgs),
+    /// The robot's companion: the autopilot at 10 Hz, speaking MAVLink 2 to ground stations as
+    /// an ArduPilot Rover. Without hardware configuration it runs in SITL (simulated robot).
+    #[command(long_about = RUN_ABOUT)]
+    Run(RunArgs),
+    /// Mission files: write the paper's field pattern as a QGroundControl .plan.
+    #[command(subcommand)]
+    Mission(MissionCommand),
+}
+
+const RUN_ABOUT: &str = "\
+The robot's companion process. It runs the autopilot step (the paper's angular correction) at
+10 Hz and talks MAVLink 2 to ground stations (QGroundControl, MAVSDK, pymavlink, MAVProxy) as an
+ArduPilot Rover: system 1, component 1, HEARTBEAT at 1 Hz, Rover modes MANUAL 0, HOLD 4, AUTO 10,
+RTL 11, GUIDED 15, the mission and parameter protocols, telemetry.
+
+Today the robot is simulated (SITL): `tramline run` alone is a vehicle QGroundControl finds on
+UDP 14550, and MAVSDK on 14540. Plan a mission in QGC (or `tramline mission field`), upload it,
+arm, and switch to AUTO.
+
+Links (--mavlink, repeatable; requests are answered on the link they came on, telemetry goes
+to all):
+  udpout:HOST:PORT     send to a ground station listening there (default: 127.0.0.1:14550
+                       and 127.0.0.1:14540)
+  udpin:HOST:PORT      listen; answer every peer heard in the last 30 s
+  tcpin:HOST:PORT      listen for TCP clients, several at once
+  tcpout:HOST:PORT     connect (reconnects when the connection drops)
+  serial:/dev/X:BAUD   a telemetry radio
+
+Time: the robot's clock runs --speedup times faster than the wall clock (default 1, real
+time); telemetry rates and protocol timeouts stay on the wall clock.
+
+Parameters (ArduPilot names where they exist: WP_SPEED, WP_RADIUS, FS_GCS_ENABLE, FS_TIMEOUT,
+ARMING_CHECK; TL_* for Tramline's: TL_DEADBAND, TL_CORR_RATIO, TL_CAL_MODE, TL_COMPASS_OFS,
+TL_DEV_A..E, ...) persist in STATE_DIR/params.parm. A file that does not parse is refused with
+its line named, moved aside to params.parm.bad-N, and the defaults are used.
+
+Stop with Ctrl-C or SIGTERM: the motors are commanded to stop first. See docs/run.md.";
+
+/// `tramline mission …`.
+#[derive(Debug, Subcommand)]
+pub enum MissionCommand {
+    /// Write the paper's serpentine field (parallel lines joined by short transits) as a
+    /// QGroundControl .plan of waypoints, item 0 home at the first line's start.
+    Field(FieldArgs),
+}
+
+/// `tramline mission field`.
+#[derive(Debug, Args)]
+pub struct FieldArgs {
+    /// Number of parallel lines.
+    #[arg(long, default_value_t = 18)]
+    pub lines: u32,
+    /// Length of each line, metres.
+    #[arg(long, default_value_t = 30.0)]
+    pub length: f64,
+    /// Distance between lines, metres.
+    #[arg(long, default_value_t = 0.70)]
+    pub spacing: f64,
+    /// Start of the first line, `LAT,LON` in degrees.
+    #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
+    pub home: String,
+    /// True bearing of the first line, degrees clockwise from north.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub bearing: f64,
+    /// The .plan to write.
+    #[arg(long, default_value = "field.plan")]
+    pub out: PathBuf,
+}
+
+/// `tramline run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// A MAVLink link (repeatable): udpout:HOST:PORT, udpin:HOST:PORT, tcpin:HOST:PORT,
+    /// tcpout:HOST:PORT, serial:/dev/X:BAUD. Default: udpout:127.0.0.1:14550 and
+    /// udpout:127.0.0.1:14540.
+    #[arg(long = "mavlink", value_name = "URL")]
+    pub mavlink: Vec<String>,
+    /// Run the robot's clock this many times faster than real time (SITL).
+    #[arg(long, default_value_t = 1.0)]
+    pub speedup: f64,
+    /// Where parameters are kept (params.parm). Default: $XDG_STATE_HOME/tramline, else
+    /// ~/.local/state/tramline.
+    #[arg(long, value_name = "DIR")]
+    pub state_dir: Option<PathBuf>,
+    /// A mission to load at start: a QGroundControl .plan (surveys expanded) or a
+    /// QGC WPL 110 .waypoints file.
+    #[arg(long, value_name = "FILE")]
+    pub mission: Option<PathBuf>,
+    /// Where the simulated robot starts and home is, `LAT,LON` in degrees.
+    #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
+    pub home: String,
+    /// The simulated robot's initial true heading, degrees.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub heading: f64,
+    /// Seed of the simulator's random processes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Log more (debug level) to standard error.
+    #[arg(long, short)]
+    pub verbose: bool,
 }
 
 /// How compass readings are corrected.

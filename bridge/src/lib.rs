@@ -9,7 +9,11 @@
 //! | module | what |
 //! |---|---|
 //! | [`cli`] | the command line (clap) |
-//! | [`commands`] | one module per subcommand: `sim`, `calibrate`, `xte` |
+//! | [`commands`] | one module per subcommand: `sim`, `calibrate`, `xte`, `run`, `mission` |
+//! | [`mavlink`] | MAVLink 2 towards ground stations: links, the vehicle state machine, mission and parameter protocols |
+//! | [`devices`] | the GPS, compass and motor traits the drivers implement |
+//! | [`sitl`] | the simulated robot behind those traits |
+//! | [`clock`] | real time or `--speedup N` |
 //! | [`report`] | `report.json` and the table beside the paper's Table 2 |
 //! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
 //! | [`plot`] | `tracks.png` |
@@ -17,9 +21,13 @@
 //! | [`error`] | the user-input error (exit status 2) |
 
 pub mod cli;
+pub mod clock;
 pub mod commands;
+pub mod devices;
 pub mod error;
 pub mod input;
+pub mod mavlink;
 pub mod plot;
 pub mod report;
+pub mod sitl;
 pub mod tracks;

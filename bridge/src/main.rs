@@ -20,6 +20,8 @@ fn main() -> ExitCode {
         Command::Sim(a) => commands::sim::main(a),
         Command::Calibrate(a) => commands::calibrate::main(a),
         Command::Xte(a) => commands::xte::main(a),
+        Command::Run(a) => commands::run::main(a),
+        Command::Mission(m) => commands::mission::main(m),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

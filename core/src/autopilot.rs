@@ -375,6 +375,32 @@ impl Autopilot {
         Ok(())
     }
 
+    /// Replaces the configuration (a parameter change from a ground station). The mission, the
+    /// leg and the speed override are kept; the filter is kept unless its parameters changed,
+    /// in which case it starts again from the next samples.
+    ///
+    /// # Errors
+    ///
+    /// The configuration's first bad field; the autopilot is unchanged on error.
+    pub fn set_config(&mut self, config: AutopilotConfig) -> Result<(), AutopilotError> {
+        let config = config.validate()?;
+        let drive = DiffDrive::new(config.track_width_m)?;
+        if config.filter != self.config.filter {
+            self.filter = KalmanFilter::new(config.filter)?;
+        }
+        self.drive = drive;
+        self.guidance = config.guidance;
+        self.guidance.reset_leg();
+        self.config = config;
+        Ok(())
+    }
+
+    /// Tells the autopilot which wheel command actually went to the motors when it was not its
+    /// own (manual driving, hold, disarmed), so the filter dead-reckons on what was applied.
+    pub fn note_applied(&mut self, wheels: WheelCommand) {
+        self.last_command = wheels;
+    }
+
     /// The configuration.
     pub fn config(&self) -> &AutopilotConfig {
         &self.config

@@ -1,0 +1,215 @@
+//! `tramline run`: the companion process — links, the vehicle task and the devices (SITL for
+//! now), until SIGINT or SIGTERM.
+//!
+//! One task owns the [`Vehicle`]: it waits on the control interval (10 Hz of robot time), on
+//! the inbound queue the link tasks fill, and on the shutdown signals. Nothing else touches the
+//! vehicle, so there are no locks around it.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+use anyhow::Context as _;
+use tokio::sync::{mpsc, watch};
+use tramline_core::autopilot::AutopilotConfig;
+use tramline_core::geo::LatLon;
+use tramline_core::sim::SimConfig;
+
+use crate::cli::RunArgs;
+use crate::clock::{CONTROL_DT_S, Clock};
+use crate::devices::Devices;
+use crate::error::InputError;
+use crate::input::parse_numbers;
+use crate::mavlink::link::{self, INBOUND_QUEUE, Inbound, LinkCtx, LinkSpec, Router};
+use crate::mavlink::params::ParamStore;
+use crate::mavlink::plan;
+use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
+use crate::mavlink::{Dest, Out, dialect};
+use crate::sitl::Sitl;
+
+/// The links used when none is given: QGroundControl and MAVSDK on this machine.
+pub const DEFAULT_LINKS: [&str; 2] = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"];
+
+/// The state directory when `--state-dir` is not given: `$XDG_STATE_HOME/tramline`, else
+/// `$HOME/.local/state/tramline`, else `./tramline-state`.
+pub fn default_state_dir() -> PathBuf {
+    if let Some(x) = std::env::var_os("XDG_STATE_HOME").filter(|x| !x.is_empty()) {
+        return PathBuf::from(x).join("tramline");
+    }
+    if let Some(h) = std::env::var_os("HOME").filter(|x| !x.is_empty()) {
+        return PathBuf::from(h).join(".local/state/tramline");
+    }
+    PathBuf::from("tramline-state")
+}
+
+/// Runs `tramline run`.
+///
+/// # Errors
+///
+/// Bad arguments or files ([`InputError`]), a link that cannot be opened.
+pub fn main(a: &RunArgs) -> anyhow::Result<()> {
+    let level = if a.verbose { "debug" } else { "info" };
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_env_filter(tracing_subscriber::EnvFilter::new(format!(
+            "tramline_bridge={level},warn"
+        )))
+        .try_init();
+    let specs: Vec<LinkSpec> = if a.mavlink.is_empty() {
+        DEFAULT_LINKS
+            .iter()
+            .map(|s| s.parse())
+            .collect::<Result<Vec<LinkSpec>, String>>()
+    } else {
+        a.mavlink
+            .iter()
+            .map(|s| s.parse())
+            .collect::<Result<Vec<LinkSpec>, String>>()
+    }
+    .map_err(|e: String| InputError::Arg(format!("--mavlink {e}")))?;
+    let clock = Clock::new(a.speedup).map_err(InputError::Arg)?;
+    let [lat, lon] = parse_numbers::<2>("--home", &a.home)?;
+    let home = LatLon::new(lat, lon).map_err(|e| InputError::Arg(format!("--home: {e}")))?;
+    if !a.heading.is_finite() {
+        return Err(InputError::Arg("--heading must be a finite number".into()).into());
+    }
+    let items = a.mission.as_deref().map(plan::load).transpose()?;
+    let state_dir = a.state_dir.clone().unwrap_or_else(default_state_dir);
+
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the runtime")?;
+    rt.block_on(run(a, specs, clock, home, items, state_dir))
+}
+
+async fn run(
+    a: &RunArgs,
+    specs: Vec<LinkSpec>,
+    clock: Clock,
+    home: LatLon,
+    items: Option<Vec<crate::mavlink::mission::Item>>,
+    state_dir: PathBuf,
+) -> anyhow::Result<()> {
+    let base = AutopilotConfig::default();
+    let store = ParamStore::new(&state_dir);
+    let loaded = store
+        .load(&base)
+        .with_context(|| format!("reading {}", store.path().display()))?;
+    if let Some(w) = &loaded.warning {
+        tracing::error!("{w}");
+        eprintln!("tramline: warning: {w}");
+    }
+    let version = env!("CARGO_PKG_VERSION")
+        .split('.')
+        .map(|p| p.parse::<u8>().unwrap_or(0))
+        .collect::<Vec<_>>();
+    let cfg = VehicleConfig {
+        autopilot: base,
+        home,
+        version: (
+            version.first().copied().unwrap_or(0),
+            version.get(1).copied().unwrap_or(0),
+            version.get(2).copied().unwrap_or(0),
+        ),
+    };
+    let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store))?;
+    if let Some(items) = items {
+        let n = items.len();
+        vehicle
+            .load_mission(items)
+            .map_err(|e| InputError::Arg(format!("--mission: {e}")))?;
+        tracing::info!("mission of {n} items loaded");
+    }
+    let mut devices: Box<dyn Devices> =
+        Box::new(Sitl::new(&SimConfig::paper(), home, a.heading, a.seed)?);
+
+    let router = Arc::new(Router::default());
+    let (in_tx, mut in_rx) = mpsc::channel::<Inbound>(INBOUND_QUEUE);
+    let (sd_tx, sd_rx) = watch::channel(false);
+    let mut tasks = Vec::new();
+    for s in &specs {
+        let ctx = LinkCtx {
+            router: router.clone(),
+            inbound: in_tx.clone(),
+            shutdown: sd_rx.clone(),
+        };
+        tasks.push(link::spawn(s, ctx).await?);
+    }
+    drop(in_tx);
+    let links: Vec<String> = specs.iter().map(ToString::to_string).collect();
+    eprintln!(
+        "tramline run: SITL robot at {:.7},{:.7}; MAVLink on {}; parameters in {}; speedup {}",
+        home.lat_deg,
+        home.lon_deg,
+        links.join(", "),
+        state_dir.display(),
+        clock.speedup()
+    );
+
+    let mut out: Vec<Out> = Vec::with_capacity(64);
+    if let Some(w) = &loaded.warning {
+        out.push(Out {
+            to: Dest::All,
+            msg: dialect::MavMessage::STATUSTEXT(dialect::STATUSTEXT_DATA {
+                severity: dialect::MavSeverity::MAV_SEVERITY_ERROR,
+                text: crate::mavlink::chars("params.parm refused, defaults used"),
+                id: 0,
+                chunk_seq: 0,
+            }),
+        });
+        tracing::warn!("{w}");
+    }
+    let mut interval = tokio::time::interval(clock.control_period());
+    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut step: u64 = 0;
+    let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        .context("installing the SIGTERM handler")?;
+    let now = |step: u64| Now {
+        sim_s: step as f64 * CONTROL_DT_S,
+        wall_s: clock.wall_s(),
+    };
+    loop {
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => { tracing::info!("SIGINT: stopping"); break; }
+            _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break; }
+            _ = interval.tick() => {
+                let t = now(step);
+                let gps = devices.take_fix(t.sim_s);
+                let compass = devices.take_heading(t.sim_s);
+                let ok = devices.answering();
+                vehicle.comm_errors = router.stats.skipped.load(Ordering::Relaxed);
+                let w = vehicle.control(t, gps, compass, ok, &mut out);
+                if let Err(e) = devices.send(t.sim_s, w) {
+                    tracing::error!("{e}");
+                }
+                vehicle.tick(t, &mut out);
+                step += 1;
+            }
+            m = in_rx.recv() => {
+                let Some(m) = m else { break };
+                vehicle.handle(now(step), m.peer, &m.msg, &mut out);
+            }
+        }
+        for o in out.drain(..) {
+            router.send(&o);
+        }
+    }
+    if let Err(e) = devices.stop(step as f64 * CONTROL_DT_S) {
+        tracing::error!("stopping the motors: {e}");
+    }
+    let _ = sd_tx.send(true);
+    for t in tasks {
+        let _ = tokio::time::timeout(std::time::Duration::from_secs(1), t).await;
+    }
+    let s = &router.stats;
+    eprintln!(
+        "tramline run: stopped after {:.1} s of robot time; frames in {}, skipped {}, dropped in {} out {}",
+        step as f64 * CONTROL_DT_S,
+        s.frames.load(Ordering::Relaxed),
+        s.skipped.load(Ordering::Relaxed),
+        s.dropped_in.load(Ordering::Relaxed),
+        s.dropped_out.load(Ordering::Relaxed)
+    );
+    Ok(())
+}

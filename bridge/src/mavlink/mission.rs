@@ -1,0 +1,516 @@
+//! The mission protocol, as a state machine: messages and the time in, messages out.
+//!
+//! Upload: `MISSION_COUNT` → `MISSION_REQUEST_INT(seq)` for each item → `MISSION_ACK`. An item
+//! that does not come within [`ITEM_TIMEOUT_S`] is requested again, up to [`MAX_RETRIES`]
+//! times, then the upload is cancelled. Duplicated or out-of-order items are ignored (the
+//! missing one is requested again), and a repeated last item after the end is acknowledged
+//! again (its first ACK was lost). The new mission replaces the stored one only when the last
+//! item has arrived and every item is valid; on any refusal the stored mission stays as it was.
+//!
+//! Download: `MISSION_REQUEST_LIST` → `MISSION_COUNT`, then `MISSION_ITEM_INT` for each
+//! `MISSION_REQUEST_INT` (and for the legacy `MISSION_REQUEST`).
+//!
+//! Only `MAV_MISSION_TYPE_MISSION` is stored: other types (fence, rally) are refused with
+//! `MAV_MISSION_UNSUPPORTED`, the type echoed. As in ArduPilot, item 0 is the home position; it
+//! is stored and sent back as uploaded, and execution starts at item 1.
+
+// Ground stations still send the legacy messages (MISSION_ITEM, MISSION_REQUEST, SET_MODE,
+// MISSION_SET_CURRENT): they are answered, so their deprecation is allowed here.
+#![allow(deprecated)]
+
+use ::mavlink::MavlinkVersion;
+use num_traits::{FromPrimitive, ToPrimitive};
+
+use super::dialect::{
+    MISSION_ACK_DATA, MISSION_COUNT_DATA, MISSION_ITEM_DATA, MISSION_ITEM_INT_DATA,
+    MISSION_REQUEST_INT_DATA, MavCmd, MavFrame, MavMessage, MavMissionResult, MavMissionType,
+};
+use super::{Dest, Out, Peer};
+
+/// An item that has not come within this long is requested again, seconds (wall clock).
+pub const ITEM_TIMEOUT_S: f64 = 0.5;
+/// Re-requests of one item before the upload is cancelled.
+pub const MAX_RETRIES: u32 = 10;
+/// The largest mission accepted, items.
+pub const MAX_ITEMS: u16 = 10_000;
+
+/// One stored mission item, every field as the ground station sent it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Item {
+    /// Position in the mission (0 is home).
+    pub seq: u16,
+    /// `MAV_FRAME` number.
+    pub frame: u8,
+    /// `MAV_CMD` number.
+    pub command: u16,
+    /// The current-item flag as sent.
+    pub current: u8,
+    /// The autocontinue flag as sent.
+    pub autocontinue: u8,
+    /// param1 … param4.
+    pub params: [f32; 4],
+    /// Latitude ×1e7 (global frames) or local x.
+    pub x: i32,
+    /// Longitude ×1e7 or local y.
+    pub y: i32,
+    /// Altitude or local z.
+    pub z: f32,
+}
+
+/// Frames whose x and y are latitude and longitude ×1e7.
+pub const GLOBAL_FRAMES: [u8; 5] = [0, 3, 5, 6, 10];
+/// `MAV_FRAME_MISSION`: for commands without a position.
+pub const FRAME_MISSION: u8 = 2;
+
+impl Item {
+    /// The item of a `MISSION_ITEM_INT`.
+    pub fn from_int(d: &MISSION_ITEM_INT_DATA) -> Self {
+        Self {
+            seq: d.seq,
+            frame: d.frame.to_u8().unwrap_or(u8::MAX),
+            command: d.command.to_u16().unwrap_or(u16::MAX),
+            current: d.current,
+            autocontinue: d.autocontinue,
+            params: [d.param1, d.param2, d.param3, d.param4],
+            x: d.x,
+            y: d.y,
+            z: d.z,
+        }
+    }
+
+    /// The item of a legacy float `MISSION_ITEM` (degrees converted to ×1e7 in global frames).
+    pub fn from_float(d: &MISSION_ITEM_DATA) -> Self {
+        let frame = d.frame.to_u8().unwrap_or(u8::MAX);
+        let conv = |v: f32| {
+            if GLOBAL_FRAMES.contains(&frame) {
+                let e7 = (f64::from(v) * 1e7).round();
+                if e7.is_finite() && e7.abs() < 2.1e9 {
+                    e7 as i32
+                } else {
+                    i32::MAX
+                }
+            } else {
+                v as i32
+            }
+        };
+        Self {
+            seq: d.seq,
+            frame,
+            command: d.command.to_u16().unwrap_or(u16::MAX),
+            current: d.current,
+            autocontinue: d.autocontinue,
+            params: [d.param1, d.param2, d.param3, d.param4],
+            x: conv(d.x),
+            y: conv(d.y),
+            z: d.z,
+        }
+    }
+
+    /// The `MISSION_ITEM_INT` that carries this item to `peer`.
+    pub fn to_int(&self, peer: Peer) -> MISSION_ITEM_INT_DATA {
+        MISSION_ITEM_INT_DATA {
+            param1: self.params[0],
+            param2: self.params[1],
+            param3: self.params[2],
+            param4: self.params[3],
+            x: self.x,
+            y: self.y,
+            z: self.z,
+            seq: self.seq,
+            command: MavCmd::from_u16(self.command).unwrap_or(MavCmd::MAV_CMD_NAV_WAYPOINT),
+            target_system: peer.system,
+            target_component: peer.component,
+            frame: MavFrame::from_u8(self.frame).unwrap_or(MavFrame::MAV_FRAME_GLOBAL),
+            current: self.current,
+            autocontinue: self.autocontinue,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }
+    }
+
+    /// Latitude and longitude in degrees, for items in a global frame.
+    pub fn lat_lon(&self) -> Option<(f64, f64)> {
+        GLOBAL_FRAMES
+            .contains(&self.frame)
+            .then(|| (f64::from(self.x) * 1e-7, f64::from(self.y) * 1e-7))
+    }
+
+    /// True for the commands that carry a position (`MAV_CMD_NAV_*` below 100).
+    pub fn is_nav(&self) -> bool {
+        self.command < 100
+    }
+
+    /// Checks one item as it arrives; the error is the `MAV_MISSION_RESULT` to answer.
+    pub fn validate(&self) -> Result<(), MavMissionResult> {
+        if !GLOBAL_FRAMES.contains(&self.frame) && self.frame != FRAME_MISSION {
+            return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
+        }
+        if self.is_nav() && self.frame == FRAME_MISSION && self.seq != 0 {
+            // A navigation command needs a position.
+            return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
+        }
+        if GLOBAL_FRAMES.contains(&self.frame) {
+            if !(-900_000_000..=900_000_000).contains(&self.x) {
+                return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X);
+            }
+            if !(-1_800_000_000..=1_800_000_000).contains(&self.y) {
+                return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y);
+            }
+        }
+        if !self.z.is_finite() && self.is_nav() {
+            return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM7);
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Upload {
+    peer: Peer,
+    count: u16,
+    items: Vec<Item>,
+    last_request_s: f64,
+    retries: u32,
+}
+
+/// What a message did to the stored mission.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Change {
+    /// Nothing.
+    None,
+    /// A new mission was stored (it may be empty: a clear).
+    Replaced,
+}
+
+/// The stored mission and the transfers in progress.
+#[derive(Debug, Clone, Default)]
+pub struct MissionProtocol {
+    items: Vec<Item>,
+    upload: Option<Upload>,
+    /// The peer and count of the last completed upload, to re-ACK a repeated last item.
+    finished: Option<(Peer, u16)>,
+    /// Every mission ever stored gets a new id (MISSION_CURRENT.mission_id, opaque_id).
+    id: u32,
+}
+
+fn ack(peer: Peer, result: MavMissionResult, mission_type: MavMissionType, id: u32) -> Out {
+    Out {
+        to: Dest::Link(peer.link),
+        msg: MavMessage::MISSION_ACK(MISSION_ACK_DATA {
+            target_system: peer.system,
+            target_component: peer.component,
+            mavtype: result,
+            mission_type,
+            opaque_id: id,
+        }),
+    }
+}
+
+fn request(peer: Peer, seq: u16) -> Out {
+    Out {
+        to: Dest::Link(peer.link),
+        msg: MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+            seq,
+            target_system: peer.system,
+            target_component: peer.component,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        }),
+    }
+}
+
+const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
+
+impl MissionProtocol {
+    /// The stored items (item 0 is home).
+    pub fn items(&self) -> &[Item] {
+        &self.items
+    }
+
+    /// The id of the stored mission (changes with every upload or clear).
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// True while an upload is in progress.
+    pub fn uploading(&self) -> bool {
+        self.upload.is_some()
+    }
+
+    /// Stores `items` directly (a mission file at start). Every item is checked.
+    ///
+    /// # Errors
+    ///
+    /// The index of the first bad item and the reason.
+    pub fn load(&mut self, items: Vec<Item>) -> Result<(), (usize, MavMissionResult)> {
+        if items.len() > usize::from(MAX_ITEMS) {
+            return Err((items.len(), MavMissionResult::MAV_MISSION_NO_SPACE));
+        }
+        let items: Vec<Item> = items
+            .into_iter()
+            .enumerate()
+            .map(|(i, it)| Item {
+                seq: i as u16,
+                ..it
+            })
+            .collect();
+        for (i, it) in items.iter().enumerate() {
+            it.validate().map_err(|e| (i, e))?;
+        }
+        self.items = items;
+        self.id = self.id.wrapping_add(1);
+        Ok(())
+    }
+
+    /// `MISSION_COUNT`: starts an upload (0 clears).
+    pub fn on_count(
+        &mut self,
+        now_s: f64,
+        peer: Peer,
+        d: &MISSION_COUNT_DATA,
+        out: &mut Vec<Out>,
+    ) -> Change {
+        if d.mission_type != MISSION {
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                d.mission_type,
+                0,
+            ));
+            return Change::None;
+        }
+        self.finished = None;
+        if d.count == 0 {
+            self.upload = None;
+            self.items.clear();
+            self.id = self.id.wrapping_add(1);
+            self.finished = Some((peer, 0));
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+                MISSION,
+                self.id,
+            ));
+            return Change::Replaced;
+        }
+        if d.count > MAX_ITEMS {
+            self.upload = None;
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_NO_SPACE,
+                MISSION,
+                0,
+            ));
+            return Change::None;
+        }
+        self.upload = Some(Upload {
+            peer,
+            count: d.count,
+            items: Vec::with_capacity(usize::from(d.count)),
+            last_request_s: now_s,
+            retries: 0,
+        });
+        out.push(request(peer, 0));
+        Change::None
+    }
+
+    /// `MISSION_ITEM_INT` or `MISSION_ITEM` during an upload.
+    pub fn on_item(
+        &mut self,
+        now_s: f64,
+        peer: Peer,
+        item: Item,
+        mission_type: MavMissionType,
+        out: &mut Vec<Out>,
+    ) -> Change {
+        if mission_type != MISSION {
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                mission_type,
+                0,
+            ));
+            return Change::None;
+        }
+        let Some(up) = self.upload.as_mut() else {
+            // The ACK of a finished upload was lost and the last item came again.
+            if let Some((p, count)) = self.finished
+                && p == peer
+                && count > 0
+                && item.seq + 1 == count
+            {
+                out.push(ack(
+                    peer,
+                    MavMissionResult::MAV_MISSION_ACCEPTED,
+                    MISSION,
+                    self.id,
+                ));
+            }
+            return Change::None;
+        };
+        if up.peer != peer {
+            // Another ground station while one uploads: ArduPilot says it is busy.
+            out.push(ack(peer, MavMissionResult::MAV_MISSION_DENIED, MISSION, 0));
+            return Change::None;
+        }
+        let next = up.items.len() as u16;
+        if item.seq >= up.count {
+            self.upload = None;
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                MISSION,
+                0,
+            ));
+            return Change::None;
+        }
+        if item.seq != next {
+            // A duplicate or one out of order: ask again for the one we need.
+            if item.seq > next {
+                out.push(request(peer, next));
+                up.last_request_s = now_s;
+            }
+            return Change::None;
+        }
+        if let Err(result) = item.validate() {
+            self.upload = None;
+            out.push(ack(peer, result, MISSION, 0));
+            return Change::None;
+        }
+        up.items.push(item);
+        up.retries = 0;
+        up.last_request_s = now_s;
+        if up.items.len() == usize::from(up.count) {
+            let done = self.upload.take().map(|u| u.items).unwrap_or_default();
+            self.items = done;
+            self.id = self.id.wrapping_add(1);
+            self.finished = Some((peer, next + 1));
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_ACCEPTED,
+                MISSION,
+                self.id,
+            ));
+            return Change::Replaced;
+        }
+        out.push(request(peer, next + 1));
+        Change::None
+    }
+
+    /// `MISSION_REQUEST_LIST`: the count, or a refusal for other mission types.
+    pub fn on_request_list(
+        &mut self,
+        peer: Peer,
+        mission_type: MavMissionType,
+        out: &mut Vec<Out>,
+    ) {
+        if mission_type != MISSION {
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                mission_type,
+                0,
+            ));
+            return;
+        }
+        out.push(Out {
+            to: Dest::Link(peer.link),
+            msg: MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+                count: self.items.len() as u16,
+                target_system: peer.system,
+                target_component: peer.component,
+                mission_type: MISSION,
+                opaque_id: self.id,
+            }),
+        });
+    }
+
+    /// `MISSION_REQUEST_INT` or `MISSION_REQUEST` for a download: the item as `MISSION_ITEM_INT`.
+    pub fn on_request(
+        &mut self,
+        peer: Peer,
+        seq: u16,
+        mission_type: MavMissionType,
+        out: &mut Vec<Out>,
+    ) {
+        if mission_type != MISSION {
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                mission_type,
+                0,
+            ));
+            return;
+        }
+        match self.items.get(usize::from(seq)) {
+            Some(it) => out.push(Out {
+                to: Dest::Link(peer.link),
+                msg: MavMessage::MISSION_ITEM_INT(it.to_int(peer)),
+            }),
+            None => out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
+                MISSION,
+                0,
+            )),
+        }
+    }
+
+    /// `MISSION_CLEAR_ALL`.
+    pub fn on_clear(
+        &mut self,
+        peer: Peer,
+        mission_type: MavMissionType,
+        out: &mut Vec<Out>,
+    ) -> Change {
+        if mission_type != MISSION {
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_UNSUPPORTED,
+                mission_type,
+                0,
+            ));
+            return Change::None;
+        }
+        self.upload = None;
+        self.items.clear();
+        self.id = self.id.wrapping_add(1);
+        out.push(ack(
+            peer,
+            MavMissionResult::MAV_MISSION_ACCEPTED,
+            MISSION,
+            self.id,
+        ));
+        Change::Replaced
+    }
+
+    /// Re-requests an item that did not come in time; cancels after [`MAX_RETRIES`].
+    pub fn tick(&mut self, now_s: f64, out: &mut Vec<Out>) {
+        let Some(up) = self.upload.as_mut() else {
+            return;
+        };
+        if now_s - up.last_request_s < ITEM_TIMEOUT_S {
+            return;
+        }
+        if up.retries >= MAX_RETRIES {
+            let peer = up.peer;
+            self.upload = None;
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
+                MISSION,
+                0,
+            ));
+            return;
+        }
+        up.retries += 1;
+        up.last_request_s = now_s;
+        out.push(request(up.peer, up.items.len() as u16));
+    }
+}
+
+/// A `MISSION_ITEM_INT` as a message, for tests and tools.
+pub fn item_message(item: &Item, target: Peer) -> MavMessage {
+    MavMessage::MISSION_ITEM_INT(item.to_int(target))
+}
+
+/// The version frames are encoded with (for tests that round-trip through bytes).
+pub const VERSION: MavlinkVersion = MavlinkVersion::V2;

@@ -1,0 +1,318 @@
+//! Mission files: QGroundControl's `.plan` (JSON) and the `QGC WPL 110` text format.
+//!
+//! * `.plan`: `mission.plannedHomePosition` becomes item 0; `mission.items[]` of type
+//!   `SimpleItem` (`command`, `frame`, `params[7]` with `null` for NaN, `autoContinue`) are taken
+//!   as they are, and `ComplexItem`s (surveys, corridor scans) are expanded from the simple
+//!   items QGC stores in their `TransectStyleComplexItem.Items`.
+//! * `.waypoints`: `QGC WPL 110`, then one tab-separated row per item
+//!   `INDEX CURRENT FRAME COMMAND P1 P2 P3 P4 LAT LON ALT AUTOCONTINUE`, row 0 home.
+//!
+//! Errors name the file and, for text, the line; JSON errors the item.
+
+use std::path::Path;
+
+use serde_json::{Value, json};
+
+use super::mission::{GLOBAL_FRAMES, Item};
+use crate::error::InputError;
+
+fn e7(deg: f64) -> Option<i32> {
+    let v = (deg * 1e7).round();
+    (v.is_finite() && v.abs() <= 1.8e9).then_some(v as i32)
+}
+
+fn num(v: &Value) -> f32 {
+    v.as_f64().map_or(f32::NAN, |x| x as f32)
+}
+
+fn item_from_params(command: u16, frame: u8, p: [f64; 7], autocontinue: u8) -> Option<Item> {
+    let global = GLOBAL_FRAMES.contains(&frame);
+    let (x, y) = if global {
+        let lat = if p[4].is_finite() { p[4] } else { 0.0 };
+        let lon = if p[5].is_finite() { p[5] } else { 0.0 };
+        (e7(lat)?, e7(lon)?)
+    } else {
+        (p[4] as i32, p[5] as i32)
+    };
+    Some(Item {
+        seq: 0,
+        frame,
+        command,
+        current: 0,
+        autocontinue,
+        params: [p[0] as f32, p[1] as f32, p[2] as f32, p[3] as f32],
+        x,
+        y,
+        z: if p[6].is_finite() { p[6] as f32 } else { 0.0 },
+    })
+}
+
+fn home_item(lat: f64, lon: f64, alt: f64) -> Option<Item> {
+    item_from_params(16, 0, [0.0, 0.0, 0.0, 0.0, lat, lon, alt], 1)
+}
+
+fn simple(v: &Value, at: &str) -> Result<Item, String> {
+    let command = v
+        .get("command")
+        .and_then(Value::as_u64)
+        .and_then(|c| u16::try_from(c).ok())
+        .ok_or_else(|| format!("{at}: 'command' missing or not a MAV_CMD number"))?;
+    let frame = v
+        .get("frame")
+        .and_then(Value::as_u64)
+        .and_then(|c| u8::try_from(c).ok())
+        .ok_or_else(|| format!("{at}: 'frame' missing or not a MAV_FRAME number"))?;
+    let params = v
+        .get("params")
+        .and_then(Value::as_array)
+        .filter(|a| a.len() == 7)
+        .ok_or_else(|| format!("{at}: 'params' must be an array of 7 (null for unused)"))?;
+    let mut p = [f64::NAN; 7];
+    for (d, s) in p.iter_mut().zip(params) {
+        *d = f64::from(num(s));
+        if let Some(x) = s.as_f64() {
+            *d = x;
+        }
+    }
+    let ac = v
+        .get("autoContinue")
+        .and_then(Value::as_bool)
+        .unwrap_or(true);
+    item_from_params(command, frame, p, u8::from(ac))
+        .ok_or_else(|| format!("{at}: latitude or longitude out of range"))
+}
+
+/// The items of a `.plan` file's text (item 0 home).
+///
+/// # Errors
+///
+/// What is wrong, naming the item.
+pub fn parse_plan(text: &str) -> Result<Vec<Item>, String> {
+    let v: Value = serde_json::from_str(text).map_err(|e| format!("line {}: {e}", e.line()))?;
+    if v.get("fileType").and_then(Value::as_str) != Some("Plan") {
+        return Err("not a QGroundControl plan (fileType is not \"Plan\")".into());
+    }
+    let m = v.get("mission").ok_or("no 'mission'")?;
+    let home = m
+        .get("plannedHomePosition")
+        .and_then(Value::as_array)
+        .filter(|a| a.len() >= 2)
+        .ok_or("mission.plannedHomePosition must be [lat, lon, alt]")?;
+    let (lat, lon) = (
+        home[0].as_f64().unwrap_or(f64::NAN),
+        home[1].as_f64().unwrap_or(f64::NAN),
+    );
+    let alt = home.get(2).and_then(Value::as_f64).unwrap_or(0.0);
+    let mut items = vec![home_item(lat, lon, alt).ok_or("plannedHomePosition out of range")?];
+    let list = m
+        .get("items")
+        .and_then(Value::as_array)
+        .ok_or("mission.items must be an array")?;
+    for (i, it) in list.iter().enumerate() {
+        let at = format!("mission.items[{i}]");
+        match it.get("type").and_then(Value::as_str) {
+            Some("SimpleItem") => items.push(simple(it, &at)?),
+            Some("ComplexItem") => {
+                let inner = it
+                    .pointer("/TransectStyleComplexItem/Items")
+                    .and_then(Value::as_array)
+                    .ok_or_else(|| {
+                        format!("{at}: complex item without TransectStyleComplexItem.Items (open and save it in QGroundControl 4 or later)")
+                    })?;
+                for (j, s) in inner.iter().enumerate() {
+                    items.push(simple(
+                        s,
+                        &format!("{at}.TransectStyleComplexItem.Items[{j}]"),
+                    )?);
+                }
+            }
+            other => return Err(format!("{at}: unknown item type {other:?}")),
+        }
+    }
+    Ok(renumber(items))
+}
+
+fn renumber(items: Vec<Item>) -> Vec<Item> {
+    items
+        .into_iter()
+        .enumerate()
+        .map(|(i, it)| Item {
+            seq: i as u16,
+            ..it
+        })
+        .collect()
+}
+
+/// The items of a `QGC WPL 110` file's text.
+///
+/// # Errors
+///
+/// `(line, message)` of the first bad line.
+pub fn parse_waypoints(text: &str) -> Result<Vec<Item>, (usize, String)> {
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, l)) if l.trim().starts_with("QGC WPL 110") => {}
+        _ => return Err((1, "the first line must be 'QGC WPL 110'".into())),
+    }
+    let mut items = Vec::new();
+    for (n, l) in lines {
+        let l = l.trim();
+        if l.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = l.split('\t').map(str::trim).collect();
+        let f: Vec<&str> = if f.len() == 12 {
+            f
+        } else {
+            l.split_whitespace().collect()
+        };
+        if f.len() != 12 {
+            return Err((n + 1, format!("expected 12 fields, got {}", f.len())));
+        }
+        let int = |k: usize, what: &str| -> Result<u64, (usize, String)> {
+            f[k].parse::<u64>()
+                .map_err(|_| (n + 1, format!("{what}: '{}' is not a whole number", f[k])))
+        };
+        let fl = |k: usize| -> Result<f64, (usize, String)> {
+            f[k].parse::<f64>().map_err(|_| {
+                (
+                    n + 1,
+                    format!("field {}: '{}' is not a number", k + 1, f[k]),
+                )
+            })
+        };
+        let frame =
+            u8::try_from(int(2, "FRAME")?).map_err(|_| (n + 1, "FRAME too large".into()))?;
+        let command =
+            u16::try_from(int(3, "COMMAND")?).map_err(|_| (n + 1, "COMMAND too large".into()))?;
+        let p = [fl(4)?, fl(5)?, fl(6)?, fl(7)?, fl(8)?, fl(9)?, fl(10)?];
+        let ac = u8::from(int(11, "AUTOCONTINUE")? != 0);
+        let mut it = item_from_params(command, frame, p, ac)
+            .ok_or((n + 1, "latitude or longitude out of range".to_string()))?;
+        it.current = u8::from(int(1, "CURRENT")? != 0);
+        items.push(it);
+    }
+    if items.is_empty() {
+        return Err((1, "no items (row 0, home, is needed)".into()));
+    }
+    Ok(renumber(items))
+}
+
+/// Reads a mission file by its extension (`.plan` or `.waypoints`/`.txt`).
+///
+/// # Errors
+///
+/// [`InputError`] naming the file (and line).
+pub fn load(path: &Path) -> Result<Vec<Item>, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::file(path, e.to_string()))?;
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    if ext == "plan" || text.trim_start().starts_with('{') {
+        parse_plan(&text).map_err(|m| InputError::file(path, m))
+    } else {
+        parse_waypoints(&text).map_err(|(line, m)| InputError::File {
+            path: path.to_path_buf(),
+            message: format!("line {line}: {m}"),
+        })
+    }
+}
+
+fn params_json(it: &Item) -> Value {
+    let f = |v: f32| if v.is_finite() { json!(v) } else { Value::Null };
+    let (a, b) = it.lat_lon().unwrap_or((f64::from(it.x), f64::from(it.y)));
+    json!([
+        f(it.params[0]),
+        f(it.params[1]),
+        f(it.params[2]),
+        f(it.params[3]),
+        a,
+        b,
+        f(it.z)
+    ])
+}
+
+/// A `.plan` of `items` (item 0 home), as QGroundControl writes one.
+pub fn to_plan(items: &[Item]) -> String {
+    let home = items.first().and_then(Item::lat_lon).unwrap_or((0.0, 0.0));
+    let list: Vec<Value> = items
+        .iter()
+        .skip(1)
+        .enumerate()
+        .map(|(i, it)| {
+            json!({
+                "type": "SimpleItem",
+                "autoContinue": it.autocontinue != 0,
+                "command": it.command,
+                "doJumpId": i + 1,
+                "frame": it.frame,
+                "params": params_json(it),
+            })
+        })
+        .collect();
+    let v = json!({
+        "fileType": "Plan",
+        "groundStation": "Tramline",
+        "version": 1,
+        "geoFence": { "circles": [], "polygons": [], "version": 2 },
+        "rallyPoints": { "points": [], "version": 2 },
+        "mission": {
+            "cruiseSpeed": 1.08,
+            "hoverSpeed": 1.08,
+            "firmwareType": 3,
+            "globalPlanAltitudeMode": 1,
+            "vehicleType": 10,
+            "version": 2,
+            "plannedHomePosition": [home.0, home.1, 0],
+            "items": list,
+        }
+    });
+    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+}
+
+/// Mission items for the waypoints `pts` (item 0 home at `home`), NAV_WAYPOINT in the
+/// relative-altitude frame at 0 m.
+pub fn waypoint_items(home: (f64, f64), pts: &[(f64, f64)]) -> Vec<Item> {
+    let mut v = Vec::with_capacity(pts.len() + 1);
+    v.extend(home_item(home.0, home.1, 0.0));
+    for &(lat, lon) in pts {
+        v.extend(item_from_params(
+            16,
+            3,
+            [0.0, 0.0, 0.0, 0.0, lat, lon, 0.0],
+            1,
+        ));
+    }
+    renumber(v)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn plan_round_trip_and_survey() {
+        let items = waypoint_items((36.94, 30.84), &[(36.9401, 30.84), (36.9402, 30.8401)]);
+        let text = to_plan(&items);
+        let back = parse_plan(&text).unwrap();
+        assert_eq!(back.len(), 3);
+        assert_eq!(back[1].x, items[1].x);
+        assert_eq!(back[2].y, items[2].y);
+        let survey = r#"{"fileType":"Plan","mission":{"plannedHomePosition":[36.94,30.84,0],
+          "items":[{"type":"ComplexItem","complexItemType":"survey","TransectStyleComplexItem":{"Items":[
+            {"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0,null,36.9401,30.84,0]},
+            {"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0,null,36.9402,30.84,0]}]}}]}}"#;
+        let s = parse_plan(survey).unwrap();
+        assert_eq!(s.len(), 3);
+        assert!(s[1].params[3].is_nan());
+    }
+
+    #[test]
+    fn waypoints_file() {
+        let t = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t36.94\t30.84\t0\t1\n1\t0\t3\t16\t0\t0\t0\t0\t36.9401\t30.84\t0\t1\n";
+        let v = parse_waypoints(t).unwrap();
+        assert_eq!(v.len(), 2);
+        assert_eq!(v[1].x, 369_401_000);
+        let bad = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tx\t30.84\t0\t1\n";
+        assert_eq!(parse_waypoints(bad).unwrap_err().0, 2);
+    }
+}

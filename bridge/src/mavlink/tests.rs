@@ -1,0 +1,428 @@
+//! Tests of the vehicle state machine: identity, parameters, the mission protocol (also under
+//! packet loss and duplication), and a mission driven to the end in SITL.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, deprecated)]
+
+use tramline_core::autopilot::AutopilotConfig;
+use tramline_core::geo::{EnuFrame, LatLon, distance_m};
+use tramline_core::sim::SimConfig;
+
+use super::dialect::*;
+use super::mission::Item;
+use super::params::Params;
+use super::plan::waypoint_items;
+use super::vehicle::{Mode, Now, Vehicle, VehicleConfig};
+use super::{Dest, LinkId, Out, Peer};
+use crate::devices::{CompassSource, GpsSource, MotorSink};
+use crate::sitl::Sitl;
+
+const HOME: (f64, f64) = (36.94, 30.84);
+const GCS: Peer = Peer {
+    link: LinkId(0),
+    system: 255,
+    component: 190,
+};
+
+/// The vehicle's address, as a ground station targets it.
+const VEHICLE: Peer = Peer {
+    link: LinkId(0),
+    system: 1,
+    component: 1,
+};
+
+fn vehicle() -> Vehicle {
+    let cfg = VehicleConfig {
+        autopilot: AutopilotConfig::default(),
+        home: LatLon::new(HOME.0, HOME.1).unwrap(),
+        version: (0, 1, 0),
+    };
+    Vehicle::new(cfg, Params::default(), None).unwrap()
+}
+
+fn at(t: f64) -> Now {
+    Now {
+        sim_s: t,
+        wall_s: t,
+    }
+}
+
+fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn acks(out: &[Out]) -> Vec<(MavCmd, MavResult)> {
+    out.iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::COMMAND_ACK(a) => Some((a.command, a.result)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A few north-going waypoints from home.
+fn square_items() -> Vec<Item> {
+    let f = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap()).unwrap();
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    waypoint_items(HOME, &[p(0.0, 8.0), p(3.0, 8.0), p(3.0, 0.0)])
+}
+
+#[test]
+fn heartbeat_and_capabilities() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    v.tick(at(0.0), &mut out);
+    let hb = out.iter().find_map(|o| match &o.msg {
+        MavMessage::HEARTBEAT(h) => Some(h.clone()),
+        _ => None,
+    });
+    let hb = hb.unwrap();
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_GROUND_ROVER);
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
+    assert_eq!(hb.custom_mode, 4);
+    assert!(
+        hb.base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    );
+    out.clear();
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    let av = out.iter().find_map(|o| match &o.msg {
+        MavMessage::AUTOPILOT_VERSION(a) => Some(a.clone()),
+        _ => None,
+    });
+    let caps = av.unwrap().capabilities;
+    assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
+    assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    out.clear();
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]),
+        &mut out,
+    );
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            MavResult::MAV_RESULT_UNSUPPORTED
+        )]
+    );
+    // For another system: ignored.
+    out.clear();
+    let mut other = cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]);
+    if let MavMessage::COMMAND_LONG(c) = &mut other {
+        c.target_system = 7;
+    }
+    v.handle(at(0.0), GCS, &other, &mut out);
+    assert!(out.is_empty());
+}
+
+#[test]
+fn parameters_list_and_set() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    v.handle(
+        at(0.0),
+        GCS,
+        &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        }),
+        &mut out,
+    );
+    let vals: Vec<PARAM_VALUE_DATA> = out
+        .iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(vals.len(), super::params::PARAMS.len());
+    for (i, p) in vals.iter().enumerate() {
+        assert_eq!(usize::from(p.param_index), i);
+        assert_eq!(usize::from(p.param_count), vals.len());
+    }
+    out.clear();
+    let set = |name: &str, value: f32| {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: super::chars(name),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        })
+    };
+    v.handle(at(0.0), GCS, &set("TL_DEADBAND", 4.5), &mut out);
+    let pv = out.iter().find_map(|o| match &o.msg {
+        MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+        _ => None,
+    });
+    assert_eq!(pv.unwrap().param_value, 4.5);
+    assert_eq!(v.params().get("TL_DEADBAND"), 4.5);
+    out.clear();
+    // Refused, and the old value re-sent.
+    v.handle(at(0.0), GCS, &set("TL_DEADBAND", 400.0), &mut out);
+    let pv = out.iter().find_map(|o| match &o.msg {
+        MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+        _ => None,
+    });
+    assert_eq!(pv.unwrap().param_value, 4.5);
+}
+
+/// A ground station's upload, retrying like QGC, through a link that loses and duplicates.
+fn upload_through(v: &mut Vehicle, items: &[Item], loss: f64, dup: f64, seed: u64) -> (bool, u32) {
+    let mut rng = seed;
+    let mut rand = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: items.len() as u16,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    });
+    let mut to_vehicle: Vec<MavMessage> = Vec::new();
+    let mut t = 0.0;
+    let mut last_gcs_send = 0.0;
+    let mut gcs_sent_count = false;
+    let mut done = false;
+    let mut rounds = 0;
+    for _ in 0..20_000 {
+        rounds += 1;
+        t += 0.01;
+        let mut out = Vec::new();
+        // GCS → vehicle, lossy.
+        if !gcs_sent_count || (t - last_gcs_send > 1.5 && !done) {
+            to_vehicle.push(count.clone());
+            gcs_sent_count = true;
+            last_gcs_send = t;
+        }
+        for m in std::mem::take(&mut to_vehicle) {
+            if rand() < loss {
+                continue;
+            }
+            let copies = if rand() < dup { 2 } else { 1 };
+            for _ in 0..copies {
+                v.handle(at(t), GCS, &m, &mut out);
+            }
+        }
+        v.tick(at(t), &mut out);
+        // Vehicle → GCS, lossy; the GCS answers requests and watches for the ACK.
+        for o in out {
+            assert!(o.to == Dest::All || o.to == Dest::Link(GCS.link));
+            if rand() < loss {
+                continue;
+            }
+            match o.msg {
+                MavMessage::MISSION_REQUEST_INT(r) => {
+                    let it = items[usize::from(r.seq)];
+                    let copies = if rand() < dup { 2 } else { 1 };
+                    for _ in 0..copies {
+                        to_vehicle.push(super::mission::item_message(&it, VEHICLE));
+                    }
+                    last_gcs_send = t;
+                }
+                MavMessage::MISSION_ACK(a) => {
+                    assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED, "{a:?}");
+                    done = true;
+                }
+                _ => {}
+            }
+        }
+        if done && !v.items().is_empty() {
+            break;
+        }
+    }
+    (done, rounds)
+}
+
+#[test]
+fn upload_survives_loss_and_duplication() {
+    let mut items = square_items();
+    // A longer mission: 60 items.
+    let extra = items[1];
+    while items.len() < 60 {
+        let mut e = extra;
+        e.seq = items.len() as u16;
+        e.x += items.len() as i32 * 10;
+        items.push(e);
+    }
+    for seed in 1..=5u64 {
+        let mut v = vehicle();
+        let (done, _) = upload_through(&mut v, &items, 0.2, 0.2, seed * 7919);
+        assert!(done, "seed {seed}: upload did not complete");
+        assert_eq!(v.items(), &items[..], "seed {seed}");
+    }
+}
+
+#[test]
+fn invalid_item_is_refused_and_old_mission_kept() {
+    let mut v = vehicle();
+    let good = square_items();
+    let (done, _) = upload_through(&mut v, &good, 0.0, 0.0, 1);
+    assert!(done);
+    let mut out = Vec::new();
+    v.handle(
+        at(100.0),
+        GCS,
+        &MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 2,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }),
+        &mut out,
+    );
+    let mut bad = good[1];
+    bad.seq = 0;
+    bad.x = 950_000_000; // 95° N
+    out.clear();
+    v.handle(
+        at(100.1),
+        GCS,
+        &super::mission::item_message(&bad, VEHICLE),
+        &mut out,
+    );
+    let ack = out.iter().find_map(|o| match &o.msg {
+        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+        _ => None,
+    });
+    assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X));
+    assert_eq!(v.items(), &good[..]);
+    // Fence uploads are refused, the type echoed.
+    out.clear();
+    v.handle(
+        at(101.0),
+        GCS,
+        &MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 2,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+            opaque_id: 0,
+        }),
+        &mut out,
+    );
+    let ack = out.iter().find_map(|o| match &o.msg {
+        MavMessage::MISSION_ACK(a) => Some((a.mavtype, a.mission_type)),
+        _ => None,
+    });
+    assert_eq!(
+        ack,
+        Some((
+            MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            MavMissionType::MAV_MISSION_TYPE_FENCE
+        ))
+    );
+    assert_eq!(v.items(), &good[..]);
+}
+
+#[test]
+fn sitl_mission_runs_to_the_end() {
+    let mut v = vehicle();
+    let items = square_items();
+    v.load_mission(items.clone()).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 3).unwrap();
+    let mut out = Vec::new();
+    let mut reached = Vec::new();
+    let mut complete = false;
+    let mut armed_at = None;
+    for k in 0..6000u64 {
+        let t = at(k as f64 * 0.1);
+        let g = sitl.take_fix(t.sim_s);
+        let c = sitl.take_heading(t.sim_s);
+        let w = v.control(t, g, c, sitl.answering(), &mut out);
+        sitl.send(t.sim_s, w).unwrap();
+        v.tick(t, &mut out);
+        if k == 20 {
+            v.handle(
+                t,
+                GCS,
+                &cmd(
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                &mut out,
+            );
+            v.handle(
+                t,
+                GCS,
+                &cmd(
+                    MavCmd::MAV_CMD_DO_SET_MODE,
+                    [1.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                &mut out,
+            );
+            assert_eq!(
+                acks(&out),
+                vec![
+                    (
+                        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                        MavResult::MAV_RESULT_ACCEPTED
+                    ),
+                    (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED)
+                ]
+            );
+            armed_at = Some(k);
+        }
+        for o in out.drain(..) {
+            match o.msg {
+                MavMessage::MISSION_ITEM_REACHED(r) => reached.push(r.seq),
+                MavMessage::STATUSTEXT(s) if super::text(&s.text) == "Mission complete" => {
+                    complete = true
+                }
+                _ => {}
+            }
+        }
+        if complete {
+            break;
+        }
+    }
+    assert!(armed_at.is_some());
+    assert_eq!(reached, vec![1, 2, 3]);
+    assert!(complete);
+    assert!(v.mission_complete());
+    assert_eq!(v.mode(), Mode::Auto);
+    let (lat, lon) = items[3].lat_lon().unwrap();
+    let last = LatLon::new(lat, lon).unwrap();
+    let f = EnuFrame::new(last).unwrap();
+    let d = distance_m(f.to_local(sitl.truth()), f.to_local(last));
+    assert!(d < 0.5, "stopped {d} m from the last waypoint");
+}

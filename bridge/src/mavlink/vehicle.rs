@@ -1,0 +1,1174 @@
+//! The vehicle: an ArduPilot Rover as ground stations see it, without IO.
+//!
+//! Three entry points, all taking the time as an argument:
+//! * [`Vehicle::handle`]: one decoded message from a peer → answers (to its link) and events;
+//! * [`Vehicle::control`]: the 10 Hz step with the sensor samples → the wheel command;
+//! * [`Vehicle::tick`]: telemetry streams and protocol timeouts.
+//!
+//! Modes are Rover's numbers (MANUAL 0, HOLD 4, AUTO 10, RTL 11, GUIDED 15). Disarmed, the
+//! wheels are stopped whatever the mode. Every COMMAND_LONG / COMMAND_INT gets a COMMAND_ACK;
+//! commands not listed in [`Vehicle::command`] get `MAV_RESULT_UNSUPPORTED`. Messages for
+//! another system, or with values out of range, change nothing.
+
+// Ground stations still send the legacy messages (MISSION_ITEM, MISSION_REQUEST, SET_MODE,
+// MISSION_SET_CURRENT): they are answered, so their deprecation is allowed here.
+#![allow(deprecated)]
+
+use tramline_core::autopilot::{
+    Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput, WheelCommand,
+};
+use tramline_core::geo::LatLon;
+use tramline_core::kinematics::WheelSpeeds;
+use tramline_core::mission::Mission;
+use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
+
+use super::dialect::{
+    ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA,
+    GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
+    MISSION_ITEM_REACHED_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType,
+    MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavType,
+    MissionState, NAV_CONTROLLER_OUTPUT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    VFR_HUD_DATA,
+};
+use super::exec::{self, Event, Executor};
+use super::mission::{Change, Item, MissionProtocol};
+use super::params::{PARAMS, ParamKind, ParamStore, Params, wide};
+use super::telemetry::{self, Rates};
+use super::{Dest, Out, Peer, SYSTEM_ID, chars, text};
+
+/// The force-arm magic number (ARM_DISARM param2).
+pub const FORCE_ARM: f32 = 21196.0;
+
+/// Rover flight modes (custom_mode numbers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// 0: sticks drive the wheels.
+    Manual,
+    /// 4: stopped.
+    Hold,
+    /// 10: the mission.
+    Auto,
+    /// 11: straight line home, then HOLD.
+    Rtl,
+    /// 15: to a point given by the ground station.
+    Guided,
+}
+
+impl Mode {
+    /// The Rover custom_mode number.
+    pub fn number(self) -> u32 {
+        match self {
+            Self::Manual => 0,
+            Self::Hold => 4,
+            Self::Auto => 10,
+            Self::Rtl => 11,
+            Self::Guided => 15,
+        }
+    }
+
+    /// The mode of a Rover custom_mode number (only those this vehicle has).
+    pub fn from_number(n: u32) -> Option<Self> {
+        Some(match n {
+            0 => Self::Manual,
+            4 => Self::Hold,
+            10 => Self::Auto,
+            11 => Self::Rtl,
+            15 => Self::Guided,
+            _ => return None,
+        })
+    }
+
+    /// The name ArduPilot shows.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Manual => "MANUAL",
+            Self::Hold => "HOLD",
+            Self::Auto => "AUTO",
+            Self::Rtl => "RTL",
+            Self::Guided => "GUIDED",
+        }
+    }
+}
+
+/// Time as the vehicle sees it: the simulated (robot) clock and the wall clock, seconds from
+/// start. In real time they advance together; with `--speedup N` the simulated one runs N×.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Now {
+    /// Robot time: control, holds, delays, sensor timeouts.
+    pub sim_s: f64,
+    /// Wall time: telemetry rates, protocol timeouts, the GCS failsafe.
+    pub wall_s: f64,
+}
+
+/// What the vehicle starts with.
+#[derive(Debug, Clone)]
+pub struct VehicleConfig {
+    /// The autopilot's configuration before parameters are applied (the filter's tuning).
+    pub autopilot: AutopilotConfig,
+    /// Home until a mission or DO_SET_HOME moves it; the autopilot's local frame is centred here.
+    pub home: LatLon,
+    /// The firmware version sent in AUTOPILOT_VERSION (major, minor, patch).
+    pub version: (u8, u8, u8),
+}
+
+/// Manual input: forward and turn in −1..1, and when it came (wall).
+#[derive(Debug, Clone, Copy)]
+struct Sticks {
+    forward: f64,
+    turn: f64,
+    wall_s: f64,
+}
+
+/// Manual input older than this stops the robot, seconds (wall).
+pub const STICK_TIMEOUT_S: f64 = 0.5;
+
+/// The vehicle.
+#[derive(Debug)]
+pub struct Vehicle {
+    params: Params,
+    store: Option<ParamStore>,
+    base: AutopilotConfig,
+    ap: Autopilot,
+    mission: MissionProtocol,
+    exec: Executor,
+    mode: Mode,
+    armed: bool,
+    home: LatLon,
+    version: (u8, u8, u8),
+    last_fix: Option<(GpsFix, f64)>,
+    last_compass: Option<(CompassReading, f64)>,
+    motors_ok: bool,
+    last_out: Option<AutopilotOutput>,
+    wheels: WheelCommand,
+    sticks: Option<Sticks>,
+    guided: Option<LatLon>,
+    rates: Rates,
+    gcs_heartbeat_wall_s: Option<f64>,
+    failsafe: bool,
+    now: Now,
+    /// Frames decoded and skipped on all links (for SYS_STATUS drop rate).
+    pub comm_errors: u64,
+}
+
+fn out_all(msg: MavMessage) -> Out {
+    Out { to: Dest::All, msg }
+}
+
+fn statustext(sev: MavSeverity, s: &str) -> Out {
+    out_all(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+        severity: sev,
+        text: chars(s),
+        id: 0,
+        chunk_seq: 0,
+    }))
+}
+
+fn rank(q: FixQuality) -> u8 {
+    match q {
+        FixQuality::RtkFixed => 4,
+        FixQuality::RtkFloat => 3,
+        FixQuality::Dgps => 2,
+        FixQuality::Gps | FixQuality::Pps | FixQuality::Simulation => 1,
+        _ => 0,
+    }
+}
+
+fn required_rank(param: f32) -> u8 {
+    match param as i64 {
+        4 => 4,
+        5 => 3,
+        2 | 3 => 2,
+        _ => 1,
+    }
+}
+
+impl Vehicle {
+    /// A vehicle with `params` (stored to `store` on every change when given).
+    ///
+    /// # Errors
+    ///
+    /// When the parameters give a configuration the autopilot refuses, or home is invalid.
+    pub fn new(
+        cfg: VehicleConfig,
+        params: Params,
+        store: Option<ParamStore>,
+    ) -> anyhow::Result<Self> {
+        let config = params.to_config(&cfg.autopilot)?;
+        let placeholder = LatLon::new(cfg.home.lat_deg + 1e-5, cfg.home.lon_deg)?;
+        let mission = exec::leg(cfg.home, placeholder)
+            .ok_or_else(|| anyhow::anyhow!("home {:?} is not a valid position", cfg.home))?;
+        let mut ap = Autopilot::new(config, mission)?;
+        // Nothing to drive until a mode asks for it.
+        ap.note_applied(WheelCommand::STOP);
+        Ok(Self {
+            params,
+            store,
+            base: cfg.autopilot,
+            ap,
+            mission: MissionProtocol::default(),
+            exec: Executor::default(),
+            mode: Mode::Hold,
+            armed: false,
+            home: cfg.home,
+            version: cfg.version,
+            last_fix: None,
+            last_compass: None,
+            motors_ok: false,
+            last_out: None,
+            wheels: WheelCommand::STOP,
+            sticks: None,
+            guided: None,
+            rates: Rates::default(),
+            gcs_heartbeat_wall_s: None,
+            failsafe: false,
+            now: Now::default(),
+            comm_errors: 0,
+        })
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// True when armed.
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+
+    /// The stored mission items.
+    pub fn items(&self) -> &[Item] {
+        self.mission.items()
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &Params {
+        &self.params
+    }
+
+    /// Home.
+    pub fn home(&self) -> LatLon {
+        self.home
+    }
+
+    /// The last autopilot output.
+    pub fn last_output(&self) -> Option<&AutopilotOutput> {
+        self.last_out.as_ref()
+    }
+
+    /// The wheel command last returned by [`Vehicle::control`].
+    pub fn wheels(&self) -> WheelCommand {
+        self.wheels
+    }
+
+    /// True once the mission's last item is done.
+    pub fn mission_complete(&self) -> bool {
+        self.exec.complete()
+    }
+
+    /// The estimated position.
+    pub fn position(&self) -> Option<LatLon> {
+        self.ap.estimate_lat_lon()
+    }
+
+    /// Stores a mission from a file at start.
+    ///
+    /// # Errors
+    ///
+    /// The first bad item's index and reason.
+    pub fn load_mission(&mut self, items: Vec<Item>) -> anyhow::Result<()> {
+        self.mission
+            .load(items)
+            .map_err(|(i, r)| anyhow::anyhow!("mission item {i}: refused ({r:?})"))?;
+        self.exec.reset();
+        Ok(())
+    }
+
+    fn mission_state(&self) -> MissionState {
+        if self.mission.items().len() <= 1 {
+            MissionState::MISSION_STATE_NO_MISSION
+        } else if self.exec.complete() {
+            MissionState::MISSION_STATE_COMPLETE
+        } else if self.mode == Mode::Auto && self.armed {
+            MissionState::MISSION_STATE_ACTIVE
+        } else if self.exec.started() {
+            MissionState::MISSION_STATE_PAUSED
+        } else {
+            MissionState::MISSION_STATE_NOT_STARTED
+        }
+    }
+
+    // ----- messages in -----------------------------------------------------------------------
+
+    /// One message from `peer`. Answers go to `peer`'s link, events to every link.
+    pub fn handle(&mut self, now: Now, peer: Peer, msg: &MavMessage, out: &mut Vec<Out>) {
+        self.now = now;
+        use super::mission::Item as It;
+        use ::mavlink::Message as _;
+        if let Some(sys) = msg.target_system_id()
+            && sys != 0
+            && sys != SYSTEM_ID
+        {
+            return;
+        }
+        if let Some(comp) = msg.target_component_id()
+            && comp != 0
+            && comp != super::COMPONENT_ID
+        {
+            return;
+        }
+        match msg {
+            MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
+                self.gcs_heartbeat_wall_s = Some(now.wall_s);
+                self.failsafe = false;
+            }
+            MavMessage::COMMAND_LONG(c) => {
+                let p = [
+                    c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+                ];
+                let r = self.command(c.command, p, None, out);
+                self.ack(peer, c.command, r, out);
+            }
+            MavMessage::COMMAND_INT(c) => {
+                let pos = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
+                let p = [
+                    c.param1,
+                    c.param2,
+                    c.param3,
+                    c.param4,
+                    f32::NAN,
+                    f32::NAN,
+                    c.z,
+                ];
+                let r = self.command(c.command, p, Some(pos), out);
+                self.ack(peer, c.command, r, out);
+            }
+            MavMessage::SET_MODE(m) => {
+                if let Some(mode) = Mode::from_number(m.custom_mode) {
+                    let _ = self.set_mode(mode, out);
+                }
+            }
+            MavMessage::PARAM_REQUEST_LIST(_) => {
+                for i in 0..PARAMS.len() {
+                    out.push(self.param_value(i, Dest::Link(peer.link)));
+                }
+            }
+            MavMessage::PARAM_REQUEST_READ(r) => {
+                let index = if r.param_index >= 0 {
+                    Some(r.param_index as usize).filter(|&i| i < PARAMS.len())
+                } else {
+                    super::params::index_of(&text(&r.param_id))
+                };
+                if let Some(i) = index {
+                    out.push(self.param_value(i, Dest::Link(peer.link)));
+                }
+            }
+            MavMessage::PARAM_SET(s) => self.param_set(&text(&s.param_id), s.param_value, out),
+            MavMessage::MISSION_COUNT(d) => {
+                let c = self.mission.on_count(now.wall_s, peer, d, out);
+                self.mission_changed(c, out);
+            }
+            MavMessage::MISSION_ITEM_INT(d) => {
+                let c =
+                    self.mission
+                        .on_item(now.wall_s, peer, It::from_int(d), d.mission_type, out);
+                self.mission_changed(c, out);
+            }
+            MavMessage::MISSION_ITEM(d) => {
+                let c =
+                    self.mission
+                        .on_item(now.wall_s, peer, It::from_float(d), d.mission_type, out);
+                self.mission_changed(c, out);
+            }
+            MavMessage::MISSION_REQUEST_LIST(d) => {
+                self.mission.on_request_list(peer, d.mission_type, out);
+            }
+            MavMessage::MISSION_REQUEST_INT(d) => {
+                self.mission.on_request(peer, d.seq, d.mission_type, out);
+            }
+            MavMessage::MISSION_REQUEST(d) => {
+                self.mission.on_request(peer, d.seq, d.mission_type, out);
+            }
+            MavMessage::MISSION_CLEAR_ALL(d) => {
+                let c = self.mission.on_clear(peer, d.mission_type, out);
+                self.mission_changed(c, out);
+            }
+            MavMessage::MISSION_SET_CURRENT(d) if self.set_current(d.seq) => {
+                out.push(out_all(self.mission_current()));
+            }
+            MavMessage::MISSION_ACK(_) => {}
+            MavMessage::MANUAL_CONTROL(m) => {
+                let ok = |v: i16| (-1000..=1000).contains(&v);
+                if ok(m.x) && ok(m.r) {
+                    self.sticks = Some(Sticks {
+                        forward: f64::from(m.x) / 1000.0,
+                        turn: f64::from(m.r) / 1000.0,
+                        wall_s: now.wall_s,
+                    });
+                }
+            }
+            MavMessage::RC_CHANNELS_OVERRIDE(rc) => {
+                // Rover's defaults: channel 1 steering, channel 3 throttle, 1500 µs centre.
+                let norm = |v: u16| (f64::from(v) - 1500.0) / 500.0;
+                let ok = |v: u16| (1000..=2000).contains(&v);
+                if ok(rc.chan1_raw) && ok(rc.chan3_raw) {
+                    self.sticks = Some(Sticks {
+                        forward: norm(rc.chan3_raw),
+                        turn: norm(rc.chan1_raw),
+                        wall_s: now.wall_s,
+                    });
+                }
+            }
+            MavMessage::SET_POSITION_TARGET_GLOBAL_INT(t) => {
+                let lat = f64::from(t.lat_int) * 1e-7;
+                let lon = f64::from(t.lon_int) * 1e-7;
+                if self.mode == Mode::Guided
+                    && let Ok(p) = LatLon::new(lat, lon)
+                {
+                    self.go_to(p);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn ack(&self, peer: Peer, command: MavCmd, result: MavResult, out: &mut Vec<Out>) {
+        out.push(Out {
+            to: Dest::Link(peer.link),
+            msg: MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+                command,
+                result,
+                progress: 0,
+                result_param2: 0,
+                target_system: peer.system,
+                target_component: peer.component,
+            }),
+        });
+    }
+
+    fn mission_changed(&mut self, c: Change, out: &mut Vec<Out>) {
+        if c == Change::Replaced {
+            self.exec.reset();
+            if self.mode == Mode::Auto {
+                self.exec.resume();
+            }
+            out.push(out_all(self.mission_current()));
+        }
+    }
+
+    fn set_current(&mut self, seq: u16) -> bool {
+        let n = self.mission.items().len();
+        if usize::from(seq) >= n || n <= 1 {
+            return false;
+        }
+        self.exec.set_current(seq);
+        if self.mode == Mode::Auto {
+            self.exec.resume();
+        }
+        true
+    }
+
+    /// The commands this vehicle does; everything else is `MAV_RESULT_UNSUPPORTED`.
+    ///
+    /// | command | result |
+    /// |---|---|
+    /// | `COMPONENT_ARM_DISARM` (400) | param1 1 arm (pre-arm checks unless param2 = 21196), 0 disarm |
+    /// | `DO_SET_MODE` (176) | param2 = Rover mode number |
+    /// | `MISSION_START` (300) | AUTO from item param1 (if ≥ 1) |
+    /// | `DO_SET_MISSION_CURRENT` (224) | param1 = item |
+    /// | `NAV_RETURN_TO_LAUNCH` (20) | RTL |
+    /// | `DO_REPOSITION` (192) | GUIDED to param5/param6 (x/y of COMMAND_INT) |
+    /// | `DO_CHANGE_SPEED` (178) | param2 = m/s |
+    /// | `DO_SET_HOME` (179) | param1 1 here, else param5/param6 |
+    /// | `SET_MESSAGE_INTERVAL` (511) | param1 message id, param2 µs |
+    /// | `REQUEST_MESSAGE` (512) | param1 message id: sent once |
+    /// | `REQUEST_AUTOPILOT_CAPABILITIES` (520), `GET_HOME_POSITION` (410) | the message |
+    pub fn command(
+        &mut self,
+        cmd: MavCmd,
+        p: [f32; 7],
+        pos: Option<(f64, f64)>,
+        out: &mut Vec<Out>,
+    ) -> MavResult {
+        use MavCmd as C;
+        use MavResult as R;
+        let position = || -> Option<LatLon> {
+            let (lat, lon) = pos.unwrap_or((f64::from(p[4]), f64::from(p[5])));
+            LatLon::new(lat, lon).ok()
+        };
+        match cmd {
+            C::MAV_CMD_COMPONENT_ARM_DISARM => {
+                if p[0] == 1.0 {
+                    self.arm(p[1] == FORCE_ARM, out)
+                } else if p[0] == 0.0 {
+                    if self.armed {
+                        out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Disarmed"));
+                    }
+                    self.armed = false;
+                    R::MAV_RESULT_ACCEPTED
+                } else {
+                    R::MAV_RESULT_DENIED
+                }
+            }
+            C::MAV_CMD_DO_SET_MODE => {
+                let custom = p[1];
+                if !(custom.is_finite() && custom >= 0.0 && custom.fract() == 0.0) {
+                    return R::MAV_RESULT_DENIED;
+                }
+                match Mode::from_number(custom as u32) {
+                    Some(m) => self.set_mode(m, out),
+                    None => R::MAV_RESULT_DENIED,
+                }
+            }
+            C::MAV_CMD_MISSION_START => {
+                if self.mission.items().len() <= 1 {
+                    return R::MAV_RESULT_FAILED;
+                }
+                if p[0] >= 1.0 && p[0].is_finite() {
+                    let _ = self.set_current(p[0] as u16);
+                }
+                self.set_mode(Mode::Auto, out)
+            }
+            C::MAV_CMD_DO_SET_MISSION_CURRENT => {
+                if !(p[0].is_finite() && p[0] >= 0.0 && p[0] < 65536.0) {
+                    return R::MAV_RESULT_DENIED;
+                }
+                if self.set_current(p[0] as u16) {
+                    out.push(out_all(self.mission_current()));
+                    R::MAV_RESULT_ACCEPTED
+                } else {
+                    R::MAV_RESULT_DENIED
+                }
+            }
+            C::MAV_CMD_NAV_RETURN_TO_LAUNCH => self.set_mode(Mode::Rtl, out),
+            C::MAV_CMD_DO_REPOSITION => match position() {
+                Some(target) if self.armed => {
+                    if self.mode != Mode::Guided {
+                        let r = self.set_mode(Mode::Guided, out);
+                        if r != R::MAV_RESULT_ACCEPTED {
+                            return r;
+                        }
+                    }
+                    self.go_to(target);
+                    R::MAV_RESULT_ACCEPTED
+                }
+                Some(_) => R::MAV_RESULT_TEMPORARILY_REJECTED,
+                None => R::MAV_RESULT_DENIED,
+            },
+            C::MAV_CMD_DO_CHANGE_SPEED => {
+                let v = f64::from(p[1]);
+                let speed = if v > 0.0 {
+                    Some(v)
+                } else if v == -2.0 || v == 0.0 {
+                    None
+                } else {
+                    return R::MAV_RESULT_DENIED;
+                };
+                match self.ap.set_speed(speed) {
+                    Ok(()) => R::MAV_RESULT_ACCEPTED,
+                    Err(_) => R::MAV_RESULT_DENIED,
+                }
+            }
+            C::MAV_CMD_DO_SET_HOME => {
+                let p = if p[0] == 1.0 {
+                    self.position()
+                } else {
+                    position()
+                };
+                match p {
+                    Some(h) => {
+                        self.home = h;
+                        out.push(out_all(self.home_position()));
+                        R::MAV_RESULT_ACCEPTED
+                    }
+                    None => R::MAV_RESULT_DENIED,
+                }
+            }
+            C::MAV_CMD_SET_MESSAGE_INTERVAL => {
+                let id = p[0];
+                if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0) {
+                    return R::MAV_RESULT_DENIED;
+                }
+                if self.rates.set_interval(id as u32, p[1], self.now.wall_s) {
+                    R::MAV_RESULT_ACCEPTED
+                } else {
+                    R::MAV_RESULT_DENIED
+                }
+            }
+            C::MAV_CMD_REQUEST_MESSAGE => {
+                let id = p[0];
+                if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0) {
+                    return R::MAV_RESULT_DENIED;
+                }
+                match self.build(id as u32) {
+                    Some(m) => {
+                        out.push(out_all(m));
+                        R::MAV_RESULT_ACCEPTED
+                    }
+                    None => R::MAV_RESULT_DENIED,
+                }
+            }
+            C::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
+                out.push(out_all(self.autopilot_version()));
+                R::MAV_RESULT_ACCEPTED
+            }
+            C::MAV_CMD_GET_HOME_POSITION => {
+                out.push(out_all(self.home_position()));
+                R::MAV_RESULT_ACCEPTED
+            }
+            _ => R::MAV_RESULT_UNSUPPORTED,
+        }
+    }
+
+    fn go_to(&mut self, target: LatLon) {
+        self.guided = Some(target);
+        if let Some(from) = self.position()
+            && let Some(m) = exec::leg(from, target)
+        {
+            self.ap.set_mission(m);
+        }
+    }
+
+    fn prearm_failure(&self) -> Option<&'static str> {
+        let t = self.now.sim_s;
+        let cfg = self.ap.config();
+        let need = required_rank(self.params.get("TL_ARM_FIX"));
+        match self.last_fix {
+            Some((f, at)) if t - at <= cfg.gps_timeout_s && rank(f.quality) >= need => {}
+            Some((_, at)) if t - at <= cfg.gps_timeout_s => {
+                return Some("PreArm: GPS fix quality too low");
+            }
+            _ => return Some("PreArm: no GPS fix"),
+        }
+        match self.last_compass {
+            Some((c, at)) if c.valid && t - at <= cfg.compass_timeout_s => {}
+            _ => return Some("PreArm: compass not valid"),
+        }
+        if !self.motors_ok {
+            return Some("PreArm: motor controller not answering");
+        }
+        if self.position().is_none() {
+            return Some("PreArm: waiting for position estimate");
+        }
+        None
+    }
+
+    fn arm(&mut self, force: bool, out: &mut Vec<Out>) -> MavResult {
+        if self.armed {
+            return MavResult::MAV_RESULT_ACCEPTED;
+        }
+        if !force
+            && self.params.get("ARMING_CHECK") != 0.0
+            && let Some(why) = self.prearm_failure()
+        {
+            out.push(statustext(MavSeverity::MAV_SEVERITY_CRITICAL, why));
+            return MavResult::MAV_RESULT_FAILED;
+        }
+        self.armed = true;
+        self.failsafe = false;
+        out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Armed"));
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn set_mode(&mut self, mode: Mode, out: &mut Vec<Out>) -> MavResult {
+        if mode == Mode::Auto && self.mission.items().len() <= 1 {
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "AUTO: no mission",
+            ));
+            return MavResult::MAV_RESULT_FAILED;
+        }
+        if mode == self.mode {
+            return MavResult::MAV_RESULT_ACCEPTED;
+        }
+        match mode {
+            Mode::Auto => self.exec.resume(),
+            Mode::Rtl => self.go_to(self.home),
+            Mode::Guided => {
+                // Stay where we are until a target comes.
+                self.guided = None;
+            }
+            Mode::Hold | Mode::Manual => {}
+        }
+        if mode != Mode::Auto {
+            let _ = self.ap.set_speed(None);
+        }
+        self.mode = mode;
+        out.push(statustext(
+            MavSeverity::MAV_SEVERITY_INFO,
+            &format!("Mode {}", mode.name()),
+        ));
+        out.push(out_all(self.heartbeat()));
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn param_value(&self, i: usize, to: Dest) -> Out {
+        let d = &PARAMS[i];
+        let ty = match d.kind {
+            ParamKind::Int8 => MavParamType::MAV_PARAM_TYPE_INT8,
+            ParamKind::Int32 => MavParamType::MAV_PARAM_TYPE_INT32,
+            ParamKind::Real32 => MavParamType::MAV_PARAM_TYPE_REAL32,
+        };
+        Out {
+            to,
+            msg: MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
+                param_value: self.params.at(i).unwrap_or(0.0),
+                param_count: PARAMS.len() as u16,
+                param_index: i as u16,
+                param_id: chars(d.name),
+                param_type: ty,
+            }),
+        }
+    }
+
+    fn param_set(&mut self, name: &str, value: f32, out: &mut Vec<Out>) {
+        match self.params.set(name, value, &self.base) {
+            Ok((i, cfg)) => {
+                if let Err(e) = self.ap.set_config(cfg) {
+                    out.push(statustext(
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        &format!("{name}: {e}"),
+                    ));
+                }
+                if let Some(store) = &self.store
+                    && let Err(e) = store.save(&self.params)
+                {
+                    tracing::error!("saving {}: {e}", store.path().display());
+                    out.push(statustext(
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        "parameters not saved",
+                    ));
+                }
+                out.push(self.param_value(i, Dest::All));
+            }
+            Err(e) => {
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &e.to_string(),
+                ));
+                if let Some(i) = super::params::index_of(name) {
+                    out.push(self.param_value(i, Dest::All));
+                }
+            }
+        }
+    }
+
+    // ----- control -----------------------------------------------------------------------------
+
+    /// The 10 Hz step: the samples that arrived since the last one, whether the motor
+    /// controller answers, and the time. Returns the wheel command to send.
+    pub fn control(
+        &mut self,
+        now: Now,
+        gps: Option<GpsFix>,
+        compass: Option<CompassReading>,
+        motors_ok: bool,
+        out: &mut Vec<Out>,
+    ) -> WheelCommand {
+        self.now = now;
+        self.motors_ok = motors_ok;
+        if let Some(f) = gps {
+            self.last_fix = Some((f, now.sim_s));
+        }
+        if let Some(c) = compass {
+            self.last_compass = Some((c, now.sim_s));
+        }
+        let o = self.ap.step(&AutopilotInput {
+            time_s: now.sim_s,
+            gps,
+            compass,
+        });
+        self.last_out = Some(o);
+        let mut events = Vec::new();
+        let wheels = match self.mode {
+            _ if !self.armed => WheelCommand::STOP,
+            Mode::Hold => WheelCommand::STOP,
+            Mode::Manual => self.manual_wheels(now),
+            Mode::Auto => {
+                let est = self.position();
+                let mut home = self.home;
+                let w = self.exec.step(
+                    self.mission.items(),
+                    &mut self.ap,
+                    &o,
+                    now.sim_s,
+                    est,
+                    &mut home,
+                    &mut events,
+                );
+                self.home = home;
+                w
+            }
+            Mode::Guided | Mode::Rtl => {
+                let arrived = matches!(
+                    o.state,
+                    tramline_core::autopilot::AutopilotState::Arrived
+                        | tramline_core::autopilot::AutopilotState::Done
+                );
+                if self.mode == Mode::Guided && self.guided.is_none() {
+                    WheelCommand::STOP
+                } else if arrived {
+                    if self.mode == Mode::Rtl {
+                        out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Reached home"));
+                        let _ = self.set_mode(Mode::Hold, out);
+                    } else {
+                        self.guided = None;
+                    }
+                    WheelCommand::STOP
+                } else {
+                    o.wheels
+                }
+            }
+        };
+        for e in events {
+            match e {
+                Event::Reached(seq) => {
+                    out.push(out_all(MavMessage::MISSION_ITEM_REACHED(
+                        MISSION_ITEM_REACHED_DATA { seq },
+                    )));
+                    out.push(statustext(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        &format!("Reached waypoint #{seq}"),
+                    ));
+                    out.push(out_all(self.mission_current()));
+                }
+                Event::Complete => {
+                    out.push(statustext(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        "Mission complete",
+                    ));
+                    out.push(out_all(self.mission_current()));
+                }
+                Event::Text(t) => out.push(statustext(MavSeverity::MAV_SEVERITY_WARNING, &t)),
+                Event::HomeChanged => out.push(out_all(self.home_position())),
+            }
+        }
+        self.ap.note_applied(wheels);
+        self.wheels = wheels;
+        wheels
+    }
+
+    fn manual_wheels(&self, now: Now) -> WheelCommand {
+        let max = self.ap.config().max_wheel_speed_mps;
+        let Some(s) = self
+            .sticks
+            .filter(|s| now.wall_s - s.wall_s <= STICK_TIMEOUT_S)
+        else {
+            return WheelCommand::STOP;
+        };
+        let v = wide(self.params.get("TL_MAN_SPEED"));
+        let clamp = |x: f64| x.clamp(-max, max);
+        let speeds = WheelSpeeds {
+            left_mps: clamp((s.forward + s.turn) * v),
+            right_mps: clamp((s.forward - s.turn) * v),
+        };
+        WheelCommand::from_speeds(speeds, max)
+    }
+
+    // ----- telemetry ---------------------------------------------------------------------------
+
+    /// Streams that are due, mission re-requests, and the GCS failsafe.
+    pub fn tick(&mut self, now: Now, out: &mut Vec<Out>) {
+        self.now = now;
+        self.mission.tick(now.wall_s, out);
+        if self.params.get("FS_GCS_ENABLE") >= 1.0
+            && self.armed
+            && self.mode != Mode::Hold
+            && !self.failsafe
+            && let Some(hb) = self.gcs_heartbeat_wall_s
+            && now.wall_s - hb > wide(self.params.get("FS_TIMEOUT"))
+        {
+            self.failsafe = true;
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                "Failsafe: GCS lost, HOLD",
+            ));
+            let _ = self.set_mode(Mode::Hold, out);
+        }
+        for id in self.rates.due(now.wall_s) {
+            if let Some(m) = self.build(id) {
+                out.push(out_all(m));
+            }
+        }
+    }
+
+    /// The message `id` as it stands now, if this vehicle sends it.
+    pub fn build(&self, id: u32) -> Option<MavMessage> {
+        Some(match id {
+            telemetry::HEARTBEAT => self.heartbeat(),
+            telemetry::SYS_STATUS => self.sys_status(),
+            telemetry::GPS_RAW_INT => self.gps_raw()?,
+            telemetry::ATTITUDE => self.attitude()?,
+            telemetry::GLOBAL_POSITION_INT => self.global_position()?,
+            telemetry::MISSION_CURRENT => self.mission_current(),
+            telemetry::NAV_CONTROLLER_OUTPUT => self.nav_controller()?,
+            telemetry::VFR_HUD => self.vfr_hud(),
+            telemetry::AUTOPILOT_VERSION => self.autopilot_version(),
+            telemetry::HOME_POSITION => self.home_position(),
+            _ => return None,
+        })
+    }
+
+    /// HEARTBEAT as ArduPilot Rover.
+    pub fn heartbeat(&self) -> MavMessage {
+        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.armed {
+            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        match self.mode {
+            Mode::Auto | Mode::Guided | Mode::Rtl => {
+                base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
+                if self.mode == Mode::Auto {
+                    base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
+                }
+            }
+            Mode::Manual => base |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
+            Mode::Hold => {}
+        }
+        let status = if self.failsafe {
+            MavState::MAV_STATE_CRITICAL
+        } else if self.armed {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        };
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: self.mode.number(),
+            mavtype: MavType::MAV_TYPE_GROUND_ROVER,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
+            base_mode: base,
+            system_status: status,
+            mavlink_version: 3,
+        })
+    }
+
+    /// AUTOPILOT_VERSION: MISSION_INT, COMMAND_INT, MAVLINK2, PARAM_ENCODE_C_CAST.
+    pub fn autopilot_version(&self) -> MavMessage {
+        let (a, b, c) = self.version;
+        MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
+            capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
+            uid: 0x7472_616d_6c69_6e65,
+            // ArduPilot's layout: major, minor, patch, release type (255 = official).
+            flight_sw_version: (u32::from(a) << 24)
+                | (u32::from(b) << 16)
+                | (u32::from(c) << 8)
+                | 255,
+            middleware_sw_version: 0,
+            os_sw_version: 0,
+            board_version: 0,
+            vendor_id: 0,
+            product_id: 0,
+            flight_custom_version: *b"tramline",
+            middleware_custom_version: [0; 8],
+            os_custom_version: [0; 8],
+            uid2: [0; 18],
+        })
+    }
+
+    fn sensors(&self) -> (MavSysStatusSensor, MavSysStatusSensor) {
+        let present = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
+        let mut health = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
+        let t = self.now.sim_s;
+        if self
+            .last_fix
+            .is_some_and(|(f, at)| f.quality.is_measurement() && t - at <= 1.0)
+        {
+            health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
+        }
+        if self
+            .last_compass
+            .is_some_and(|(c, at)| c.valid && t - at <= 1.0)
+        {
+            health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG;
+        }
+        if self.motors_ok {
+            health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+        }
+        (present, health)
+    }
+
+    fn sys_status(&self) -> MavMessage {
+        let (present, health) = self.sensors();
+        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
+            onboard_control_sensors_present: present,
+            onboard_control_sensors_enabled: present,
+            onboard_control_sensors_health: health,
+            load: 0,
+            voltage_battery: u16::MAX,
+            current_battery: -1,
+            drop_rate_comm: 0,
+            errors_comm: self.comm_errors.min(u64::from(u16::MAX)) as u16,
+            errors_count1: 0,
+            errors_count2: 0,
+            errors_count3: 0,
+            errors_count4: 0,
+            battery_remaining: -1,
+            ..Default::default()
+        })
+    }
+
+    fn time_boot_ms(&self) -> u32 {
+        (self.now.wall_s * 1000.0) as u32
+    }
+
+    fn gps_raw(&self) -> Option<MavMessage> {
+        let (f, _) = self.last_fix?;
+        let fix_type = match f.quality {
+            FixQuality::RtkFixed => GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
+            FixQuality::RtkFloat => GpsFixType::GPS_FIX_TYPE_RTK_FLOAT,
+            FixQuality::Dgps => GpsFixType::GPS_FIX_TYPE_DGPS,
+            FixQuality::Gps | FixQuality::Pps | FixQuality::Simulation => {
+                GpsFixType::GPS_FIX_TYPE_3D_FIX
+            }
+            _ => GpsFixType::GPS_FIX_TYPE_NO_FIX,
+        };
+        let hacc_mm = f.sigma_m.map_or(0, |s| (s * 1000.0).clamp(0.0, 4e9) as u32);
+        Some(MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
+            time_usec: (self.now.sim_s * 1e6) as u64,
+            lat: (f.position.lat_deg * 1e7).round() as i32,
+            lon: (f.position.lon_deg * 1e7).round() as i32,
+            alt: 0,
+            eph: f
+                .hdop
+                .map_or(u16::MAX, |h| (h * 100.0).clamp(0.0, 65534.0) as u16),
+            epv: u16::MAX,
+            vel: (self.speed_mps() * 100.0).clamp(0.0, 65534.0) as u16,
+            cog: u16::MAX,
+            fix_type,
+            satellites_visible: u8::MAX,
+            h_acc: hacc_mm,
+            ..Default::default()
+        }))
+    }
+
+    fn speed_mps(&self) -> f64 {
+        let w = self.wheels;
+        ((w.left_mps + w.right_mps) / 2.0).abs()
+    }
+
+    fn heading_deg(&self) -> Option<f64> {
+        self.last_out
+            .and_then(|o| o.estimate)
+            .map(|e| e.heading_deg)
+    }
+
+    fn attitude(&self) -> Option<MavMessage> {
+        let h = self.heading_deg()?;
+        let yaw = if h > 180.0 { h - 360.0 } else { h };
+        let track = self.ap.config().track_width_m;
+        let w = self.wheels;
+        Some(MavMessage::ATTITUDE(ATTITUDE_DATA {
+            time_boot_ms: self.time_boot_ms(),
+            roll: 0.0,
+            pitch: 0.0,
+            yaw: yaw.to_radians() as f32,
+            rollspeed: 0.0,
+            pitchspeed: 0.0,
+            yawspeed: ((w.left_mps - w.right_mps) / track) as f32,
+        }))
+    }
+
+    fn global_position(&self) -> Option<MavMessage> {
+        let p = self.position()?;
+        let h = self.heading_deg().unwrap_or(0.0);
+        let v = (self.wheels.left_mps + self.wheels.right_mps) / 2.0;
+        let (s, c) = h.to_radians().sin_cos();
+        Some(MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
+            time_boot_ms: self.time_boot_ms(),
+            lat: (p.lat_deg * 1e7).round() as i32,
+            lon: (p.lon_deg * 1e7).round() as i32,
+            alt: 0,
+            relative_alt: 0,
+            vx: (v * c * 100.0) as i16,
+            vy: (v * s * 100.0) as i16,
+            vz: 0,
+            hdg: ((h * 100.0).round() as u16) % 36000,
+        }))
+    }
+
+    fn vfr_hud(&self) -> MavMessage {
+        let max = self.ap.config().max_wheel_speed_mps;
+        MavMessage::VFR_HUD(VFR_HUD_DATA {
+            airspeed: 0.0,
+            groundspeed: self.speed_mps() as f32,
+            alt: 0.0,
+            climb: 0.0,
+            heading: self.heading_deg().map_or(0, |h| h.round() as i16 % 360),
+            throttle: ((self.speed_mps() / max) * 100.0).clamp(0.0, 100.0) as u16,
+        })
+    }
+
+    fn mission_current(&self) -> MavMessage {
+        let n = self.mission.items().len();
+        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
+            seq: if n == 0 {
+                0
+            } else {
+                self.exec.current().min((n - 1) as u16)
+            },
+            total: if n == 0 { u16::MAX } else { (n - 1) as u16 },
+            mission_state: self.mission_state(),
+            mission_mode: u8::from(self.mode == Mode::Auto),
+            mission_id: self.mission.id(),
+            fence_id: 0,
+            rally_points_id: 0,
+        })
+    }
+
+    fn nav_controller(&self) -> Option<MavMessage> {
+        if !matches!(self.mode, Mode::Auto | Mode::Guided | Mode::Rtl) {
+            return None;
+        }
+        let o = self.last_out?;
+        let t = o.tracking?;
+        let h = o.estimate.map_or(0.0, |e| e.heading_deg);
+        let b = |x: f64| {
+            let x = x.rem_euclid(360.0);
+            (if x > 180.0 { x - 360.0 } else { x }).round() as i16
+        };
+        Some(MavMessage::NAV_CONTROLLER_OUTPUT(
+            NAV_CONTROLLER_OUTPUT_DATA {
+                nav_roll: 0.0,
+                nav_pitch: 0.0,
+                alt_error: 0.0,
+                aspd_error: 0.0,
+                // The core's XTE is positive right of the leg; ArduPilot's xtrack_error is positive
+                // left, so the sign is flipped here.
+                xtrack_error: (-t.xte_m) as f32,
+                nav_bearing: b(h - t.heading_error_deg),
+                target_bearing: b(t.azimuth_deg),
+                wp_dist: t.distance_to_target_m.clamp(0.0, 65535.0) as u16,
+            },
+        ))
+    }
+
+    fn home_position(&self) -> MavMessage {
+        MavMessage::HOME_POSITION(HOME_POSITION_DATA {
+            latitude: (self.home.lat_deg * 1e7).round() as i32,
+            longitude: (self.home.lon_deg * 1e7).round() as i32,
+            altitude: 0,
+            q: [1.0, 0.0, 0.0, 0.0],
+            time_usec: (self.now.sim_s * 1e6) as u64,
+            ..Default::default()
+        })
+    }
+}
+
+/// The mission of a stored mission's waypoints (for tools); `None` without two positions.
+pub fn waypoints_mission(items: &[Item]) -> Option<Mission> {
+    let pts: Vec<LatLon> = items
+        .iter()
+        .skip(1)
+        .filter(|i| i.command == exec::NAV_WAYPOINT)
+        .filter_map(|i| i.lat_lon())
+        .filter_map(|(a, b)| LatLon::new(a, b).ok())
+        .collect();
+    Mission::from_waypoints(&pts).ok()
+}
