@@ -13,6 +13,13 @@
 //! | `CONDITION_DELAY` (112) | wait param1 seconds |
 //!
 //! Anything else is skipped with a STATUSTEXT. Waiting times run on the simulated clock.
+//!
+//! Where the robot must stop — the last waypoint, or one with a hold — it slows down over the
+//! last `approach_m` (parameter `TL_APPROACH`) in proportion to the distance left, down to
+//! [`MIN_APPROACH_SPEED_MPS`], so the motors' lag does not carry it past the waypoint radius.
+//! There it also aims for the point itself: it counts as reached at half the radius, so that
+//! it comes to rest well within WP_RADIUS rather than on its edge. (The core's guidance drives
+//! at cruise speed to the arrival radius and stops there.)
 
 use tramline_core::autopilot::{Autopilot, AutopilotOutput, AutopilotState, WheelCommand};
 use tramline_core::geo::LatLon;
@@ -30,6 +37,9 @@ pub const CONDITION_DELAY: u16 = 112;
 pub const DO_CHANGE_SPEED: u16 = 178;
 /// `MAV_CMD_DO_SET_HOME`.
 pub const DO_SET_HOME: u16 = 179;
+
+/// The slowest speed of the final approach, m/s.
+pub const MIN_APPROACH_SPEED_MPS: f64 = 0.15;
 
 /// Something the ground station should hear about.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,6 +64,7 @@ enum State {
         seq: u16,
         target: LatLon,
         hold_s: f64,
+        stop_there: bool,
     },
     /// Waiting at a waypoint or for a delay, until this simulated time.
     Wait { until_s: f64 },
@@ -69,6 +80,10 @@ pub struct Executor {
     /// Where the next leg starts (the previous target); `None`: from the robot's estimate.
     from: Option<LatLon>,
     started: bool,
+    /// The speed set by DO_CHANGE_SPEED (`None`: WP_SPEED).
+    speed: Option<f64>,
+    /// Slow down over this distance before a waypoint where the robot stops, m (0: never).
+    pub approach_m: f64,
 }
 
 impl Default for Executor {
@@ -78,6 +93,8 @@ impl Default for Executor {
             state: State::Next,
             from: None,
             started: false,
+            speed: None,
+            approach_m: 1.5,
         }
     }
 }
@@ -90,6 +107,15 @@ pub fn leg(from: LatLon, to: LatLon) -> Option<Mission> {
         line: Some(1),
     }])
     .ok()
+}
+
+/// Scales the autopilot's arrival radius by `factor` (keeping everything else).
+fn set_radius_factor(ap: &mut Autopilot, factor: f64) {
+    let mut c = *ap.config();
+    let tramline_core::guide::Guidance::Paper(mut a) = c.guidance;
+    a.params.arrival_radius_m *= factor;
+    c.guidance = tramline_core::guide::Guidance::Paper(a);
+    let _ = ap.set_config(c);
 }
 
 impl Executor {
@@ -110,7 +136,10 @@ impl Executor {
 
     /// Starts over at item 1 (a new mission).
     pub fn reset(&mut self) {
-        *self = Self::default();
+        *self = Self {
+            approach_m: self.approach_m,
+            ..Self::default()
+        };
     }
 
     /// Makes `seq` current (MISSION_SET_CURRENT); the leg to it starts from the robot.
@@ -167,10 +196,26 @@ impl Executor {
                     seq,
                     target,
                     hold_s,
+                    stop_there,
                 } => {
                     if matches!(out.state, AutopilotState::Arrived | AutopilotState::Done) {
+                        let _ = ap.set_speed(self.speed);
+                        if stop_there {
+                            set_radius_factor(ap, 2.0);
+                        }
                         self.reached(seq, target, hold_s, now_s, events);
                         continue;
+                    }
+                    if stop_there
+                        && self.approach_m > 0.0
+                        && let Some(t) = out.tracking
+                    {
+                        let cruise = self
+                            .speed
+                            .unwrap_or(ap.config().guidance.cruise_speed_mps());
+                        let v = (cruise * t.distance_to_target_m / self.approach_m)
+                            .clamp(MIN_APPROACH_SPEED_MPS.min(cruise), cruise);
+                        let _ = ap.set_speed(Some(v));
                     }
                     return out.wheels;
                 }
@@ -210,11 +255,17 @@ impl Executor {
                             match leg(from, target) {
                                 Some(m) => {
                                     ap.set_mission(m);
+                                    let last_nav =
+                                        !items.iter().skip(usize::from(seq) + 1).any(Item::is_nav);
                                     self.state = State::Nav {
                                         seq,
                                         target,
                                         hold_s,
+                                        stop_there: hold_s > 0.0 || last_nav,
                                     };
+                                    if hold_s > 0.0 || last_nav {
+                                        set_radius_factor(ap, 0.5);
+                                    }
                                     return WheelCommand::STOP;
                                 }
                                 None => {
@@ -234,6 +285,8 @@ impl Executor {
                                 events.push(Event::Text(format!(
                                     "Item #{seq}: speed {v} m/s refused"
                                 )));
+                            } else {
+                                self.speed = speed;
                             }
                             self.current += 1;
                         }

@@ -228,6 +228,13 @@ pub const PARAMS: &[ParamDef] = &[
         5.0,
         "wheel speed at full stick in MANUAL, m/s",
     ),
+    def(
+        "TL_APPROACH",
+        Real32,
+        0.0,
+        20.0,
+        "slow down over this distance before a waypoint where the robot stops, m (0: off)",
+    ),
 ];
 
 /// The index of the parameter called `name`.
@@ -307,6 +314,7 @@ impl Default for Params {
         p.put("ARMING_CHECK", 1.0);
         p.put("TL_ARM_FIX", 5.0);
         p.put("TL_MAN_SPEED", 1.0);
+        p.put("TL_APPROACH", 1.5);
         let five = paper_five();
         p.put("TL_DEV_A", five.a_deg as f32);
         p.put("TL_DEV_B", five.b_deg as f32);

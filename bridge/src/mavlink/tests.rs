@@ -364,12 +364,14 @@ fn sitl_mission_runs_to_the_end() {
     let mut reached = Vec::new();
     let mut complete = false;
     let mut armed_at = None;
+    let mut done_at: Option<u64> = None;
     for k in 0..6000u64 {
         let t = at(k as f64 * 0.1);
         let g = sitl.take_fix(t.sim_s);
         let c = sitl.take_heading(t.sim_s);
         let w = v.control(t, g, c, sitl.answering(), &mut out);
         sitl.send(t.sim_s, w).unwrap();
+
         v.tick(t, &mut out);
         if k == 20 {
             v.handle(
@@ -412,7 +414,13 @@ fn sitl_mission_runs_to_the_end() {
             }
         }
         if complete {
-            break;
+            if let Some(k0) = done_at {
+                if k > k0 + 50 {
+                    break;
+                }
+            } else {
+                done_at = Some(k);
+            }
         }
     }
     assert!(armed_at.is_some());
@@ -424,5 +432,9 @@ fn sitl_mission_runs_to_the_end() {
     let last = LatLon::new(lat, lon).unwrap();
     let f = EnuFrame::new(last).unwrap();
     let d = distance_m(f.to_local(sitl.truth()), f.to_local(last));
-    assert!(d < 0.5, "stopped {d} m from the last waypoint");
+    let est = v.position().unwrap();
+    let de = distance_m(f.to_local(est), f.to_local(last));
+    eprintln!("final: truth {d:.3} m, estimate {de:.3} m from the last waypoint");
+    // Five seconds after the end, the robot rests within WP_RADIUS (0.2 m) of the last point.
+    assert!(d < 0.2 && de < 0.2, "stopped {d} m from the last waypoint");
 }

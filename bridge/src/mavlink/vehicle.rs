@@ -326,8 +326,11 @@ impl Vehicle {
                 let p = [
                     c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
                 ];
-                let r = self.command(c.command, p, None, out);
+                let mut then = Vec::new();
+                let r = self.command(c.command, p, None, &mut then);
+                // The ACK first, then what the command sends (REQUEST_MESSAGE's message).
                 self.ack(peer, c.command, r, out);
+                out.append(&mut then);
             }
             MavMessage::COMMAND_INT(c) => {
                 let pos = (f64::from(c.x) * 1e-7, f64::from(c.y) * 1e-7);
@@ -340,8 +343,10 @@ impl Vehicle {
                     f32::NAN,
                     c.z,
                 ];
-                let r = self.command(c.command, p, Some(pos), out);
+                let mut then = Vec::new();
+                let r = self.command(c.command, p, Some(pos), &mut then);
                 self.ack(peer, c.command, r, out);
+                out.append(&mut then);
             }
             MavMessage::SET_MODE(m) => {
                 if let Some(mode) = Mode::from_number(m.custom_mode) {
@@ -785,6 +790,7 @@ impl Vehicle {
             Mode::Hold => WheelCommand::STOP,
             Mode::Manual => self.manual_wheels(now),
             Mode::Auto => {
+                self.exec.approach_m = wide(self.params.get("TL_APPROACH"));
                 let est = self.position();
                 let mut home = self.home;
                 let w = self.exec.step(
