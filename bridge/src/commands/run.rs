@@ -49,8 +49,10 @@ pub fn default_state_dir() -> PathBuf {
 /// Bad arguments or files ([`InputError`]), a link that cannot be opened.
 pub fn main(a: &RunArgs) -> anyhow::Result<()> {
     let level = if a.verbose { "debug" } else { "info" };
+    use std::io::IsTerminal as _;
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(tracing_subscriber::EnvFilter::new(format!(
             "tramline_bridge={level},warn"
         )))
@@ -192,6 +194,9 @@ async fn run(
             }
         }
         for o in out.drain(..) {
+            if let dialect::MavMessage::STATUSTEXT(t) = &o.msg {
+                tracing::info!("{}", crate::mavlink::text(&t.text));
+            }
             router.send(&o);
         }
     }
