@@ -49,9 +49,17 @@ def test_autopilot_version(bridge):
 
 
 def test_unsupported_command_is_answered(bridge):
+    # In the dialect but not done by this vehicle.
     ack = bridge.command(mavlink.MAV_CMD_DO_DIGICAM_CONTROL, 1)
     assert ack is not None
     assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+    # Not in any dialect.
+    ack = bridge.command(31999, 1)
+    assert ack is not None and ack.command == 31999
+    assert ack.result == mavlink.MAV_RESULT_UNSUPPORTED
+    # The vehicle is still there and unchanged.
+    hb = bridge.recv("HEARTBEAT", 5.0)
+    assert hb is not None and hb.custom_mode == 4
 
 
 def param_list(bridge):

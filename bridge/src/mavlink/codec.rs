@@ -4,11 +4,16 @@
 //! bytes go through the `mavlink` crate's frame decoder: a frame with a bad CRC, an unknown
 //! message id or an enum value outside the dialect is skipped and counted by its reason; only
 //! an I/O error ends a stream. MAVLink 1 frames are accepted too (old radios and tools).
+//!
+//! One exception to skipping: a COMMAND_LONG or COMMAND_INT whose command number the dialect
+//! does not know still deserves its COMMAND_ACK (`MAV_RESULT_UNSUPPORTED`). Such a frame is
+//! decoded as [`Decoded::UnknownCommand`], and [`encode_unsupported_ack`] answers it with the
+//! command number echoed, which the typed dialect cannot represent.
 
 use std::io::Cursor;
 
 use ::mavlink::error::{MessageReadError, ParserError};
-use ::mavlink::{MavHeader, MavlinkReader};
+use ::mavlink::{MAVLinkMessageRaw, MavHeader, MavlinkReader, Message as _};
 
 use super::dialect::MavMessage;
 use super::{COMPONENT_ID, SYSTEM_ID};
@@ -42,6 +47,90 @@ impl DecodeStats {
     }
 }
 
+/// A command the dialect does not know, to be answered UNSUPPORTED.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UnknownCommand {
+    /// Who sent it.
+    pub header: MavHeader,
+    /// The command number.
+    pub command: u16,
+    /// Its target system.
+    pub target_system: u8,
+    /// Its target component.
+    pub target_component: u8,
+}
+
+/// One decoded frame.
+// Short-lived, moved once into the inbound queue: boxing the common case would cost more.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decoded {
+    /// A message of the dialect.
+    Msg(MavHeader, MavMessage),
+    /// A COMMAND_LONG / COMMAND_INT with a command number outside the dialect.
+    UnknownCommand(UnknownCommand),
+}
+
+const COMMAND_INT_ID: u32 = 75;
+const COMMAND_LONG_ID: u32 = 76;
+const COMMAND_ACK_ID: u32 = 77;
+
+/// Decodes a raw frame (CRC already checked by the frame decoder).
+pub fn decode_raw(raw: &MAVLinkMessageRaw, stats: &mut DecodeStats) -> Option<Decoded> {
+    let header = MavHeader {
+        system_id: raw.system_id(),
+        component_id: raw.component_id(),
+        sequence: raw.sequence(),
+    };
+    let id = raw.message_id();
+    match MavMessage::parse(raw.version(), id, raw.payload()) {
+        Ok(m) => {
+            stats.frames += 1;
+            Some(Decoded::Msg(header, m))
+        }
+        Err(ParserError::InvalidEnum { .. }) if id == COMMAND_LONG_ID || id == COMMAND_INT_ID => {
+            // Both messages carry the command at bytes 28–29 and the target at 30–31; MAVLink 2
+            // trims trailing zeros, so missing bytes are zeros.
+            let p = raw.payload();
+            let b = |i: usize| p.get(i).copied().unwrap_or(0);
+            stats.frames += 1;
+            Some(Decoded::UnknownCommand(UnknownCommand {
+                header,
+                command: u16::from_le_bytes([b(28), b(29)]),
+                target_system: b(30),
+                target_component: b(31),
+            }))
+        }
+        Err(e) => {
+            stats.skip(&e);
+            None
+        }
+    }
+}
+
+/// A COMMAND_ACK frame answering `u` with `MAV_RESULT_UNSUPPORTED`.
+pub fn encode_unsupported_ack(seq: u8, u: &UnknownCommand) -> Vec<u8> {
+    use super::dialect::{COMMAND_ACK_DATA, MavCmd, MavResult};
+    let ack = MavMessage::COMMAND_ACK(COMMAND_ACK_DATA {
+        // A placeholder with non-zero bytes, so the payload keeps its first two bytes.
+        command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+        result: MavResult::MAV_RESULT_UNSUPPORTED,
+        progress: 0,
+        result_param2: 0,
+        target_system: u8::try_from(u.header.system_id).unwrap_or(0),
+        target_component: u.header.component_id,
+    });
+    let mut f = encode(seq, &ack);
+    // MAVLink 2: STX, len, incompat, compat, seq, sys, comp, id×3, payload, crc×2.
+    let len = usize::from(f[1]);
+    if f.len() == 10 + len + 2 && len >= 2 {
+        f[10..12].copy_from_slice(&u.command.to_le_bytes());
+        let crc = ::mavlink::calculate_crc(&f[1..10 + len], MavMessage::extra_crc(COMMAND_ACK_ID));
+        f[10 + len..10 + len + 2].copy_from_slice(&crc.to_le_bytes());
+    }
+    f
+}
+
 /// Encodes `msg` as a MAVLink 2 frame with sequence number `seq`.
 pub fn encode(seq: u8, msg: &MavMessage) -> Vec<u8> {
     let header = MavHeader {
@@ -56,16 +145,13 @@ pub fn encode(seq: u8, msg: &MavMessage) -> Vec<u8> {
 }
 
 /// Every frame in one datagram (a UDP packet may carry several), skipping bad ones.
-pub fn decode_datagram(bytes: &[u8], stats: &mut DecodeStats) -> Vec<(MavHeader, MavMessage)> {
+pub fn decode_datagram(bytes: &[u8], stats: &mut DecodeStats) -> Vec<Decoded> {
     let mut reader = MavlinkReader::new(Cursor::new(bytes));
     let mut out = Vec::new();
     // Each successful or failed read consumes at least one byte, so this ends.
     for _ in 0..=bytes.len() {
-        match reader.read_any_message::<MavMessage>() {
-            Ok(m) => {
-                stats.frames += 1;
-                out.push(m);
-            }
+        match reader.read_any_raw_message::<MavMessage>() {
+            Ok(raw) => out.extend(decode_raw(&raw, stats)),
             Err(MessageReadError::Parse(e)) => stats.skip(&e),
             Err(MessageReadError::Io(_)) => break,
         }
@@ -102,9 +188,51 @@ mod tests {
         let mut st = DecodeStats::default();
         let got = decode_datagram(&bytes, &mut st);
         assert_eq!(got.len(), 2);
-        assert_eq!(got[0].0.sequence, 7);
-        assert_eq!(got[1].0.sequence, 9);
-        assert_eq!(got[0].1, heartbeat());
+        let Decoded::Msg(h0, m0) = &got[0] else {
+            panic!("{got:?}")
+        };
+        let Decoded::Msg(h1, _) = &got[1] else {
+            panic!("{got:?}")
+        };
+        assert_eq!((h0.sequence, h1.sequence), (7, 9));
+        assert_eq!(*m0, heartbeat());
+    }
+
+    #[test]
+    fn an_unknown_command_number_is_answered_unsupported() {
+        use crate::mavlink::dialect::{COMMAND_LONG_DATA, MavCmd, MavResult};
+        let cmd = MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+            command: MavCmd::MAV_CMD_NAV_WAYPOINT,
+            target_system: 1,
+            target_component: 1,
+            param1: 1.0,
+            ..Default::default()
+        });
+        // Re-number the command to 31999 (not in the dialect), fixing the CRC.
+        let mut f = encode(3, &cmd);
+        let len = usize::from(f[1]);
+        f[10 + 28..10 + 30].copy_from_slice(&31999u16.to_le_bytes());
+        let crc = ::mavlink::calculate_crc(&f[1..10 + len], MavMessage::extra_crc(76));
+        f[10 + len..].copy_from_slice(&crc.to_le_bytes());
+        let mut st = DecodeStats::default();
+        let got = decode_datagram(&f, &mut st);
+        let [Decoded::UnknownCommand(u)] = got.as_slice() else {
+            panic!("{got:?}")
+        };
+        assert_eq!(
+            (u.command, u.target_system, u.target_component),
+            (31999, 1, 1)
+        );
+        let ack = encode_unsupported_ack(0, u);
+        let back = decode_datagram(&ack, &mut st);
+        // The ACK for 31999 does not parse into the dialect either: it is itself an unknown
+        // command number. Check its bytes instead.
+        assert!(back.is_empty() || matches!(back[0], Decoded::Msg(..)));
+        let len = usize::from(ack[1]);
+        assert_eq!(u16::from_le_bytes([ack[10], ack[11]]), 31999);
+        assert_eq!(ack[12], MavResult::MAV_RESULT_UNSUPPORTED as u8);
+        let crc = ::mavlink::calculate_crc(&ack[1..10 + len], MavMessage::extra_crc(77));
+        assert_eq!(&ack[10 + len..], &crc.to_le_bytes());
     }
 
     #[test]

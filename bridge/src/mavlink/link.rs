@@ -27,7 +27,7 @@ use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
-use super::codec::{self, DecodeStats};
+use super::codec::{self, DecodeStats, Decoded};
 use super::dialect::MavMessage;
 use super::{Dest, LinkId, Out, Peer};
 
@@ -169,6 +169,18 @@ impl Router {
         }
     }
 
+    /// Queues a frame built by `build` (given the sequence number) for `link`.
+    pub fn send_raw(&self, link: LinkId, build: impl FnOnce(u8) -> Vec<u8>) {
+        let seq = self.seq.fetch_add(1, Ordering::Relaxed) as u8;
+        let frame: Frame = Arc::new(build(seq));
+        if let Ok(m) = self.links.lock()
+            && let Some(tx) = m.get(&link)
+            && tx.try_send(frame).is_err()
+        {
+            self.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// Encodes `out` once and queues it for its link or for all.
     pub fn send(&self, out: &Out) {
         let seq = self.seq.fetch_add(1, Ordering::Relaxed) as u8;
@@ -212,12 +224,26 @@ pub struct LinkCtx {
 }
 
 impl LinkCtx {
-    fn deliver(&self, link: LinkId, h: &MavHeader, msg: MavMessage) {
+    fn deliver(&self, link: LinkId, d: Decoded) {
         self.router.stats.frames.fetch_add(1, Ordering::Relaxed);
-        if let Some(peer) = peer(link, h)
-            && self.inbound.try_send(Inbound { peer, msg }).is_err()
-        {
-            self.router.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
+        match d {
+            Decoded::Msg(h, msg) => {
+                if let Some(peer) = peer(link, &h)
+                    && self.inbound.try_send(Inbound { peer, msg }).is_err()
+                {
+                    self.router.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            // Answered here: the vehicle's typed messages cannot carry the command number.
+            Decoded::UnknownCommand(u) => {
+                let ours = |t: u8, me: u8| t == 0 || t == me;
+                if ours(u.target_system, super::SYSTEM_ID)
+                    && ours(u.target_component, super::COMPONENT_ID)
+                {
+                    self.router
+                        .send_raw(link, |seq| codec::encode_unsupported_ack(seq, &u));
+                }
+            }
         }
     }
 }
@@ -319,8 +345,8 @@ async fn udp_task(sock: UdpSocket, target: Option<SocketAddr>, ctx: LinkCtx, nam
                         }
                     }
                     let before = stats.skipped();
-                    for (h, m) in codec::decode_datagram(&buf[..n], &mut stats) {
-                        ctx.deliver(id, &h, m);
+                    for d in codec::decode_datagram(&buf[..n], &mut stats) {
+                        ctx.deliver(id, d);
                     }
                     ctx.router.stats.skipped.fetch_add(stats.skipped() - before, Ordering::Relaxed);
                 }
@@ -434,8 +460,14 @@ where
     let mut stats = DecodeStats::default();
     loop {
         tokio::select! {
-            m = reader.read_any_message::<MavMessage>() => match m {
-                Ok((h, msg)) => ctx.deliver(id, &h, msg),
+            m = reader.read_any_raw_message::<MavMessage>() => match m {
+                Ok(raw) => {
+                    if let Some(d) = codec::decode_raw(&raw, &mut stats) {
+                        ctx.deliver(id, d);
+                    } else {
+                        ctx.router.stats.skipped.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
                 Err(MessageReadError::Parse(e)) => {
                     stats.skip(&e);
                     ctx.router.stats.skipped.fetch_add(1, Ordering::Relaxed);

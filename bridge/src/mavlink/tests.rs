@@ -438,3 +438,45 @@ fn sitl_mission_runs_to_the_end() {
     // Five seconds after the end, the robot rests within WP_RADIUS (0.2 m) of the last point.
     assert!(d < 0.2 && de < 0.2, "stopped {d} m from the last waypoint");
 }
+
+#[test]
+fn random_messages_never_panic() {
+    use ::mavlink::{MavlinkVersion, Message as _};
+    let mut v = vehicle();
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut out = Vec::new();
+    let mut parsed = 0;
+    for round in 0..20 {
+        for id in 0..13_000u32 {
+            let mut payload = [0u8; 255];
+            let n = (next() % 256) as usize;
+            for b in payload.iter_mut().take(n) {
+                *b = next() as u8;
+            }
+            // Address it to us half of the time, so it is not just ignored.
+            if round % 2 == 0 && n > 31 {
+                payload[30] = 1;
+                payload[31] = 1;
+            }
+            if let Ok(m) = MavMessage::parse(MavlinkVersion::V2, id, &payload[..n]) {
+                parsed += 1;
+                v.handle(at(f64::from(round)), GCS, &m, &mut out);
+            }
+        }
+        v.tick(at(f64::from(round)), &mut out);
+        let _ = v.control(at(f64::from(round)), None, None, true, &mut out);
+        out.clear();
+    }
+    assert!(parsed > 1000, "{parsed}");
+    v.tick(at(100.0), &mut out);
+    assert!(
+        out.iter()
+            .any(|o| matches!(o.msg, MavMessage::HEARTBEAT(_)))
+    );
+}
