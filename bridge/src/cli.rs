@@ -67,6 +67,24 @@ pub enum MissionCommand {
     /// Write the paper's serpentine field (parallel lines joined by short transits) as a
     /// QGroundControl .plan of waypoints, item 0 home at the first line's start.
     Field(FieldArgs),
+    /// Download the mission of a running `tramline run` (or any MAVLink vehicle) over UDP and
+    /// write it as a .plan (or a QGC WPL 110 file when FILE ends in .waypoints or .txt).
+    Export(ExportArgs),
+}
+
+/// `tramline mission export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The file to write.
+    pub file: PathBuf,
+    /// How to reach the vehicle: `udpin:HOST:PORT` (listen where the vehicle sends, e.g. a
+    /// `--mavlink udpout:127.0.0.1:14551` link of `tramline run`) or `udpout:HOST:PORT` (send to
+    /// a vehicle's udpin link).
+    #[arg(long, default_value = "udpin:127.0.0.1:14551")]
+    pub from: String,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 20.0)]
+    pub timeout: f64,
 }
 
 /// `tramline mission field`.

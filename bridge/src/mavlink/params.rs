@@ -67,13 +67,6 @@ use ParamKind::{Int8, Int32, Real32};
 /// Every parameter, in index order (the order `PARAM_REQUEST_LIST` sends them in).
 pub const PARAMS: &[ParamDef] = &[
     def(
-        "SYSID_THISMAV",
-        Int32,
-        1.0,
-        255.0,
-        "MAVLink system id of the vehicle (read at start)",
-    ),
-    def(
         "WP_SPEED",
         Real32,
         0.0,
@@ -308,7 +301,6 @@ impl Default for Params {
         let mut p = Self {
             values: vec![0.0; PARAMS.len()],
         };
-        p.put("SYSID_THISMAV", 1.0);
         p.put("FS_GCS_ENABLE", 0.0);
         p.put("FS_TIMEOUT", 5.0);
         p.put("ARMING_CHECK", 1.0);

@@ -480,3 +480,160 @@ fn random_messages_never_panic() {
             .any(|o| matches!(o.msg, MavMessage::HEARTBEAT(_)))
     );
 }
+
+/// Runs the vehicle in SITL for `steps` control steps, calling `each(k, vehicle, out)` first.
+fn drive(
+    v: &mut Vehicle,
+    sitl: &mut Sitl,
+    from: u64,
+    steps: u64,
+    mut each: impl FnMut(u64, &mut Vehicle, &mut Vec<Out>),
+) -> Vec<Out> {
+    let mut all = Vec::new();
+    let mut out = Vec::new();
+    for k in from..from + steps {
+        let t = at(k as f64 * 0.1);
+        each(k, v, &mut out);
+        let g = sitl.take_fix(t.sim_s);
+        let c = sitl.take_heading(t.sim_s);
+        let w = v.control(t, g, c, sitl.answering(), &mut out);
+        sitl.send(t.sim_s, w).unwrap();
+        v.tick(t, &mut out);
+        all.append(&mut out);
+    }
+    all
+}
+
+fn set_mode(mode: f32) -> MavMessage {
+    cmd(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, mode, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+fn arm() -> MavMessage {
+    cmd(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+#[test]
+fn manual_sticks_drive_and_stop_when_input_stops() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 3).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(0.0), &mut out);
+    assert_eq!(v.mode(), Mode::Manual);
+    let sticks = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        x: 500,
+        r: 0,
+        target: 1,
+        ..Default::default()
+    });
+    // Half stick forward for 2 s: both wheels at half TL_MAN_SPEED.
+    drive(&mut v, &mut sitl, 20, 20, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &sticks, out)
+    });
+    let w = v.wheels();
+    assert!(
+        (w.left_mps - 0.5).abs() < 1e-9 && (w.right_mps - 0.5).abs() < 1e-9,
+        "{w:?}"
+    );
+    // Sticks stop coming: the wheels stop within the stick timeout.
+    drive(&mut v, &mut sitl, 40, 10, |_, _, _| {});
+    assert_eq!(v.wheels().left_mps, 0.0);
+    let north = EnuFrame::new(v.home())
+        .unwrap()
+        .to_local(sitl.truth())
+        .north_m;
+    assert!(north > 0.5, "drove {north} m north");
+}
+
+#[test]
+fn guided_reposition_then_rtl_home_then_hold() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 4).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let f = EnuFrame::new(v.home()).unwrap();
+    let target = f.to_geodetic(tramline_core::geo::En {
+        east_m: 4.0,
+        north_m: 3.0,
+    });
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    let repo = cmd(
+        MavCmd::MAV_CMD_DO_REPOSITION,
+        [
+            -1.0,
+            1.0,
+            0.0,
+            f32::NAN,
+            target.lat_deg as f32,
+            target.lon_deg as f32,
+            0.0,
+        ],
+    );
+    out.clear();
+    v.handle(at(2.0), GCS, &repo, &mut out);
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    assert_eq!(v.mode(), Mode::Guided);
+    let outs = drive(&mut v, &mut sitl, 20, 600, |_, _, _| {});
+    assert!(
+        outs.iter()
+            .any(|o| matches!(o.msg, MavMessage::NAV_CONTROLLER_OUTPUT(_)))
+    );
+    // float lat/lon in COMMAND_LONG: a few centimetres of rounding.
+    let d = distance_m(f.to_local(sitl.truth()), f.to_local(target));
+    assert!(d < 0.5, "{d} m from the GUIDED target");
+    out.clear();
+    v.handle(
+        at(62.0),
+        GCS,
+        &cmd(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+        &mut out,
+    );
+    assert_eq!(v.mode(), Mode::Rtl);
+    drive(&mut v, &mut sitl, 620, 600, |_, _, _| {});
+    assert_eq!(v.mode(), Mode::Hold);
+    let d = distance_m(f.to_local(sitl.truth()), f.to_local(v.home()));
+    assert!(d < 0.5, "{d} m from home after RTL");
+}
+
+#[test]
+fn prearm_checks_refuse_without_a_fix_and_force_arms() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    v.handle(at(0.0), GCS, &arm(), &mut out);
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_FAILED
+        )]
+    );
+    assert!(!v.armed());
+    assert!(out.iter().any(|o| matches!(&o.msg, MavMessage::STATUSTEXT(s) if super::text(&s.text).starts_with("PreArm"))));
+    out.clear();
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    assert!(v.armed());
+    // Armed without sensors: the wheels stay stopped (the autopilot faults).
+    let w = v.control(at(0.1), None, None, true, &mut out);
+    assert_eq!((w.left_mps, w.right_mps), (0.0, 0.0));
+}
