@@ -165,15 +165,19 @@ async fn run(
     let mut interval = tokio::time::interval(clock.control_period());
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut step: u64 = 0;
-    let mut sigterm = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        .context("installing the SIGTERM handler")?;
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
+    let mut sigint = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
+    // Every link task holds a sender: once they have all ended (a lost serial port), the
+    // vehicle keeps running, motors under its control, without ground stations.
+    let mut inbound_open = true;
     let now = |step: u64| Now {
         sim_s: step as f64 * CONTROL_DT_S,
         wall_s: clock.wall_s(),
     };
     loop {
         tokio::select! {
-            _ = tokio::signal::ctrl_c() => { tracing::info!("SIGINT: stopping"); break; }
+            _ = sigint.recv() => { tracing::info!("SIGINT: stopping"); break; }
             _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break; }
             _ = interval.tick() => {
                 let t = now(step);
@@ -188,10 +192,13 @@ async fn run(
                 vehicle.tick(t, &mut out);
                 step += 1;
             }
-            m = in_rx.recv() => {
-                let Some(m) = m else { break };
-                vehicle.handle(now(step), m.peer, &m.msg, &mut out);
-            }
+            m = in_rx.recv(), if inbound_open => match m {
+                Some(m) => vehicle.handle(now(step), m.peer, &m.msg, &mut out),
+                None => {
+                    tracing::error!("every MAVLink link has ended");
+                    inbound_open = false;
+                }
+            },
         }
         for o in out.drain(..) {
             if let dialect::MavMessage::STATUSTEXT(t) = &o.msg {

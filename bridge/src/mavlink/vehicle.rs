@@ -142,6 +142,8 @@ pub struct Vehicle {
     wheels: WheelCommand,
     sticks: Option<Sticks>,
     guided: Option<LatLon>,
+    /// The target the autopilot's leg was last set to in GUIDED or RTL.
+    leg_for: Option<LatLon>,
     rates: Rates,
     gcs_heartbeat_wall_s: Option<f64>,
     failsafe: bool,
@@ -218,6 +220,7 @@ impl Vehicle {
             wheels: WheelCommand::STOP,
             sticks: None,
             guided: None,
+            leg_for: None,
             rates: Rates::default(),
             gcs_heartbeat_wall_s: None,
             failsafe: false,
@@ -327,7 +330,7 @@ impl Vehicle {
                     c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
                 ];
                 let mut then = Vec::new();
-                let r = self.command(c.command, p, None, &mut then);
+                let r = self.command(c.command, p, None, Dest::Link(peer.link), &mut then);
                 // The ACK first, then what the command sends (REQUEST_MESSAGE's message).
                 self.ack(peer, c.command, r, out);
                 out.append(&mut then);
@@ -344,7 +347,7 @@ impl Vehicle {
                     c.z,
                 ];
                 let mut then = Vec::new();
-                let r = self.command(c.command, p, Some(pos), &mut then);
+                let r = self.command(c.command, p, Some(pos), Dest::Link(peer.link), &mut then);
                 self.ack(peer, c.command, r, out);
                 out.append(&mut then);
             }
@@ -493,6 +496,7 @@ impl Vehicle {
         cmd: MavCmd,
         p: [f32; 7],
         pos: Option<(f64, f64)>,
+        reply: Dest,
         out: &mut Vec<Out>,
     ) -> MavResult {
         use MavCmd as C;
@@ -607,30 +611,36 @@ impl Vehicle {
                 }
                 match self.build(id as u32) {
                     Some(m) => {
-                        out.push(out_all(m));
+                        out.push(Out { to: reply, msg: m });
                         R::MAV_RESULT_ACCEPTED
                     }
                     None => R::MAV_RESULT_DENIED,
                 }
             }
             C::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
-                out.push(out_all(self.autopilot_version()));
+                out.push(Out {
+                    to: reply,
+                    msg: self.autopilot_version(),
+                });
                 R::MAV_RESULT_ACCEPTED
             }
             C::MAV_CMD_GET_HOME_POSITION => {
-                out.push(out_all(self.home_position()));
+                out.push(Out {
+                    to: reply,
+                    msg: self.home_position(),
+                });
                 R::MAV_RESULT_ACCEPTED
             }
             _ => R::MAV_RESULT_UNSUPPORTED,
         }
     }
 
+    /// GUIDED: drive to `target` (the leg is set at the next control step).
     fn go_to(&mut self, target: LatLon) {
-        self.guided = Some(target);
-        if let Some(from) = self.position()
-            && let Some(m) = exec::leg(from, target)
-        {
-            self.ap.set_mission(m);
+        // A ground station streaming the same target does not restart the leg.
+        if self.guided != Some(target) {
+            self.guided = Some(target);
+            self.leg_for = None;
         }
     }
 
@@ -688,13 +698,13 @@ impl Vehicle {
         }
         match mode {
             Mode::Auto => self.exec.resume(),
-            Mode::Rtl => self.go_to(self.home),
             Mode::Guided => {
                 // Stay where we are until a target comes.
                 self.guided = None;
             }
-            Mode::Hold | Mode::Manual => {}
+            Mode::Rtl | Mode::Hold | Mode::Manual => {}
         }
+        self.leg_for = None;
         if mode != Mode::Auto {
             let _ = self.ap.set_speed(None);
         }
@@ -811,7 +821,34 @@ impl Vehicle {
                     tramline_core::autopilot::AutopilotState::Arrived
                         | tramline_core::autopilot::AutopilotState::Done
                 );
-                if self.mode == Mode::Guided && self.guided.is_none() {
+                let target = if self.mode == Mode::Rtl {
+                    Some(self.home)
+                } else {
+                    self.guided
+                };
+                if let Some(target) = target
+                    && self.leg_for != Some(target)
+                {
+                    // A new target: the leg from here starts at the next step (this step's
+                    // output was for the old one). Without a position yet, wait.
+                    if let Some(from) = self.position() {
+                        match exec::leg(from, target) {
+                            Some(m) => {
+                                self.ap.set_mission(m);
+                                self.leg_for = Some(target);
+                            }
+                            None => {
+                                // Already there.
+                                self.leg_for = Some(target);
+                                self.guided = None;
+                                if self.mode == Mode::Rtl {
+                                    let _ = self.set_mode(Mode::Hold, out);
+                                }
+                            }
+                        }
+                    }
+                    WheelCommand::STOP
+                } else if target.is_none() {
                     WheelCommand::STOP
                 } else if arrived {
                     if self.mode == Mode::Rtl {
