@@ -240,3 +240,16 @@ def test_arming_refused_without_position_then_forced(tramline_bin, tmp_path):
         assert ack.result == mavlink.MAV_RESULT_DENIED
     finally:
         b.stop()
+
+
+def test_a_500_item_mission_uploads_and_downloads(bridge):
+    from mavlink_helpers import offset
+    items = [waypoint(0, *HOME, frame=mavlink.MAV_FRAME_GLOBAL)] + [
+        waypoint(i, *offset(i * 0.5, (i % 2) * 3.0)) for i in range(1, 500)
+    ]
+    ack = bridge.upload(items, timeout=120)
+    assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED
+    got = bridge.download(timeout=120)
+    assert [(m.seq, m.x, m.y) for m in got] == [(it[0], it[9], it[10]) for it in items]
+    cur = bridge.recv("MISSION_CURRENT", 5.0)
+    assert cur.total == 499 and cur.mission_state == mavlink.MISSION_STATE_NOT_STARTED

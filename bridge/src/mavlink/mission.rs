@@ -144,8 +144,9 @@ impl Item {
         if !GLOBAL_FRAMES.contains(&self.frame) && self.frame != FRAME_MISSION {
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
         }
-        if self.is_nav() && self.frame == FRAME_MISSION && self.seq != 0 {
-            // A navigation command needs a position.
+        if self.command == super::exec::NAV_WAYPOINT && self.frame == FRAME_MISSION && self.seq != 0
+        {
+            // A waypoint needs a position (RTL and the DO_ commands do not).
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
         }
         if GLOBAL_FRAMES.contains(&self.frame) {

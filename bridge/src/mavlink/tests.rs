@@ -637,3 +637,140 @@ fn prearm_checks_refuse_without_a_fix_and_force_arms() {
     let w = v.control(at(0.1), None, None, true, &mut out);
     assert_eq!((w.left_mps, w.right_mps), (0.0, 0.0));
 }
+
+#[test]
+fn mission_commands_hold_speed_delay_skip_home_and_rtl() {
+    let mut v = vehicle();
+    let f = EnuFrame::new(v.home()).unwrap();
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    let mut items = waypoint_items(HOME, &[p(0.0, 5.0), p(4.0, 5.0)]);
+    items[1].params[0] = 3.0; // hold 3 s at the first waypoint
+    let nav2 = items[2];
+    let do_item = |command: u16, params: [f32; 4]| Item {
+        seq: 0,
+        frame: super::mission::FRAME_MISSION,
+        command,
+        current: 0,
+        autocontinue: 1,
+        params,
+        x: 0,
+        y: 0,
+        z: 0.0,
+    };
+    let speed = do_item(178, [1.0, 0.5, -1.0, 0.0]);
+    let delay = do_item(112, [2.0, 0.0, 0.0, 0.0]);
+    let camera = do_item(203, [0.0; 4]);
+    let set_home = do_item(179, [1.0, 0.0, 0.0, 0.0]);
+    let rtl = do_item(20, [0.0; 4]);
+    let items = vec![
+        items[0], items[1], speed, delay, camera, set_home, nav2, rtl,
+    ];
+    v.load_mission(items).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 5).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    let mut reached = Vec::new();
+    let mut texts = Vec::new();
+    let mut max_speed_leg2: f64 = 0.0;
+    let mut t_reached1 = None;
+    let mut t_moving_again = None;
+    for k in 20..4000u64 {
+        let outs = drive(&mut v, &mut sitl, k, 1, |_, _, _| {});
+        let t = k as f64 * 0.1;
+        for o in outs {
+            match o.msg {
+                MavMessage::MISSION_ITEM_REACHED(r) => {
+                    reached.push(r.seq);
+                    if r.seq == 1 {
+                        t_reached1 = Some(t);
+                    }
+                }
+                MavMessage::STATUSTEXT(s) => texts.push(super::text(&s.text)),
+                _ => {}
+            }
+        }
+        let w = v.wheels();
+        let moving = w.left_mps != 0.0 || w.right_mps != 0.0;
+        if t_reached1.is_some() && t_moving_again.is_none() && moving {
+            t_moving_again = Some(t);
+        }
+        if reached.len() == 1 && moving {
+            max_speed_leg2 = max_speed_leg2.max(w.left_mps.abs()).max(w.right_mps.abs());
+        }
+        if v.mission_complete() {
+            break;
+        }
+    }
+    assert_eq!(reached, vec![1, 6, 7], "{texts:?}");
+    assert!(
+        texts.iter().any(|t| t.contains("#4") && t.contains("203")),
+        "{texts:?}"
+    );
+    assert!(texts.contains(&"Mission complete".to_string()));
+    // Held 3 s, then waited 2 s, before driving on.
+    let waited = t_moving_again.unwrap() - t_reached1.unwrap();
+    assert!(waited >= 5.0 - 1e-9, "moved again after {waited} s");
+    // DO_CHANGE_SPEED 0.5 m/s applies to the next leg.
+    assert!(max_speed_leg2 <= 0.5 + 1e-9, "{max_speed_leg2}");
+    // Home moved to the first waypoint; RTL went back there.
+    let (lat1, lon1) = p(0.0, 5.0);
+    let wp1 = LatLon::new(lat1, lon1).unwrap();
+    assert!(distance_m(f.to_local(v.home()), f.to_local(wp1)) < 0.3);
+    assert!(distance_m(f.to_local(sitl.truth()), f.to_local(v.home())) < 0.3);
+}
+
+#[test]
+fn xtrack_error_is_positive_left_as_ardupilot() {
+    let mut v = vehicle();
+    let f = EnuFrame::new(v.home()).unwrap();
+    // The robot starts 1 m east (right) of a south–north leg through x = 0.
+    let start = f.to_geodetic(tramline_core::geo::En {
+        east_m: 1.0,
+        north_m: 0.0,
+    });
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    v.load_mission(waypoint_items(HOME, &[p(0.0, 0.0), p(0.0, 30.0)]))
+        .unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), start, 0.0, 6).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    // Drive to the first waypoint (0, 0), then a little way up the leg.
+    let mut reached_first = false;
+    for k in 20..2000u64 {
+        let outs = drive(&mut v, &mut sitl, k, 1, |_, _, _| {});
+        reached_first |= outs
+            .iter()
+            .any(|o| matches!(&o.msg, MavMessage::MISSION_ITEM_REACHED(r) if r.seq == 1));
+        if reached_first {
+            break;
+        }
+    }
+    assert!(reached_first);
+    let core_xte = v.last_output().and_then(|o| o.tracking).map(|t| t.xte_m);
+    let Some(MavMessage::NAV_CONTROLLER_OUTPUT(n)) =
+        v.build(super::telemetry::NAV_CONTROLLER_OUTPUT)
+    else {
+        panic!("no NAV_CONTROLLER_OUTPUT in AUTO");
+    };
+    let core_xte = core_xte.unwrap();
+    assert!(
+        (f64::from(n.xtrack_error) + core_xte).abs() < 1e-6,
+        "{n:?} vs {core_xte}"
+    );
+}
