@@ -774,3 +774,99 @@ fn xtrack_error_is_positive_left_as_ardupilot() {
         "{n:?} vs {core_xte}"
     );
 }
+
+#[test]
+fn gcs_failsafe_holds_and_rc_override_drives() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 7).unwrap();
+    let mut out = Vec::new();
+    let set = |name: &str, value: f32| {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: super::chars(name),
+            param_type: MavParamType::MAV_PARAM_TYPE_INT8,
+        })
+    };
+    v.handle(at(0.0), GCS, &set("FS_GCS_ENABLE", 1.0), &mut out);
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    });
+    let rc = MavMessage::RC_CHANNELS_OVERRIDE(RC_CHANNELS_OVERRIDE_DATA {
+        chan1_raw: 1500,
+        chan3_raw: 2000,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    drive(&mut v, &mut sitl, 0, 20, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &hb, out)
+    });
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(0.0), &mut out);
+    // Full throttle on channel 3 while the ground station's heartbeats come.
+    drive(&mut v, &mut sitl, 20, 20, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &hb, out);
+        v.handle(at(k as f64 * 0.1), GCS, &rc, out);
+    });
+    assert!((v.wheels().left_mps - 1.0).abs() < 1e-9, "{:?}", v.wheels());
+    assert_eq!(v.mode(), Mode::Manual);
+    // The heartbeats stop: after FS_TIMEOUT (5 s) the vehicle holds.
+    let outs = drive(&mut v, &mut sitl, 40, 70, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &rc, out)
+    });
+    assert_eq!(v.mode(), Mode::Hold);
+    assert_eq!(v.wheels().left_mps, 0.0);
+    assert!(outs.iter().any(|o| matches!(&o.msg, MavMessage::HEARTBEAT(h) if h.system_status == MavState::MAV_STATE_CRITICAL)));
+}
+
+#[test]
+fn message_intervals_are_honoured() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    let count = |out: &[Out]| {
+        out.iter()
+            .filter(|o| matches!(o.msg, MavMessage::SYS_STATUS(_)))
+            .count()
+    };
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [1.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    out.clear();
+    for k in 0..100 {
+        v.tick(at(f64::from(k) * 0.01 + 0.001), &mut out);
+    }
+    // 10 Hz over one second of ticks every 10 ms.
+    assert!((9..=11).contains(&count(&out)), "{}", count(&out));
+    out.clear();
+    v.handle(
+        at(1.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    out.clear();
+    for k in 0..100 {
+        v.tick(at(1.0 + f64::from(k) * 0.01), &mut out);
+    }
+    assert_eq!(count(&out), 0);
+}
