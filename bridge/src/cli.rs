@@ -57,7 +57,8 @@ time); telemetry rates and protocol timeouts stay on the wall clock.
 Parameters (ArduPilot names where they exist: WP_SPEED, WP_RADIUS, FS_GCS_ENABLE, FS_TIMEOUT,
 ARMING_CHECK; TL_* for Tramline's: TL_DEADBAND, TL_CORR_RATIO, TL_CAL_MODE, TL_COMPASS_OFS,
 TL_DEV_A..E, ...) persist in STATE_DIR/params.parm. A file that does not parse is refused with
-its line named, moved aside to params.parm.bad-N, and the defaults are used.
+its line named, moved aside to params.parm.bad-N, and the defaults are used. The mission
+persists in STATE_DIR/mission.plan.
 
 Stop with Ctrl-C or SIGTERM: the motors are commanded to stop first. See docs/run.md.";
 
@@ -121,8 +122,8 @@ pub struct RunArgs {
     /// Run the robot's clock this many times faster than real time (SITL).
     #[arg(long, default_value_t = 1.0)]
     pub speedup: f64,
-    /// Where parameters are kept (params.parm). Default: $XDG_STATE_HOME/tramline, else
-    /// ~/.local/state/tramline.
+    /// Where parameters (params.parm) and the mission (mission.plan) are kept across restarts.
+    /// Default: $XDG_STATE_HOME/tramline, else ~/.local/state/tramline.
     #[arg(long, value_name = "DIR")]
     pub state_dir: Option<PathBuf>,
     /// A mission to load at start: a QGroundControl .plan (surveys expanded) or a

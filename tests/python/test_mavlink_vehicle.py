@@ -253,3 +253,19 @@ def test_a_500_item_mission_uploads_and_downloads(bridge):
     assert [(m.seq, m.x, m.y) for m in got] == [(it[0], it[9], it[10]) for it in items]
     cur = bridge.recv("MISSION_CURRENT", 5.0)
     assert cur.total == 499 and cur.mission_state == mavlink.MISSION_STATE_NOT_STARTED
+
+
+def test_the_mission_survives_a_restart(tramline_bin, tmp_path):
+    b = Bridge(tramline_bin, tmp_path / "state")
+    items = small_mission()
+    try:
+        b.start()
+        assert b.upload(items).type == mavlink.MAV_MISSION_ACCEPTED
+        first = [m.to_dict() for m in b.download()]
+        assert b.stop() == 0
+        b.start()
+        again = [m.to_dict() for m in b.download()]
+    finally:
+        b.stop()
+    strip = lambda d: {k: v for k, v in d.items() if k not in ("target_system", "target_component")}
+    assert [strip(d) for d in again] == [strip(d) for d in first]

@@ -116,12 +116,38 @@ async fn run(
         ),
     };
     let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store))?;
+    // The mission: --mission, else the one stored by the last run (moved aside if it does
+    // not load, like a refused parameter file).
+    let mission_file = state_dir.join("mission.plan");
+    let (items, from_state) = match items {
+        Some(i) => (Some(i), false),
+        None if mission_file.exists() => match plan::load(&mission_file) {
+            Ok(i) => (Some(i), true),
+            Err(e) => {
+                let aside = mission_file.with_extension("plan.bad");
+                let _ = std::fs::rename(&mission_file, &aside);
+                let w = format!("{e}; refused, moved to {}", aside.display());
+                tracing::error!("{w}");
+                eprintln!("tramline: warning: {w}");
+                (None, false)
+            }
+        },
+        None => (None, false),
+    };
     if let Some(items) = items {
         let n = items.len();
-        vehicle
-            .load_mission(items)
-            .map_err(|e| InputError::Arg(format!("--mission: {e}")))?;
+        vehicle.load_mission(items).map_err(|e| {
+            InputError::Arg(if from_state {
+                format!("{}: {e}", mission_file.display())
+            } else {
+                format!("--mission: {e}")
+            })
+        })?;
         tracing::info!("mission of {n} items loaded");
+    }
+    vehicle.mission_file = Some(mission_file);
+    if !from_state && a.mission.is_some() {
+        vehicle.save_mission()?;
     }
     let mut devices: Box<dyn Devices> =
         Box::new(Sitl::new(&SimConfig::paper(), home, a.heading, a.seed)?);

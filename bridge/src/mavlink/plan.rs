@@ -233,6 +233,7 @@ fn params_json(it: &Item) -> Value {
 /// A `.plan` of `items` (item 0 home), as QGroundControl writes one.
 pub fn to_plan(items: &[Item]) -> String {
     let home = items.first().and_then(Item::lat_lon).unwrap_or((0.0, 0.0));
+    let home_alt = items.first().map_or(0.0, |h| f64::from(h.z));
     let list: Vec<Value> = items
         .iter()
         .skip(1)
@@ -261,7 +262,7 @@ pub fn to_plan(items: &[Item]) -> String {
             "globalPlanAltitudeMode": 1,
             "vehicleType": 10,
             "version": 2,
-            "plannedHomePosition": [home.0, home.1, 0],
+            "plannedHomePosition": [home.0, home.1, home_alt],
             "items": list,
         }
     });

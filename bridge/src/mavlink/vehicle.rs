@@ -150,6 +150,8 @@ pub struct Vehicle {
     now: Now,
     /// Frames decoded and skipped on all links (for SYS_STATUS drop rate).
     pub comm_errors: u64,
+    /// Where the stored mission is kept across restarts (written on every change).
+    pub mission_file: Option<std::path::PathBuf>,
 }
 
 fn out_all(msg: MavMessage) -> Out {
@@ -226,6 +228,7 @@ impl Vehicle {
             failsafe: false,
             now: Now::default(),
             comm_errors: 0,
+            mission_file: None,
         })
     }
 
@@ -456,11 +459,42 @@ impl Vehicle {
 
     fn mission_changed(&mut self, c: Change, out: &mut Vec<Out>) {
         if c == Change::Replaced {
+            if let Some(path) = &self.mission_file {
+                let r = self.save_mission();
+                if let Err(e) = r {
+                    tracing::error!("saving the mission to {}: {e:#}", path.display());
+                    out.push(statustext(
+                        MavSeverity::MAV_SEVERITY_ERROR,
+                        "mission not saved",
+                    ));
+                }
+            }
             self.exec.reset();
             if self.mode == Mode::Auto {
                 self.exec.resume();
             }
             out.push(out_all(self.mission_current()));
+        }
+    }
+
+    /// Writes the stored mission to [`Vehicle::mission_file`] (removes the file when the
+    /// mission is empty).
+    ///
+    /// # Errors
+    ///
+    /// The I/O error.
+    pub fn save_mission(&self) -> anyhow::Result<()> {
+        let Some(path) = &self.mission_file else {
+            return Ok(());
+        };
+        if self.mission.items().is_empty() {
+            match std::fs::remove_file(path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e.into()),
+                _ => Ok(()),
+            }
+        } else {
+            let text = super::plan::to_plan(self.mission.items());
+            crate::tracks::write_atomic(path, text.as_bytes())
         }
     }
 
