@@ -870,3 +870,65 @@ fn message_intervals_are_honoured() {
     }
     assert_eq!(count(&out), 0);
 }
+
+/// The paper's field (18 lines × 30 m, 0.7 m apart) as a MAVLink mission, driven in AUTO in
+/// SITL: every waypoint reached in order, and the cross-track error of the true track on the
+/// lines comparable to the core-only replay (`tramline sim`, the same plant and autopilot).
+#[test]
+fn the_paper_field_through_mavlink() {
+    use tramline_core::analysis::signed_xte_m;
+    use tramline_core::mission::{FieldPattern, Side};
+    let mut v = vehicle();
+    let start = v.home();
+    let pattern = FieldPattern {
+        start,
+        bearing_deg: 0.0,
+        lines: 18,
+        length_m: 30.0,
+        spacing_m: 0.7,
+        side: Side::default(),
+    };
+    let wps: Vec<LatLon> = pattern.mission().unwrap().waypoints();
+    let pts: Vec<(f64, f64)> = wps.iter().map(|p| (p.lat_deg, p.lon_deg)).collect();
+    let items = waypoint_items(HOME, &pts);
+    assert_eq!(items.len(), 37);
+    v.load_mission(items).unwrap();
+    let f = EnuFrame::new(start).unwrap();
+    let local: Vec<_> = wps.iter().map(|p| f.to_local(*p)).collect();
+    let mut sitl = Sitl::new(&SimConfig::paper(), start, 20.0, 1).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    let mut reached: Vec<u16> = Vec::new();
+    let mut xte_cm: Vec<f64> = Vec::new();
+    for k in 20..20_000u64 {
+        for o in drive(&mut v, &mut sitl, k, 1, |_, _, _| {}) {
+            if let MavMessage::MISSION_ITEM_REACHED(r) = o.msg {
+                reached.push(r.seq);
+            }
+        }
+        // Driving line j (items 2j−1 → 2j, 1-based) once item 2j−1 is reached.
+        let last = reached.last().copied().unwrap_or(0);
+        let w = v.wheels();
+        let driving = w.left_mps > 0.0 && w.right_mps > 0.0;
+        if last % 2 == 1 && driving {
+            let a = local[usize::from(last) - 1];
+            let b = local[usize::from(last)];
+            let p = f.to_local(sitl.truth());
+            xte_cm.push(signed_xte_m(p, a, b).unwrap().abs() * 100.0);
+        }
+        if v.mission_complete() {
+            break;
+        }
+    }
+    assert_eq!(reached, (1..=36).collect::<Vec<u16>>());
+    let mean = xte_cm.iter().sum::<f64>() / xte_cm.len() as f64;
+    let max = xte_cm.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "field through MAVLink: {} samples, mean |XTE| {mean:.2} cm, max {max:.2} cm",
+        xte_cm.len()
+    );
+    assert!(xte_cm.len() > 4000, "{}", xte_cm.len());
+    assert!(mean < 30.0 && max < 60.0, "mean {mean} cm, max {max} cm");
+}
