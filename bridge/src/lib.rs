@@ -9,19 +9,25 @@
 //! | module | what |
 //! |---|---|
 //! | [`cli`] | the command line (clap) |
-//! | [`commands`] | one module per subcommand: `sim`, `calibrate`, `xte` |
+//! | [`commands`] | one module per subcommand: `sim`, `calibrate`, `xte`, `run`, `mission` |
+//! | [`mavlink`] | MAVLink 2 towards ground stations: links, the vehicle state machine, mission and parameter protocols |
+//! | [`sitl`] | the simulated robot behind those traits |
+//! | [`clock`] | real time or `--speedup N` |
 //! | [`report`] | `report.json` and the table beside the paper's Table 2 |
 //! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
 //! | [`plot`] | `tracks.png` |
 //! | [`input`] | users' CSV files, with errors naming file, line and column |
 //! | [`error`] | the user-input error (exit status 2) |
-//! | [`devices`] | GPS, HMR3000 and RoboteQ: codecs, drivers, device simulators, `robot.toml` |
+//! | [`devices`] | GPS, HMR3000 and RoboteQ: codecs, drivers, device simulators, `robot.toml`; the source/sink traits the control loop polls |
 
 pub mod cli;
+pub mod clock;
 pub mod commands;
 pub mod devices;
 pub mod error;
 pub mod input;
+pub mod mavlink;
 pub mod plot;
 pub mod report;
+pub mod sitl;
 pub mod tracks;

@@ -23,6 +23,8 @@ fn main() -> ExitCode {
         Command::Bench(tramline_bridge::cli::BenchCommand::Guidance(a)) => {
             commands::bench::guidance(a)
         }
+        Command::Run(a) => commands::run::main(a),
+        Command::Mission(m) => commands::mission::main(m),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

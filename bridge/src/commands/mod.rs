@@ -2,5 +2,7 @@
 
 pub mod bench;
 pub mod calibrate;
+pub mod mission;
+pub mod run;
 pub mod sim;
 pub mod xte;

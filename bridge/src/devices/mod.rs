@@ -26,6 +26,9 @@ pub mod nmea;
 pub mod port;
 pub mod roboteq;
 pub mod simulators;
+pub mod sources;
+
+pub use sources::{CompassSource, DeviceError, Devices, GpsSource, MotorSink};
 
 /// Counts a decoder keeps: lines accepted, lines refused, and the last reason.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]

@@ -401,6 +401,28 @@ impl Guidance {
         }
     }
 
+    /// The same law with arrival radius `radius_m` (checked when the law is validated).
+    pub fn with_arrival_radius(self, radius_m: f64) -> Self {
+        match self {
+            Self::Paper(mut a) => {
+                a.params.arrival_radius_m = radius_m;
+                Self::Paper(a)
+            }
+            Self::PurePursuit(mut l) => {
+                l.params.common.arrival_radius_m = radius_m;
+                Self::PurePursuit(l)
+            }
+            Self::Stanley(mut l) => {
+                l.params.common.arrival_radius_m = radius_m;
+                Self::Stanley(l)
+            }
+            Self::Tramline(mut l) => {
+                l.params.common.arrival_radius_m = radius_m;
+                Self::Tramline(l)
+            }
+        }
+    }
+
     /// Checks the parameters.
     pub fn validate(self) -> Result<Self, GuideError> {
         Ok(match self {

@@ -1,0 +1,934 @@
+//! Tests of the vehicle state machine: identity, parameters, the mission protocol (also under
+//! packet loss and duplication), and a mission driven to the end in SITL.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, deprecated)]
+
+use tramline_core::autopilot::AutopilotConfig;
+use tramline_core::geo::{EnuFrame, LatLon, distance_m};
+use tramline_core::sim::SimConfig;
+
+use super::dialect::*;
+use super::mission::Item;
+use super::params::Params;
+use super::plan::waypoint_items;
+use super::vehicle::{Mode, Now, Vehicle, VehicleConfig};
+use super::{Dest, LinkId, Out, Peer};
+use crate::devices::{CompassSource, GpsSource, MotorSink};
+use crate::sitl::Sitl;
+
+const HOME: (f64, f64) = (36.94, 30.84);
+const GCS: Peer = Peer {
+    link: LinkId(0),
+    system: 255,
+    component: 190,
+};
+
+/// The vehicle's address, as a ground station targets it.
+const VEHICLE: Peer = Peer {
+    link: LinkId(0),
+    system: 1,
+    component: 1,
+};
+
+fn vehicle() -> Vehicle {
+    let cfg = VehicleConfig {
+        autopilot: AutopilotConfig::default(),
+        home: LatLon::new(HOME.0, HOME.1).unwrap(),
+        version: (0, 1, 0),
+    };
+    Vehicle::new(cfg, Params::default(), None).unwrap()
+}
+
+fn at(t: f64) -> Now {
+    Now {
+        sim_s: t,
+        wall_s: t,
+    }
+}
+
+fn cmd(command: MavCmd, p: [f32; 7]) -> MavMessage {
+    MavMessage::COMMAND_LONG(COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: 1,
+        target_component: 1,
+        confirmation: 0,
+    })
+}
+
+fn acks(out: &[Out]) -> Vec<(MavCmd, MavResult)> {
+    out.iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::COMMAND_ACK(a) => Some((a.command, a.result)),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A few north-going waypoints from home.
+fn square_items() -> Vec<Item> {
+    let f = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap()).unwrap();
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    waypoint_items(HOME, &[p(0.0, 8.0), p(3.0, 8.0), p(3.0, 0.0)])
+}
+
+#[test]
+fn heartbeat_and_capabilities() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    v.tick(at(0.0), &mut out);
+    let hb = out.iter().find_map(|o| match &o.msg {
+        MavMessage::HEARTBEAT(h) => Some(h.clone()),
+        _ => None,
+    });
+    let hb = hb.unwrap();
+    assert_eq!(hb.mavtype, MavType::MAV_TYPE_GROUND_ROVER);
+    assert_eq!(hb.autopilot, MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA);
+    assert_eq!(hb.custom_mode, 4);
+    assert!(
+        hb.base_mode
+            .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+    );
+    out.clear();
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [148.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    let av = out.iter().find_map(|o| match &o.msg {
+        MavMessage::AUTOPILOT_VERSION(a) => Some(a.clone()),
+        _ => None,
+    });
+    let caps = av.unwrap().capabilities;
+    assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
+    assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    out.clear();
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]),
+        &mut out,
+    );
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_NAV_TAKEOFF,
+            MavResult::MAV_RESULT_UNSUPPORTED
+        )]
+    );
+    // For another system: ignored.
+    out.clear();
+    let mut other = cmd(MavCmd::MAV_CMD_NAV_TAKEOFF, [0.0; 7]);
+    if let MavMessage::COMMAND_LONG(c) = &mut other {
+        c.target_system = 7;
+    }
+    v.handle(at(0.0), GCS, &other, &mut out);
+    assert!(out.is_empty());
+}
+
+#[test]
+fn parameters_list_and_set() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    v.handle(
+        at(0.0),
+        GCS,
+        &MavMessage::PARAM_REQUEST_LIST(PARAM_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+        }),
+        &mut out,
+    );
+    let vals: Vec<PARAM_VALUE_DATA> = out
+        .iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(vals.len(), super::params::PARAMS.len());
+    for (i, p) in vals.iter().enumerate() {
+        assert_eq!(usize::from(p.param_index), i);
+        assert_eq!(usize::from(p.param_count), vals.len());
+    }
+    out.clear();
+    let set = |name: &str, value: f32| {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: super::chars(name),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        })
+    };
+    v.handle(at(0.0), GCS, &set("TL_DEADBAND", 4.5), &mut out);
+    let pv = out.iter().find_map(|o| match &o.msg {
+        MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+        _ => None,
+    });
+    assert_eq!(pv.unwrap().param_value, 4.5);
+    assert_eq!(v.params().get("TL_DEADBAND"), 4.5);
+    out.clear();
+    // Refused, and the old value re-sent.
+    v.handle(at(0.0), GCS, &set("TL_DEADBAND", 400.0), &mut out);
+    let pv = out.iter().find_map(|o| match &o.msg {
+        MavMessage::PARAM_VALUE(p) => Some(p.clone()),
+        _ => None,
+    });
+    assert_eq!(pv.unwrap().param_value, 4.5);
+}
+
+/// A ground station's upload, retrying like QGC, through a link that loses and duplicates.
+fn upload_through(v: &mut Vehicle, items: &[Item], loss: f64, dup: f64, seed: u64) -> (bool, u32) {
+    let mut rng = seed;
+    let mut rand = move || {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let count = MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+        count: items.len() as u16,
+        target_system: 1,
+        target_component: 1,
+        mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+        opaque_id: 0,
+    });
+    let mut to_vehicle: Vec<MavMessage> = Vec::new();
+    let mut t = 0.0;
+    let mut last_gcs_send = 0.0;
+    let mut gcs_sent_count = false;
+    let mut done = false;
+    let mut rounds = 0;
+    for _ in 0..20_000 {
+        rounds += 1;
+        t += 0.01;
+        let mut out = Vec::new();
+        // GCS → vehicle, lossy.
+        if !gcs_sent_count || (t - last_gcs_send > 1.5 && !done) {
+            to_vehicle.push(count.clone());
+            gcs_sent_count = true;
+            last_gcs_send = t;
+        }
+        for m in std::mem::take(&mut to_vehicle) {
+            if rand() < loss {
+                continue;
+            }
+            let copies = if rand() < dup { 2 } else { 1 };
+            for _ in 0..copies {
+                v.handle(at(t), GCS, &m, &mut out);
+            }
+        }
+        v.tick(at(t), &mut out);
+        // Vehicle → GCS, lossy; the GCS answers requests and watches for the ACK.
+        for o in out {
+            assert!(o.to == Dest::All || o.to == Dest::Link(GCS.link));
+            if rand() < loss {
+                continue;
+            }
+            match o.msg {
+                MavMessage::MISSION_REQUEST_INT(r) => {
+                    let it = items[usize::from(r.seq)];
+                    let copies = if rand() < dup { 2 } else { 1 };
+                    for _ in 0..copies {
+                        to_vehicle.push(super::mission::item_message(&it, VEHICLE));
+                    }
+                    last_gcs_send = t;
+                }
+                MavMessage::MISSION_ACK(a) => {
+                    assert_eq!(a.mavtype, MavMissionResult::MAV_MISSION_ACCEPTED, "{a:?}");
+                    done = true;
+                }
+                _ => {}
+            }
+        }
+        if done && !v.items().is_empty() {
+            break;
+        }
+    }
+    (done, rounds)
+}
+
+#[test]
+fn upload_survives_loss_and_duplication() {
+    let mut items = square_items();
+    // A longer mission: 60 items.
+    let extra = items[1];
+    while items.len() < 60 {
+        let mut e = extra;
+        e.seq = items.len() as u16;
+        e.x += items.len() as i32 * 10;
+        items.push(e);
+    }
+    for seed in 1..=5u64 {
+        let mut v = vehicle();
+        let (done, _) = upload_through(&mut v, &items, 0.2, 0.2, seed * 7919);
+        assert!(done, "seed {seed}: upload did not complete");
+        assert_eq!(v.items(), &items[..], "seed {seed}");
+    }
+}
+
+#[test]
+fn invalid_item_is_refused_and_old_mission_kept() {
+    let mut v = vehicle();
+    let good = square_items();
+    let (done, _) = upload_through(&mut v, &good, 0.0, 0.0, 1);
+    assert!(done);
+    let mut out = Vec::new();
+    v.handle(
+        at(100.0),
+        GCS,
+        &MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 2,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            opaque_id: 0,
+        }),
+        &mut out,
+    );
+    let mut bad = good[1];
+    bad.seq = 0;
+    bad.x = 950_000_000; // 95° N
+    out.clear();
+    v.handle(
+        at(100.1),
+        GCS,
+        &super::mission::item_message(&bad, VEHICLE),
+        &mut out,
+    );
+    let ack = out.iter().find_map(|o| match &o.msg {
+        MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+        _ => None,
+    });
+    assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X));
+    assert_eq!(v.items(), &good[..]);
+    // Fence uploads are refused, the type echoed.
+    out.clear();
+    v.handle(
+        at(101.0),
+        GCS,
+        &MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: 2,
+            target_system: 1,
+            target_component: 1,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+            opaque_id: 0,
+        }),
+        &mut out,
+    );
+    let ack = out.iter().find_map(|o| match &o.msg {
+        MavMessage::MISSION_ACK(a) => Some((a.mavtype, a.mission_type)),
+        _ => None,
+    });
+    assert_eq!(
+        ack,
+        Some((
+            MavMissionResult::MAV_MISSION_UNSUPPORTED,
+            MavMissionType::MAV_MISSION_TYPE_FENCE
+        ))
+    );
+    assert_eq!(v.items(), &good[..]);
+}
+
+#[test]
+fn sitl_mission_runs_to_the_end() {
+    let mut v = vehicle();
+    let items = square_items();
+    v.load_mission(items.clone()).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 3).unwrap();
+    let mut out = Vec::new();
+    let mut reached = Vec::new();
+    let mut complete = false;
+    let mut armed_at = None;
+    let mut done_at: Option<u64> = None;
+    for k in 0..6000u64 {
+        let t = at(k as f64 * 0.1);
+        let g = sitl.take_fix(t.sim_s);
+        let c = sitl.take_heading(t.sim_s);
+        let w = v.control(t, g, c, sitl.answering(), &mut out);
+        sitl.send(t.sim_s, w).unwrap();
+
+        v.tick(t, &mut out);
+        if k == 20 {
+            v.handle(
+                t,
+                GCS,
+                &cmd(
+                    MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                &mut out,
+            );
+            v.handle(
+                t,
+                GCS,
+                &cmd(
+                    MavCmd::MAV_CMD_DO_SET_MODE,
+                    [1.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                ),
+                &mut out,
+            );
+            assert_eq!(
+                acks(&out),
+                vec![
+                    (
+                        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                        MavResult::MAV_RESULT_ACCEPTED
+                    ),
+                    (MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED)
+                ]
+            );
+            armed_at = Some(k);
+        }
+        for o in out.drain(..) {
+            match o.msg {
+                MavMessage::MISSION_ITEM_REACHED(r) => reached.push(r.seq),
+                MavMessage::STATUSTEXT(s) if super::text(&s.text) == "Mission complete" => {
+                    complete = true
+                }
+                _ => {}
+            }
+        }
+        if complete {
+            if let Some(k0) = done_at {
+                if k > k0 + 50 {
+                    break;
+                }
+            } else {
+                done_at = Some(k);
+            }
+        }
+    }
+    assert!(armed_at.is_some());
+    assert_eq!(reached, vec![1, 2, 3]);
+    assert!(complete);
+    assert!(v.mission_complete());
+    assert_eq!(v.mode(), Mode::Auto);
+    let (lat, lon) = items[3].lat_lon().unwrap();
+    let last = LatLon::new(lat, lon).unwrap();
+    let f = EnuFrame::new(last).unwrap();
+    let d = distance_m(f.to_local(sitl.truth()), f.to_local(last));
+    let est = v.position().unwrap();
+    let de = distance_m(f.to_local(est), f.to_local(last));
+    eprintln!("final: truth {d:.3} m, estimate {de:.3} m from the last waypoint");
+    // Five seconds after the end, the robot rests within WP_RADIUS (0.2 m) of the last point.
+    assert!(d < 0.2 && de < 0.2, "stopped {d} m from the last waypoint");
+}
+
+#[test]
+fn random_messages_never_panic() {
+    use ::mavlink::{MavlinkVersion, Message as _};
+    let mut v = vehicle();
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut out = Vec::new();
+    let mut parsed = 0;
+    for round in 0..20 {
+        for id in 0..13_000u32 {
+            let mut payload = [0u8; 255];
+            let n = (next() % 256) as usize;
+            for b in payload.iter_mut().take(n) {
+                *b = next() as u8;
+            }
+            // Address it to us half of the time, so it is not just ignored.
+            if round % 2 == 0 && n > 31 {
+                payload[30] = 1;
+                payload[31] = 1;
+            }
+            if let Ok(m) = MavMessage::parse(MavlinkVersion::V2, id, &payload[..n]) {
+                parsed += 1;
+                v.handle(at(f64::from(round)), GCS, &m, &mut out);
+            }
+        }
+        v.tick(at(f64::from(round)), &mut out);
+        let _ = v.control(at(f64::from(round)), None, None, true, &mut out);
+        out.clear();
+    }
+    assert!(parsed > 1000, "{parsed}");
+    v.tick(at(100.0), &mut out);
+    assert!(
+        out.iter()
+            .any(|o| matches!(o.msg, MavMessage::HEARTBEAT(_)))
+    );
+}
+
+/// Runs the vehicle in SITL for `steps` control steps, calling `each(k, vehicle, out)` first.
+fn drive(
+    v: &mut Vehicle,
+    sitl: &mut Sitl,
+    from: u64,
+    steps: u64,
+    mut each: impl FnMut(u64, &mut Vehicle, &mut Vec<Out>),
+) -> Vec<Out> {
+    let mut all = Vec::new();
+    let mut out = Vec::new();
+    for k in from..from + steps {
+        let t = at(k as f64 * 0.1);
+        each(k, v, &mut out);
+        let g = sitl.take_fix(t.sim_s);
+        let c = sitl.take_heading(t.sim_s);
+        let w = v.control(t, g, c, sitl.answering(), &mut out);
+        sitl.send(t.sim_s, w).unwrap();
+        v.tick(t, &mut out);
+        all.append(&mut out);
+    }
+    all
+}
+
+fn set_mode(mode: f32) -> MavMessage {
+    cmd(
+        MavCmd::MAV_CMD_DO_SET_MODE,
+        [1.0, mode, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+fn arm() -> MavMessage {
+    cmd(
+        MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+    )
+}
+
+#[test]
+fn manual_sticks_drive_and_stop_when_input_stops() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 3).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(0.0), &mut out);
+    assert_eq!(v.mode(), Mode::Manual);
+    let sticks = MavMessage::MANUAL_CONTROL(MANUAL_CONTROL_DATA {
+        x: 500,
+        r: 0,
+        target: 1,
+        ..Default::default()
+    });
+    // Half stick forward for 2 s: both wheels at half TL_MAN_SPEED.
+    drive(&mut v, &mut sitl, 20, 20, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &sticks, out)
+    });
+    let w = v.wheels();
+    assert!(
+        (w.left_mps - 0.5).abs() < 1e-9 && (w.right_mps - 0.5).abs() < 1e-9,
+        "{w:?}"
+    );
+    // Sticks stop coming: the wheels stop within the stick timeout.
+    drive(&mut v, &mut sitl, 40, 10, |_, _, _| {});
+    assert_eq!(v.wheels().left_mps, 0.0);
+    let north = EnuFrame::new(v.home())
+        .unwrap()
+        .to_local(sitl.truth())
+        .north_m;
+    assert!(north > 0.5, "drove {north} m north");
+}
+
+#[test]
+fn guided_reposition_then_rtl_home_then_hold() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 4).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let f = EnuFrame::new(v.home()).unwrap();
+    let target = f.to_geodetic(tramline_core::geo::En {
+        east_m: 4.0,
+        north_m: 3.0,
+    });
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    let repo = cmd(
+        MavCmd::MAV_CMD_DO_REPOSITION,
+        [
+            -1.0,
+            1.0,
+            0.0,
+            f32::NAN,
+            target.lat_deg as f32,
+            target.lon_deg as f32,
+            0.0,
+        ],
+    );
+    out.clear();
+    v.handle(at(2.0), GCS, &repo, &mut out);
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_DO_REPOSITION,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    assert_eq!(v.mode(), Mode::Guided);
+    let outs = drive(&mut v, &mut sitl, 20, 600, |_, _, _| {});
+    assert!(
+        outs.iter()
+            .any(|o| matches!(o.msg, MavMessage::NAV_CONTROLLER_OUTPUT(_)))
+    );
+    // float lat/lon in COMMAND_LONG: a few centimetres of rounding.
+    let d = distance_m(f.to_local(sitl.truth()), f.to_local(target));
+    assert!(d < 0.5, "{d} m from the GUIDED target");
+    out.clear();
+    v.handle(
+        at(62.0),
+        GCS,
+        &cmd(MavCmd::MAV_CMD_NAV_RETURN_TO_LAUNCH, [0.0; 7]),
+        &mut out,
+    );
+    assert_eq!(v.mode(), Mode::Rtl);
+    drive(&mut v, &mut sitl, 620, 600, |_, _, _| {});
+    assert_eq!(v.mode(), Mode::Hold);
+    let d = distance_m(f.to_local(sitl.truth()), f.to_local(v.home()));
+    assert!(d < 0.5, "{d} m from home after RTL");
+}
+
+#[test]
+fn prearm_checks_refuse_without_a_fix_and_force_arms() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    v.handle(at(0.0), GCS, &arm(), &mut out);
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_FAILED
+        )]
+    );
+    assert!(!v.armed());
+    assert!(out.iter().any(|o| matches!(&o.msg, MavMessage::STATUSTEXT(s) if super::text(&s.text).starts_with("PreArm"))));
+    out.clear();
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, 21196.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    assert!(v.armed());
+    // Armed without sensors: the wheels stay stopped (the autopilot faults).
+    let w = v.control(at(0.1), None, None, true, &mut out);
+    assert_eq!((w.left_mps, w.right_mps), (0.0, 0.0));
+}
+
+#[test]
+fn mission_commands_hold_speed_delay_skip_home_and_rtl() {
+    let mut v = vehicle();
+    let f = EnuFrame::new(v.home()).unwrap();
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    let mut items = waypoint_items(HOME, &[p(0.0, 5.0), p(4.0, 5.0)]);
+    items[1].params[0] = 3.0; // hold 3 s at the first waypoint
+    let nav2 = items[2];
+    let do_item = |command: u16, params: [f32; 4]| Item {
+        seq: 0,
+        frame: super::mission::FRAME_MISSION,
+        command,
+        current: 0,
+        autocontinue: 1,
+        params,
+        x: 0,
+        y: 0,
+        z: 0.0,
+    };
+    let speed = do_item(178, [1.0, 0.5, -1.0, 0.0]);
+    let delay = do_item(112, [2.0, 0.0, 0.0, 0.0]);
+    let camera = do_item(203, [0.0; 4]);
+    let set_home = do_item(179, [1.0, 0.0, 0.0, 0.0]);
+    let rtl = do_item(20, [0.0; 4]);
+    let items = vec![
+        items[0], items[1], speed, delay, camera, set_home, nav2, rtl,
+    ];
+    v.load_mission(items).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 5).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    let mut reached = Vec::new();
+    let mut texts = Vec::new();
+    let mut max_speed_leg2: f64 = 0.0;
+    let mut t_reached1 = None;
+    let mut t_moving_again = None;
+    for k in 20..4000u64 {
+        let outs = drive(&mut v, &mut sitl, k, 1, |_, _, _| {});
+        let t = k as f64 * 0.1;
+        for o in outs {
+            match o.msg {
+                MavMessage::MISSION_ITEM_REACHED(r) => {
+                    reached.push(r.seq);
+                    if r.seq == 1 {
+                        t_reached1 = Some(t);
+                    }
+                }
+                MavMessage::STATUSTEXT(s) => texts.push(super::text(&s.text)),
+                _ => {}
+            }
+        }
+        let w = v.wheels();
+        let moving = w.left_mps != 0.0 || w.right_mps != 0.0;
+        if t_reached1.is_some() && t_moving_again.is_none() && moving {
+            t_moving_again = Some(t);
+        }
+        if reached.len() == 1 && moving {
+            max_speed_leg2 = max_speed_leg2.max(w.left_mps.abs()).max(w.right_mps.abs());
+        }
+        if v.mission_complete() {
+            break;
+        }
+    }
+    assert_eq!(reached, vec![1, 6, 7], "{texts:?}");
+    assert!(
+        texts.iter().any(|t| t.contains("#4") && t.contains("203")),
+        "{texts:?}"
+    );
+    assert!(texts.contains(&"Mission complete".to_string()));
+    // Held 3 s, then waited 2 s, before driving on.
+    let waited = t_moving_again.unwrap() - t_reached1.unwrap();
+    assert!(waited >= 5.0 - 1e-9, "moved again after {waited} s");
+    // DO_CHANGE_SPEED 0.5 m/s applies to the next leg.
+    assert!(max_speed_leg2 <= 0.5 + 1e-9, "{max_speed_leg2}");
+    // Home moved to the first waypoint; RTL went back there.
+    let (lat1, lon1) = p(0.0, 5.0);
+    let wp1 = LatLon::new(lat1, lon1).unwrap();
+    assert!(distance_m(f.to_local(v.home()), f.to_local(wp1)) < 0.3);
+    assert!(distance_m(f.to_local(sitl.truth()), f.to_local(v.home())) < 0.3);
+}
+
+#[test]
+fn xtrack_error_is_positive_left_as_ardupilot() {
+    let mut v = vehicle();
+    let f = EnuFrame::new(v.home()).unwrap();
+    // The robot starts 1 m east (right) of a south–north leg through x = 0.
+    let start = f.to_geodetic(tramline_core::geo::En {
+        east_m: 1.0,
+        north_m: 0.0,
+    });
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    v.load_mission(waypoint_items(HOME, &[p(0.0, 0.0), p(0.0, 30.0)]))
+        .unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), start, 0.0, 6).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    // Drive to the first waypoint (0, 0), then a little way up the leg.
+    let mut reached_first = false;
+    for k in 20..2000u64 {
+        let outs = drive(&mut v, &mut sitl, k, 1, |_, _, _| {});
+        reached_first |= outs
+            .iter()
+            .any(|o| matches!(&o.msg, MavMessage::MISSION_ITEM_REACHED(r) if r.seq == 1));
+        if reached_first {
+            break;
+        }
+    }
+    assert!(reached_first);
+    let core_xte = v.last_output().and_then(|o| o.tracking).map(|t| t.xte_m);
+    let Some(MavMessage::NAV_CONTROLLER_OUTPUT(n)) =
+        v.build(super::telemetry::NAV_CONTROLLER_OUTPUT)
+    else {
+        panic!("no NAV_CONTROLLER_OUTPUT in AUTO");
+    };
+    let core_xte = core_xte.unwrap();
+    assert!(
+        (f64::from(n.xtrack_error) + core_xte).abs() < 1e-6,
+        "{n:?} vs {core_xte}"
+    );
+}
+
+#[test]
+fn gcs_failsafe_holds_and_rc_override_drives() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 7).unwrap();
+    let mut out = Vec::new();
+    let set = |name: &str, value: f32| {
+        MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: super::chars(name),
+            param_type: MavParamType::MAV_PARAM_TYPE_INT8,
+        })
+    };
+    v.handle(at(0.0), GCS, &set("FS_GCS_ENABLE", 1.0), &mut out);
+    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    });
+    let rc = MavMessage::RC_CHANNELS_OVERRIDE(RC_CHANNELS_OVERRIDE_DATA {
+        chan1_raw: 1500,
+        chan3_raw: 2000,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    drive(&mut v, &mut sitl, 0, 20, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &hb, out)
+    });
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(0.0), &mut out);
+    // Full throttle on channel 3 while the ground station's heartbeats come.
+    drive(&mut v, &mut sitl, 20, 20, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &hb, out);
+        v.handle(at(k as f64 * 0.1), GCS, &rc, out);
+    });
+    assert!((v.wheels().left_mps - 1.0).abs() < 1e-9, "{:?}", v.wheels());
+    assert_eq!(v.mode(), Mode::Manual);
+    // The heartbeats stop: after FS_TIMEOUT (5 s) the vehicle holds.
+    let outs = drive(&mut v, &mut sitl, 40, 70, |k, v, out| {
+        v.handle(at(k as f64 * 0.1), GCS, &rc, out)
+    });
+    assert_eq!(v.mode(), Mode::Hold);
+    assert_eq!(v.wheels().left_mps, 0.0);
+    assert!(outs.iter().any(|o| matches!(&o.msg, MavMessage::HEARTBEAT(h) if h.system_status == MavState::MAV_STATE_CRITICAL)));
+}
+
+#[test]
+fn message_intervals_are_honoured() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    let count = |out: &[Out]| {
+        out.iter()
+            .filter(|o| matches!(o.msg, MavMessage::SYS_STATUS(_)))
+            .count()
+    };
+    v.handle(
+        at(0.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [1.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    assert_eq!(
+        acks(&out),
+        vec![(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            MavResult::MAV_RESULT_ACCEPTED
+        )]
+    );
+    out.clear();
+    for k in 0..100 {
+        v.tick(at(f64::from(k) * 0.01 + 0.001), &mut out);
+    }
+    // 10 Hz over one second of ticks every 10 ms.
+    assert!((9..=11).contains(&count(&out)), "{}", count(&out));
+    out.clear();
+    v.handle(
+        at(1.0),
+        GCS,
+        &cmd(
+            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
+            [1.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        ),
+        &mut out,
+    );
+    out.clear();
+    for k in 0..100 {
+        v.tick(at(1.0 + f64::from(k) * 0.01), &mut out);
+    }
+    assert_eq!(count(&out), 0);
+}
+
+/// The paper's field (18 lines × 30 m, 0.7 m apart) as a MAVLink mission, driven in AUTO in
+/// SITL: every waypoint reached in order, and the cross-track error of the true track on the
+/// lines comparable to the core-only replay (`tramline sim`, the same plant and autopilot).
+#[test]
+fn the_paper_field_through_mavlink() {
+    use tramline_core::analysis::signed_xte_m;
+    use tramline_core::mission::{FieldPattern, Side};
+    let mut v = vehicle();
+    let start = v.home();
+    let pattern = FieldPattern {
+        start,
+        bearing_deg: 0.0,
+        lines: 18,
+        length_m: 30.0,
+        spacing_m: 0.7,
+        side: Side::default(),
+    };
+    let wps: Vec<LatLon> = pattern.mission().unwrap().waypoints();
+    let pts: Vec<(f64, f64)> = wps.iter().map(|p| (p.lat_deg, p.lon_deg)).collect();
+    let items = waypoint_items(HOME, &pts);
+    assert_eq!(items.len(), 37);
+    v.load_mission(items).unwrap();
+    let f = EnuFrame::new(start).unwrap();
+    let local: Vec<_> = wps.iter().map(|p| f.to_local(*p)).collect();
+    let mut sitl = Sitl::new(&SimConfig::paper(), start, 20.0, 1).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    let mut reached: Vec<u16> = Vec::new();
+    let mut xte_cm: Vec<f64> = Vec::new();
+    for k in 20..20_000u64 {
+        for o in drive(&mut v, &mut sitl, k, 1, |_, _, _| {}) {
+            if let MavMessage::MISSION_ITEM_REACHED(r) = o.msg {
+                reached.push(r.seq);
+            }
+        }
+        // Driving line j (items 2j−1 → 2j, 1-based) once item 2j−1 is reached.
+        let last = reached.last().copied().unwrap_or(0);
+        let w = v.wheels();
+        let driving = w.left_mps > 0.0 && w.right_mps > 0.0;
+        if last % 2 == 1 && driving {
+            let a = local[usize::from(last) - 1];
+            let b = local[usize::from(last)];
+            let p = f.to_local(sitl.truth());
+            xte_cm.push(signed_xte_m(p, a, b).unwrap().abs() * 100.0);
+        }
+        if v.mission_complete() {
+            break;
+        }
+    }
+    assert_eq!(reached, (1..=36).collect::<Vec<u16>>());
+    let mean = xte_cm.iter().sum::<f64>() / xte_cm.len() as f64;
+    let max = xte_cm.iter().copied().fold(0.0, f64::max);
+    eprintln!(
+        "field through MAVLink: {} samples, mean |XTE| {mean:.2} cm, max {max:.2} cm",
+        xte_cm.len()
+    );
+    assert!(xte_cm.len() > 4000, "{}", xte_cm.len());
+    assert!(mean < 30.0 && max < 60.0, "mean {mean} cm, max {max} cm");
+}
