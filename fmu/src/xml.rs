@@ -252,10 +252,22 @@ the controller's wheel speeds (its outputs are the autopilot step of its inputs 
 direct feedthrough), set them on the plant, then `doStep(t, h)` both. This is the reference\n\
 loop of `tramline sim`, and with the same scenario, seed and step it gives the same\n\
 trajectory (`tests/python/test_fmu_closed_loop.py`, `fmu/tests/closed_loop.rs`).\n\
-`fmu/examples/field.py` drives the paper's 18-line field this way and writes `report.json`.\n\n\
+`fmu/examples/field.py` drives the paper's 18-line field this way, leg by leg (line 1, the\n\
+hop to line 2, line 2, ...), and writes the `report.json` of `tramline sim`, with the same\n\
+numbers for the same seed (`tests/python/test_fmu_field_example.py`):\n\n\
+```sh\n\
+cargo run --release -p tramline-fmu                       # target/fmu/*.fmu\n\
+target/pyenv/bin/python fmu/examples/field.py --out out/fmu-field   # --fmi 3, --lines, --seed, ...\n\
+```\n\n\
+`fmu/examples/tramline_master.py` is the small fmpy master both use (FMU2Slave or FMU3Slave,\n\
+variables by name, the exchange above).\n\n\
 The plant's outputs depend on no input directly (`dependencies=\"\"`), so there is no\n\
 algebraic loop. Both FMUs can get, set, serialise and deserialise their state, and take any\n\
-communication step size (the plant integrates in equal sub-steps of at most `plant_dt_s`).\n\n\
+communication step size (the plant integrates in equal sub-steps of at most `plant_dt_s`).\n\
+The controller's serialised state is its autopilot (JSON, exact); the plant's is its\n\
+parameters and the log of its steps, replayed on deserialisation (the same seed and\n\
+commands give the bit-identical plant). FMI 3: co-simulation without event mode; model\n\
+exchange, scheduled execution, clocks and derivatives log and return Error.\n\n\
 ## Errors\n\n\
 Every call checks its arguments and the standard's state machine. A wrong call returns\n\
 Error, logs the reason through the host's logger (category `logStatusError`), and leaves\n\
