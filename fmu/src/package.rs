@@ -26,13 +26,51 @@ pub fn fmu_file_name(model: Model, version: FmiVersion) -> String {
     }
 }
 
-/// The FMU archive of `model` for `version`, with `library` (the bytes of
-/// `libtramline_fmu.so`) as its binary.
+/// The shared library deflated once, to be copied into every FMU without compressing it again
+/// (a debug build of the packager is slow at deflating a 20 MB debug library).
+pub struct CompressedLibrary(zip::ZipArchive<std::io::Cursor<Vec<u8>>>);
+
+impl CompressedLibrary {
+    /// Deflates `library` (the bytes of `libtramline_fmu.so`).
+    ///
+    /// # Errors
+    ///
+    /// When the archive cannot be written.
+    pub fn new(library: &[u8]) -> Result<Self> {
+        Self::with_method(library, zip::CompressionMethod::Deflated)
+    }
+
+    /// `library` stored uncompressed (quick to write and read: for tests).
+    ///
+    /// # Errors
+    ///
+    /// When the archive cannot be written.
+    pub fn stored(library: &[u8]) -> Result<Self> {
+        Self::with_method(library, zip::CompressionMethod::Stored)
+    }
+
+    fn with_method(library: &[u8], method: zip::CompressionMethod) -> Result<Self> {
+        let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+        let options = SimpleFileOptions::default()
+            .compression_method(method)
+            .unix_permissions(0o755);
+        zip.start_file("library.so", options)?;
+        zip.write_all(library)?;
+        let bytes = zip.finish()?.into_inner();
+        Ok(Self(zip::ZipArchive::new(std::io::Cursor::new(bytes))?))
+    }
+}
+
+/// The FMU archive of `model` for `version` with `library` as its binary.
 ///
 /// # Errors
 ///
 /// When the archive cannot be written.
-pub fn fmu_bytes(model: Model, version: FmiVersion, library: &[u8]) -> Result<Vec<u8>> {
+pub fn fmu_bytes(
+    model: Model,
+    version: FmiVersion,
+    library: &mut CompressedLibrary,
+) -> Result<Vec<u8>> {
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let deflate = SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
@@ -42,11 +80,8 @@ pub fn fmu_bytes(model: Model, version: FmiVersion, library: &[u8]) -> Result<Ve
     zip.add_directory("binaries/", deflate)?;
     let dir = platform_dir(version);
     zip.add_directory(format!("binaries/{dir}/"), deflate)?;
-    zip.start_file(
-        format!("binaries/{dir}/{}.so", model.identifier()),
-        deflate.unix_permissions(0o755),
-    )?;
-    zip.write_all(library)?;
+    let binary = library.0.by_index_raw(0)?;
+    zip.raw_copy_file_rename(binary, format!("binaries/{dir}/{}.so", model.identifier()))?;
     zip.add_directory("documentation/", deflate)?;
     zip.start_file("documentation/fmu.md", deflate)?;
     zip.write_all(crate::xml::docs_page().as_bytes())?;
@@ -66,11 +101,12 @@ pub fn write_all(library: &Path, out: &Path) -> Result<Vec<PathBuf>> {
         )
     })?;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let mut lib = CompressedLibrary::new(&lib)?;
     let mut written = Vec::new();
     for version in [FmiVersion::V2, FmiVersion::V3] {
         for model in Model::ALL {
             let path = out.join(fmu_file_name(model, version));
-            let bytes = fmu_bytes(model, version, &lib)?;
+            let bytes = fmu_bytes(model, version, &mut lib)?;
             let tmp = path.with_extension("fmu.tmp");
             std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
             std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
