@@ -260,7 +260,11 @@ cargo run --release -p tramline-fmu                       # target/fmu/*.fmu\n\
 target/pyenv/bin/python fmu/examples/field.py --out out/fmu-field   # --fmi 3, --lines, --seed, ...\n\
 ```\n\n\
 `fmu/examples/tramline_master.py` is the small fmpy master both use (FMU2Slave or FMU3Slave,\n\
-variables by name, the exchange above).\n\n\
+variables by name, the exchange above). `fmu/examples/container.py` wires the FMI 3.0 pair\n\
+into one container FMU with `fmpy.container_fmu`, which a plain `fmpy simulate` runs closed\n\
+loop on the same trajectory (`tests/python/test_fmu_container.py`); the leg, the plant's\n\
+start and the seed are its parameters. (fmpy 0.3.32 cannot wire the FMI 2.0 pair: its\n\
+container writer labels FMI 2 connections `Real`, which its container binary refuses.)\n\n\
 The plant's outputs depend on no input directly (`dependencies=\"\"`), so there is no\n\
 algebraic loop. Both FMUs can get, set, serialise and deserialise their state, and take any\n\
 communication step size (the plant integrates in equal sub-steps of at most `plant_dt_s`).\n\

@@ -1,0 +1,121 @@
+#!/usr/bin/env python3
+"""Wire the FMI 3.0 controller and plant into one container FMU with fmpy.container_fmu, so
+that a plain `fmpy simulate` runs the closed loop:
+
+    cargo run --release -p tramline-fmu
+    target/pyenv/bin/python fmu/examples/container.py          # target/fmu/tramline_closed_loop_fmi3.fmu
+    target/pyenv/bin/fmpy simulate target/fmu/tramline_closed_loop_fmi3.fmu --stop-time 40 \\
+        --output-interval 0.1 --output-variables plant.true_east_m plant.true_north_m controller.state
+
+Each plant sensor output feeds the controller input of the same name and the controller's
+wheel speeds feed the plant; the container applies the connections and then steps both, which
+is `tramline sim`'s loop (tests/python/test_fmu_container.py checks the trajectory). The leg,
+the plant's start and the seed are the container's parameters; the true pose, the GPS fix and
+the controller's state, wheel command and cross-track error are its outputs.
+
+The FMI 2.0 pair cannot be wired this way with fmpy 0.3.32: its container writer labels FMI 2
+connections "Real", which the container binary does not accept.
+"""
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from fmpy import read_model_description
+from fmpy.container_fmu import Configuration
+from fmpy.container_fmu.cli import create_container_fmu
+from fmpy.container_fmu.config import Component, Connection
+from fmpy.model_description import (
+    CoSimulation,
+    DefaultExperiment,
+    ModelDescription,
+    ModelVariable,
+    Unknown,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from tramline_master import COMMANDS, SENSORS  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+
+PARAMETERS = {
+    "controller": ["line_start_lat_deg", "line_start_lon_deg", "line_end_lat_deg",
+                   "line_end_lon_deg", "cruise_speed_mps", "calibration"],
+    "plant": ["origin_lat_deg", "origin_lon_deg", "initial_heading_deg", "seed", "terrain"],
+}
+OUTPUTS = {
+    "plant": ["true_east_m", "true_north_m", "true_heading_deg", "true_lat_deg", "true_lon_deg",
+              "gps_lat_deg", "gps_lon_deg"],
+    "controller": ["state", "arrived", "left_wheel_speed_mps", "right_wheel_speed_mps",
+                   "xte_m", "distance_to_target_m", "est_heading_deg"],
+}
+
+
+def build(fmu_dir, out):
+    """Writes the container FMU of the FMI 3 pair in `fmu_dir` to `out`."""
+    comps, vars_of = {}, {}
+    for name in ("controller", "plant"):
+        path = Path(fmu_dir) / f"tramline_{name}_fmi3.fmu"
+        md = read_model_description(str(path))
+        comps[name] = Component(name=name, filename=path, modelDescription=md)
+        vars_of[name] = {v.name: v for v in md.modelVariables}
+    c, p = comps["controller"], comps["plant"]
+    connections = [Connection(startElement=p, startConnectors=[vars_of["plant"][n]],
+                              endElement=c, endConnectors=[vars_of["controller"][n]]) for n in SENSORS]
+    connections += [Connection(startElement=c, startConnectors=[vars_of["controller"][n]],
+                               endElement=p, endConnectors=[vars_of["plant"][n]]) for n in COMMANDS]
+    md = ModelDescription(
+        fmiVersion="3.0",
+        modelName="tramline_closed_loop",
+        description="The Tramline controller driving the simulated robot along one leg (fmpy container)",
+        instantiationToken="{7a3c5e1b-tramline-closed-loop-fmi3}",
+        coSimulation=CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=0.1),
+        defaultExperiment=DefaultExperiment(startTime="0.0", stopTime="40.0", stepSize="0.1"),
+    )
+    md.modelVariables.append(ModelVariable(name="time", type="Float64", causality="independent",
+                                           variability="continuous"))
+    mappings, outputs = {}, []
+    for comp_name, names in PARAMETERS.items():
+        for n in names:
+            src = vars_of[comp_name][n]
+            mv = ModelVariable(name=f"{comp_name}.{n}", type=src.type, causality="parameter",
+                               variability="fixed", initial="exact", start=src.start,
+                               description=src.description)
+            md.modelVariables.append(mv)
+            mappings[mv] = [(comps[comp_name], src)]
+    for comp_name, names in OUTPUTS.items():
+        for n in names:
+            src = vars_of[comp_name][n]
+            mv = ModelVariable(name=f"{comp_name}.{n}", type=src.type, causality="output",
+                               variability=src.variability, initial="calculated",
+                               description=src.description)
+            md.modelVariables.append(mv)
+            mappings[mv] = [(comps[comp_name], src)]
+            outputs.append(mv)
+    md.outputs = [Unknown(variable=v) for v in outputs]
+    md.initialUnknowns = [Unknown(variable=v) for v in outputs]
+    config = Configuration(parallelDoStep=False, modelDescription=md, components=[c, p],
+                           connections=connections, variableMappings=mappings)
+    work = Path(tempfile.mkdtemp())
+    try:
+        create_container_fmu(config, work, Path(out))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return Path(out)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fmu-dir", type=Path, default=ROOT / "target" / "fmu")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="the container FMU [default: FMU_DIR/tramline_closed_loop_fmi3.fmu]")
+    args = ap.parse_args()
+    out = args.out or args.fmu_dir / "tramline_closed_loop_fmi3.fmu"
+    print(build(args.fmu_dir, out))
+
+
+if __name__ == "__main__":
+    main()
