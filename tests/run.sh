@@ -62,9 +62,10 @@ if [ ! -x "$PYENV/bin/python" ] || ! cmp -s tests/python/requirements.txt "$PYEN
 fi
 
 say "artefacts for the end-to-end suites"
-cargo build --locked --workspace --bins
-# The FMUs: the cdylib (not uplifted by a --bins build) and the packager that zips it four times.
-cargo build --locked -p tramline-fmu --lib
+# --lib too: a --bins build does not uplift the FMU's cdylib, and building it in the same
+# workspace-wide command keeps the features unified (a separate `-p tramline-fmu` build would
+# rebuild much of the dependency tree with other features).
+cargo build --locked --workspace --bins --lib
 target/debug/tramline-fmu --out target/fmu
 export TRAMLINE_BIN="$PWD/target/debug/tramline"
 export TRAMLINE_FMU_DIR="$PWD/target/fmu"

@@ -251,6 +251,9 @@ def main():
         "lines": lines,
         "summary": {
             "mean_of_means_cm": mean([l["mean_xte_cm"] for l in lines]),
+            # XTE as the GPS saw it, like `tramline sim` (absent when no line had fixes).
+            **({"gps_mean_of_means_cm": mean([l["gps"]["mean_xte_cm"] for l in lines if "gps" in l])}
+               if any("gps" in l for l in lines) else {}),
             "mean_r2": mean([l["r2"] for l in lines]),
             "max_xte_cm": max((l["max_xte_cm"] for l in lines), default=0.0),
             "total_points": sum(l["n"] for l in lines),

@@ -32,6 +32,8 @@ def test_field_example_reports_what_tramline_sim_reports(fmu_dir, tramline_bin, 
     assert rep["summary"]["total_points"] == sim["summary"]["total_points"]
     assert rep["summary"]["duration_s"] == pytest.approx(sim["summary"]["duration_s"], abs=1e-9)
     assert rep["summary"]["fault_ticks"] == sim["summary"]["fault_ticks"] == 0
+    assert rep["summary"]["gps_mean_of_means_cm"] == pytest.approx(
+        sim["summary"]["gps_mean_of_means_cm"], abs=1e-5)
     for a, b in zip(rep["lines"], sim["lines"]):
         assert (a["line"], a["n"], a["terrain"]) == (b["line"], b["n"], b["terrain"])
         assert a["duration_s"] == pytest.approx(b["duration_s"], abs=1e-9)
