@@ -14,6 +14,7 @@
 //! | [`simulators`] | an NMEA GPS, an HMR3000 and a RoboteQ that speak the same bytes |
 //! | [`config`] | `robot.toml`: ports, bauds, geometry; errors naming file, line and field |
 //! | [`driver`] | the device trait, connectors with reconnection, and the three drivers over tokio |
+//! | [`wired`] | the source and sink traits on top of the three drivers ([`wired::DriverDevices`]) |
 //!
 //! Codecs know nothing of ports: bytes in, typed messages out; messages in, bytes out. Every
 //! refused line is an error value with its reason, counted in [`DecodeStats`].
@@ -27,6 +28,7 @@ pub mod port;
 pub mod roboteq;
 pub mod simulators;
 pub mod sources;
+pub mod wired;
 
 pub use sources::{CompassSource, DeviceError, Devices, GpsSource, MotorSink};
 
