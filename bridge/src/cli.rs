@@ -75,9 +75,11 @@ The robot's companion process. It runs the autopilot step (the paper's angular c
 ArduPilot Rover: system 1, component 1, HEARTBEAT at 1 Hz, Rover modes MANUAL 0, HOLD 4, AUTO 10,
 RTL 11, GUIDED 15, the mission and parameter protocols, telemetry.
 
-Today the robot is simulated (SITL): `tramline run` alone is a vehicle QGroundControl finds on
-UDP 14550, and MAVSDK on 14540. Plan a mission in QGC (or `tramline mission field`), upload it,
-arm, and switch to AUTO.
+Without --config the robot is simulated (SITL): `tramline run` alone is a vehicle
+QGroundControl finds on UDP 14550, and MAVSDK on 14540. Plan a mission in QGC (or `tramline
+mission field`), upload it, arm, and switch to AUTO. SITL runs the real drivers against device
+simulators that speak the GPS's, the HMR3000's and the RoboteQ's bytes (--sitl direct skips
+them). With --config robot.toml it opens the serial ports the file names instead.
 
 Links (--mavlink, repeatable; requests are answered on the link they came on, telemetry goes
 to all):
@@ -179,6 +181,23 @@ pub struct RunArgs {
     /// Log more (debug level) to standard error.
     #[arg(long, short)]
     pub verbose: bool,
+    /// The robot's hardware (robot.toml: serial ports, bauds, lever arm, track width, compass
+    /// mounting): drive the real GPS, HMR3000 and RoboteQ instead of SITL.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// How SITL feeds the autopilot: through the drivers and the device simulators (the
+    /// bytes of the real devices, over in-memory streams), or from the simulator directly.
+    #[arg(long, value_enum, default_value_t = SitlArg::Drivers, conflicts_with = "config")]
+    pub sitl: SitlArg,
+}
+
+/// `tramline run --sitl`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SitlArg {
+    /// Drivers ↔ device simulators over in-memory streams (every line of the drivers runs).
+    Drivers,
+    /// The simulator behind the device traits, no bytes.
+    Direct,
 }
 
 /// How compass readings are corrected.

@@ -1,5 +1,10 @@
-//! `tramline run`: the companion process — links, the vehicle task and the devices (SITL for
-//! now), until SIGINT or SIGTERM.
+//! `tramline run`: the companion process — links, the vehicle task and the devices, until
+//! SIGINT or SIGTERM.
+//!
+//! The devices are the three drivers ([`DriverDevices`]) on the serial ports `--config
+//! robot.toml` names, or, in SITL (no `--config`), on in-memory streams to the device
+//! simulators the core plant feeds ([`SimFeeder`]); `--sitl direct` puts the plant behind the
+//! device traits with no bytes ([`Sitl`]).
 //!
 //! One task owns the [`Vehicle`]: it waits on the control interval (10 Hz of robot time), on
 //! the inbound queue the link tasks fill, and on the shutdown signals. Nothing else touches the
@@ -15,9 +20,11 @@ use tramline_core::autopilot::AutopilotConfig;
 use tramline_core::geo::LatLon;
 use tramline_core::sim::SimConfig;
 
-use crate::cli::RunArgs;
+use crate::cli::{RunArgs, SitlArg};
 use crate::clock::{CONTROL_DT_S, Clock};
-use crate::devices::Devices;
+use crate::devices::config::RobotToml;
+use crate::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
+use crate::devices::{Devices, MotorSink};
 use crate::error::InputError;
 use crate::input::parse_numbers;
 use crate::mavlink::link::{self, INBOUND_QUEUE, Inbound, LinkCtx, LinkSpec, Router};
@@ -25,7 +32,7 @@ use crate::mavlink::params::ParamStore;
 use crate::mavlink::plan;
 use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use crate::mavlink::{Dest, Out, dialect};
-use crate::sitl::Sitl;
+use crate::sitl::{SimFeeder, Sitl};
 
 /// The links used when none is given: QGroundControl and MAVSDK on this machine.
 pub const DEFAULT_LINKS: [&str; 2] = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"];
@@ -77,23 +84,63 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
     }
     let items = a.mission.as_deref().map(plan::load).transpose()?;
     let state_dir = a.state_dir.clone().unwrap_or_else(default_state_dir);
+    let robot = a
+        .config
+        .as_deref()
+        .map(RobotToml::load)
+        .transpose()
+        .map_err(|e| InputError::Arg(e.to_string()))?;
 
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("starting the runtime")?;
-    rt.block_on(run(a, specs, clock, home, items, state_dir))
+    rt.block_on(run(a, robot, specs, clock, home, items, state_dir))
 }
 
+/// How long a SITL tick waits for the drivers to hand over the samples just fed to the
+/// simulators (wall time; bytes over in-memory streams take microseconds).
+const SAMPLE_WAIT: std::time::Duration = std::time::Duration::from_millis(50);
+/// How long SITL waits at start for the compass to be configured and the watchdog set.
+const READY_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+/// How long the drivers get at shutdown to command the stop and end.
+const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// The robot the loop drives.
+enum Rig {
+    /// The plant behind the traits (`--sitl direct`).
+    Direct(Box<Sitl>),
+    /// The drivers; with the simulators they talk to in SITL.
+    Wired(DriverDevices, Option<Box<SimFeeder>>),
+}
+
+/// The autopilot configuration a robot.toml gives: the lever arm, the track width and the
+/// full-command wheel speed (the compass mounting offset is taken off each reading by the
+/// driver layer, before the calibration).
+pub fn autopilot_for(robot: Option<&RobotToml>) -> AutopilotConfig {
+    let mut c = AutopilotConfig::default();
+    if let Some(r) = robot {
+        c.gps_lever_forward_m = r.gps.lever_forward_m;
+        c.gps_lever_right_m = r.gps.lever_right_m;
+        c.track_width_m = r.robot.track_width_m;
+        c.max_wheel_speed_mps = r.robot.max_speed_mps;
+    }
+    c
+}
+
+#[allow(clippy::too_many_arguments)]
 async fn run(
     a: &RunArgs,
+    robot: Option<RobotToml>,
     specs: Vec<LinkSpec>,
     clock: Clock,
     home: LatLon,
     items: Option<Vec<crate::mavlink::mission::Item>>,
     state_dir: PathBuf,
 ) -> anyhow::Result<()> {
-    let base = AutopilotConfig::default();
+    let base = autopilot_for(robot.as_ref());
+    base.validate()
+        .map_err(|e| InputError::Arg(format!("robot.toml: {e}")))?;
     let store = ParamStore::new(&state_dir);
     let loaded = store
         .load(&base)
@@ -149,8 +196,55 @@ async fn run(
     if !from_state && a.mission.is_some() {
         vehicle.save_mission()?;
     }
-    let mut devices: Box<dyn Devices> =
-        Box::new(Sitl::new(&SimConfig::paper(), home, a.heading, a.seed)?);
+    let (mut rig, what) = match (&robot, a.sitl) {
+        (Some(r), _) => {
+            let opts = DriverOptions {
+                backoff: r.backoff(),
+                configure_compass: r.compass.configure,
+                roboteq: r.roboteq_config(),
+                compass_mounting_offset_deg: r.compass.mounting_offset_deg,
+            };
+            let dev = spawn_drivers(
+                r.gps_connector(),
+                r.compass_connector(),
+                r.motors_connector(),
+                opts,
+            );
+            let what = format!(
+                "robot {} (GPS {}, compass {}, RoboteQ {})",
+                r.robot.name,
+                r.gps.port.display(),
+                r.compass.port.display(),
+                r.motors.port.display()
+            );
+            (Rig::Wired(dev, None), what)
+        }
+        (None, SitlArg::Drivers) => {
+            let (feeder, ends) = SimFeeder::new(&SimConfig::paper(), home, a.heading, a.seed)?;
+            let mut dev = spawn_drivers(
+                ends.gps,
+                ends.compass,
+                ends.motors,
+                DriverOptions::default(),
+            );
+            if !dev.wait_ready(READY_WAIT).await {
+                tracing::warn!("SITL devices not ready after {READY_WAIT:?}");
+            }
+            (
+                Rig::Wired(dev, Some(Box::new(feeder))),
+                "SITL robot through the drivers".to_string(),
+            )
+        }
+        (None, SitlArg::Direct) => (
+            Rig::Direct(Box::new(Sitl::new(
+                &SimConfig::paper(),
+                home,
+                a.heading,
+                a.seed,
+            )?)),
+            "SITL robot (direct)".to_string(),
+        ),
+    };
 
     let router = Arc::new(Router::default());
     let (in_tx, mut in_rx) = mpsc::channel::<Inbound>(INBOUND_QUEUE);
@@ -167,7 +261,7 @@ async fn run(
     drop(in_tx);
     let links: Vec<String> = specs.iter().map(ToString::to_string).collect();
     eprintln!(
-        "tramline run: SITL robot at {:.7},{:.7}; MAVLink on {}; parameters in {}; speedup {}",
+        "tramline run: {what}, home {:.7},{:.7}; MAVLink on {}; parameters in {}; speedup {}",
         home.lat_deg,
         home.lon_deg,
         links.join(", "),
@@ -207,6 +301,14 @@ async fn run(
             _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break; }
             _ = interval.tick() => {
                 let t = now(step);
+                if let Rig::Wired(dev, Some(feeder)) = &mut rig {
+                    feeder.feed(t.sim_s).await;
+                    dev.wait_samples(SAMPLE_WAIT).await;
+                }
+                let devices: &mut dyn Devices = match &mut rig {
+                    Rig::Direct(s) => s.as_mut(),
+                    Rig::Wired(d, _) => d,
+                };
                 let gps = devices.take_fix(t.sim_s);
                 let compass = devices.take_heading(t.sim_s);
                 let ok = devices.answering();
@@ -216,6 +318,15 @@ async fn run(
                     tracing::error!("{e}");
                 }
                 vehicle.tick(t, &mut out);
+                if let Rig::Wired(dev, _) = &mut rig {
+                    for n in dev.take_notes() {
+                        if n.is_routine() {
+                            tracing::info!("{n}");
+                        } else {
+                            tracing::warn!("{n}");
+                        }
+                    }
+                }
                 step += 1;
             }
             m = in_rx.recv(), if inbound_open => match m {
@@ -233,8 +344,26 @@ async fn run(
             router.send(&o);
         }
     }
-    if let Err(e) = devices.stop(step as f64 * CONTROL_DT_S) {
-        tracing::error!("stopping the motors: {e}");
+    match &mut rig {
+        Rig::Direct(s) => {
+            if let Err(e) = s.stop(step as f64 * CONTROL_DT_S) {
+                tracing::error!("stopping the motors: {e}");
+            }
+        }
+        Rig::Wired(dev, _) => {
+            if let Err(e) = dev.stop(step as f64 * CONTROL_DT_S) {
+                tracing::error!("stopping the motors: {e}");
+            }
+            // The RoboteQ driver commands the stop and waits for its `+`.
+            dev.shutdown(STOP_WAIT).await;
+            for n in dev.take_notes() {
+                if n.is_routine() {
+                    tracing::info!("{n}");
+                } else {
+                    tracing::warn!("{n}");
+                }
+            }
+        }
     }
     let _ = sd_tx.send(true);
     for t in tasks {
