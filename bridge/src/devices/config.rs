@@ -75,7 +75,8 @@ pub struct CompassSection {
     /// Baud rate (the HMR3000's default is 19200).
     #[serde(default = "default_compass_baud")]
     pub baud: u32,
-    /// Degrees to subtract from the compass heading (mounting and declination).
+    /// Degrees to subtract from the compass heading before the calibration (the sensor's
+    /// mounting); the calibration (TL_CAL_MODE, TL_COMPASS_OFS) applies after.
     #[serde(default)]
     pub mounting_offset_deg: f64,
     /// Send the configuration that enables `$PTNTHPR` at 10 Hz on connection.

@@ -11,7 +11,7 @@ fn the_example_parses_with_the_papers_figures() {
     let c = parse(EXAMPLE).unwrap();
     assert_eq!(c.compass.baud, 19_200);
     assert_eq!(c.motors.baud, 115_200);
-    assert_eq!(c.compass.mounting_offset_deg, 9.21);
+    assert_eq!(c.compass.mounting_offset_deg, 0.0);
     assert_eq!(c.robot.track_width_m, 1.40);
     assert_eq!(c.gps.rate_hz, 10.0);
     let r = c.roboteq_config();
