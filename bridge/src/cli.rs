@@ -261,6 +261,11 @@ pub struct SimArgs {
     /// Print report.json to standard output instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Run the replica through the whole stack: the samples go through the GPS and HMR3000
+    /// simulators as bytes and back through the drivers, the commands through the RoboteQ
+    /// driver to the controller simulator (in-memory streams, as fast as the CPU allows).
+    #[arg(long)]
+    pub full_stack: bool,
 }
 
 /// `tramline calibrate`.

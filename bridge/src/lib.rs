@@ -25,6 +25,7 @@ pub mod clock;
 pub mod commands;
 pub mod devices;
 pub mod error;
+pub mod full_stack;
 pub mod input;
 pub mod mavlink;
 pub mod plot;

@@ -13,13 +13,14 @@ use thiserror::Error;
 use crate::analysis::{AnalysisError, LineStats, line_stats, signed_xte_m, xte_m};
 use crate::autopilot::{
     Autopilot, AutopilotConfig, AutopilotError, AutopilotInput, AutopilotOutput, AutopilotState,
+    WheelCommand,
 };
 use crate::error::{InvalidValue, in_range};
 use crate::geo::{En, EnuFrame, GeoError};
-use crate::kinematics::Pose;
+use crate::kinematics::{Pose, WheelSpeeds};
 use crate::mission::{FieldPattern, MissionError};
 use crate::sensors::{CompassReading, GpsFix};
-use crate::sim::{Plant, SimConfig, SimError, Terrain};
+use crate::sim::{CompassStatus, Plant, SimConfig, SimError, Terrain};
 
 /// Why a trial could not run.
 #[derive(Debug, Error)]
@@ -208,9 +209,60 @@ struct OpenLine {
     end: En,
 }
 
+/// The path between the plant and the autopilot in a trial: how the plant's sensor samples
+/// reach the autopilot, and how its wheel command reaches the plant. [`run_trial`] passes them
+/// as values ([`Direct`]); a face can put its device layer in between (the bridge's
+/// `tramline sim --full-stack` sends them through its drivers and device simulators as bytes).
+pub trait TrialIo {
+    /// The samples the autopilot gets at control time `time_s`, from the plant's GPS fix and
+    /// compass reading (and the compass's magnetic status) at that time.
+    fn sense(
+        &mut self,
+        time_s: f64,
+        gps: GpsFix,
+        compass: CompassReading,
+        status: CompassStatus,
+    ) -> (Option<GpsFix>, Option<CompassReading>);
+
+    /// The wheel speeds the plant is driven with until the next tick, from the autopilot's
+    /// command at `time_s`.
+    fn actuate(&mut self, time_s: f64, wheels: &WheelCommand) -> WheelSpeeds;
+}
+
+/// The samples and the command passed as values: the core-only trial.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Direct;
+
+impl TrialIo for Direct {
+    fn sense(
+        &mut self,
+        _time_s: f64,
+        gps: GpsFix,
+        compass: CompassReading,
+        _status: CompassStatus,
+    ) -> (Option<GpsFix>, Option<CompassReading>) {
+        (Some(gps), Some(compass))
+    }
+
+    fn actuate(&mut self, _time_s: f64, wheels: &WheelCommand) -> WheelSpeeds {
+        wheels.speeds()
+    }
+}
+
 /// Runs a trial, calling `on_tick` with every control tick (for tracks, progress and logs).
 pub fn run_trial(
     cfg: &TrialConfig,
+    on_tick: impl FnMut(&TrialRecord),
+) -> Result<TrialResult, TrialError> {
+    run_trial_with(cfg, &mut Direct, on_tick)
+}
+
+/// [`run_trial`] with the samples and the command going through `io`. The records and the
+/// statistics are of the plant (its true position, its GPS fix); the autopilot sees what `io`
+/// hands it.
+pub fn run_trial_with(
+    cfg: &TrialConfig,
+    io: &mut impl TrialIo,
     mut on_tick: impl FnMut(&TrialRecord),
 ) -> Result<TrialResult, TrialError> {
     in_range("control_dt_s", cfg.control_dt_s, 1e-3, 10.0)?;
@@ -249,10 +301,11 @@ pub fn run_trial(
         let t = tick as f64 * cfg.control_dt_s;
         let gps = plant.gps();
         let compass = plant.compass();
+        let (gps_in, compass_in) = io.sense(t, gps, compass, plant.compass_status());
         let out = ap.step(&AutopilotInput {
             time_s: t,
-            gps: Some(gps),
-            compass: Some(compass),
+            gps: gps_in,
+            compass: compass_in,
         });
         if out.fault.is_some() {
             result.fault_ticks += 1;
@@ -318,7 +371,8 @@ pub fn run_trial(
             break;
         }
         tick += 1;
-        plant.advance(tick as f64 * cfg.control_dt_s, out.wheels.speeds())?;
+        let speeds = io.actuate(t, &out.wheels);
+        plant.advance(tick as f64 * cfg.control_dt_s, speeds)?;
     }
     Ok(result)
 }

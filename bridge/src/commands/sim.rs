@@ -11,10 +11,13 @@ use tramline_core::geo::LatLon;
 use tramline_core::guide::GuidanceKind;
 use tramline_core::mission::{FieldPattern, Side};
 use tramline_core::paper;
-use tramline_core::trial::{TerrainPlan, TrialConfig, TrialRecord, TrialResult, run_trial};
+use tramline_core::trial::{
+    Direct, TerrainPlan, TrialConfig, TrialIo, TrialRecord, TrialResult, run_trial_with,
+};
 
 use crate::cli::{CalibrationArg, SimArgs, TerrainArg};
 use crate::error::InputError;
+use crate::full_stack::FullStack;
 use crate::input::parse_numbers;
 use crate::plot::{PlotLine, render};
 use crate::report::Report;
@@ -70,6 +73,16 @@ pub fn trial_config(a: &SimArgs) -> Result<TrialConfig> {
 
 /// Runs the trial with a progress bar on standard error (hidden when it is not a terminal).
 pub fn run(cfg: &TrialConfig, show_progress: bool) -> Result<(TrialResult, Vec<TrialRecord>)> {
+    run_with(cfg, &mut Direct, show_progress)
+}
+
+/// [`run`] with the samples and commands going through `io` (`--full-stack`: the drivers and
+/// the device simulators).
+pub fn run_with(
+    cfg: &TrialConfig,
+    io: &mut impl TrialIo,
+    show_progress: bool,
+) -> Result<(TrialResult, Vec<TrialRecord>)> {
     let lines = u64::from(cfg.pattern.lines);
     let bar = if show_progress {
         ProgressBar::new(lines)
@@ -83,7 +96,7 @@ pub fn run(cfg: &TrialConfig, show_progress: bool) -> Result<(TrialResult, Vec<T
     );
     let mut records = Vec::with_capacity(8192);
     let mut done = 0u64;
-    let result = run_trial(cfg, |r| {
+    let result = run_trial_with(cfg, io, |r| {
         if matches!(
             r.output.state,
             tramline_core::autopilot::AutopilotState::Arrived
@@ -185,15 +198,39 @@ pub fn write_outputs(
 pub fn main(a: &SimArgs) -> Result<()> {
     let cfg = trial_config(a)?;
     let started = std::time::Instant::now();
-    let (result, records) = run(&cfg, !a.json)?;
+    let (result, records, wire) = if a.full_stack {
+        let mut io = FullStack::new(cfg.autopilot.max_wheel_speed_mps)?;
+        let (result, records) = run_with(&cfg, &mut io, !a.json)?;
+        io.shutdown();
+        (result, records, Some(io.stats))
+    } else {
+        let (result, records) = run(&cfg, !a.json)?;
+        (result, records, None)
+    };
     let wall = started.elapsed().as_secs_f64();
-    let config = serde_json::to_value(&cfg)?;
+    let mut config = serde_json::to_value(&cfg)?;
+    if let (Some(w), Some(obj)) = (wire, config.as_object_mut()) {
+        obj.insert(
+            "full_stack".into(),
+            serde_json::json!({
+                "missing_fixes": w.missing_fixes,
+                "missing_headings": w.missing_headings,
+                "unapplied_commands": w.unapplied_commands,
+            }),
+        );
+    }
     let report = Report::from_trial(config, &result);
     write_outputs(&a.out, &cfg, &report, &result, &records)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", report.table());
+        if let Some(w) = wire {
+            println!(
+                "full stack: every sample and command through the drivers and device simulators as bytes; {} fixes, {} headings and {} commands went missing",
+                w.missing_fixes, w.missing_headings, w.unapplied_commands
+            );
+        }
         println!(
             "simulated {:.0} s in {:.3} s of wall time ({:.0}× real time); wrote {}/{{report.json,tracks.csv,tracks.geojson,tracks.png}}",
             result.duration_s,
