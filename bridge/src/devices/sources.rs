@@ -1,8 +1,10 @@
 //! (The interfaces the control loop polls; `crate::devices` re-exports them.)
 //!
 //! The robot's devices as the companion sees them: a GPS source, a compass source and a motor
-//! sink. The drivers (serial NMEA GPS, HMR3000, RoboteQ) implement these; so does SITL
-//! ([`crate::sitl::Sitl`]), which feeds the autopilot from the simulator.
+//! sink. [`crate::devices::wired::DriverDevices`] implements them on top of the three drivers
+//! (serial NMEA GPS, HMR3000, RoboteQ; in SITL the same drivers over in-memory streams to the
+//! device simulators); [`crate::sitl::Sitl`] implements them straight from the simulator
+//! (`tramline run --sitl direct`).
 //!
 //! All three are polled from the one control task at 10 Hz and must not block: a driver runs
 //! its own IO and keeps the latest sample for [`GpsSource::take_fix`] to hand over.
