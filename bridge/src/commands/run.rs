@@ -380,3 +380,30 @@ async fn run(
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn robot_toml_geometry_goes_into_the_autopilot() {
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/robot.toml"))
+            .unwrap()
+            .replace("lever_forward_m = 0.0", "lever_forward_m = 0.35")
+            .replace("lever_right_m = 0.0", "lever_right_m = -0.1")
+            .replace("track_width_m = 1.40", "track_width_m = 1.25");
+        let r = RobotToml::parse(std::path::Path::new("robot.toml"), &text).unwrap();
+        let c = autopilot_for(Some(&r));
+        assert_eq!(c.gps_lever_forward_m, 0.35);
+        assert_eq!(c.gps_lever_right_m, -0.1);
+        assert_eq!(c.track_width_m, 1.25);
+        assert_eq!(c.max_wheel_speed_mps, 1.508);
+        assert!(c.validate().is_ok());
+        let d = AutopilotConfig::default();
+        let none = autopilot_for(None);
+        assert_eq!(none.track_width_m, d.track_width_m);
+        assert_eq!(none.gps_lever_forward_m, d.gps_lever_forward_m);
+    }
+}
