@@ -41,4 +41,5 @@ pub mod mission;
 pub mod paper;
 pub mod sensors;
 pub mod sim;
+pub mod swing;
 pub mod trial;

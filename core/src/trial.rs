@@ -17,7 +17,7 @@ use crate::autopilot::{
 use crate::error::{InvalidValue, in_range};
 use crate::geo::{En, EnuFrame, GeoError};
 use crate::kinematics::Pose;
-use crate::mission::{FieldPattern, MissionError};
+use crate::mission::{FieldPattern, Mission, MissionError};
 use crate::sensors::{CompassReading, GpsFix};
 use crate::sim::{Plant, SimConfig, SimError, Terrain};
 
@@ -211,6 +211,31 @@ struct OpenLine {
 /// Runs a trial, calling `on_tick` with every control tick (for tracks, progress and logs).
 pub fn run_trial(
     cfg: &TrialConfig,
+    on_tick: impl FnMut(&TrialRecord),
+) -> Result<TrialResult, TrialError> {
+    let mission = cfg.pattern.mission()?;
+    run(cfg, mission, cfg.pattern.bearing_deg, on_tick)
+}
+
+/// Runs a trial of any `mission` instead of `cfg.pattern` (which is then ignored): the robot
+/// starts at the mission's start turned `cfg.start_heading_offset_deg` from its first leg's
+/// bearing; every other setting of `cfg` applies as in [`run_trial`]. Lines are the mission's
+/// numbered legs.
+pub fn run_mission_trial(
+    cfg: &TrialConfig,
+    mission: Mission,
+    on_tick: impl FnMut(&TrialRecord),
+) -> Result<TrialResult, TrialError> {
+    let first = mission.leg(0)?;
+    let frame = EnuFrame::new(first.from)?;
+    let bearing_deg = crate::geo::azimuth_deg(frame.to_local(first.from), frame.to_local(first.to));
+    run(cfg, mission, bearing_deg, on_tick)
+}
+
+fn run(
+    cfg: &TrialConfig,
+    mission: Mission,
+    first_bearing_deg: f64,
     mut on_tick: impl FnMut(&TrialRecord),
 ) -> Result<TrialResult, TrialError> {
     in_range("control_dt_s", cfg.control_dt_s, 1e-3, 10.0)?;
@@ -221,7 +246,6 @@ pub fn run_trial(
         -180.0,
         180.0,
     )?;
-    let mission = cfg.pattern.mission()?;
     let mut ap = Autopilot::new(cfg.autopilot, mission)?;
     let frame: EnuFrame = *ap.frame();
     let (first_start, _, _) = ap
@@ -229,7 +253,7 @@ pub fn run_trial(
         .ok_or(MissionError::TooFewWaypoints(0))?;
     let start = Pose {
         position: first_start,
-        heading_deg: crate::angle::wrap_360(cfg.pattern.bearing_deg + cfg.start_heading_offset_deg),
+        heading_deg: crate::angle::wrap_360(first_bearing_deg + cfg.start_heading_offset_deg),
     };
     let mut plant = Plant::new(&cfg.sim, frame, start, cfg.seed)?;
     plant.set_terrain(cfg.terrain.terrain_of(1));

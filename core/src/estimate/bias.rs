@@ -84,7 +84,7 @@ impl CompassBiasParams {
 
 /// A straight stretch being measured.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-struct Stretch {
+pub(crate) struct Stretch {
     start: En,
     /// Sum of the unit vectors of the calibrated headings (a circular mean).
     sin_sum: f64,
@@ -171,39 +171,21 @@ impl CompassBias {
     /// Feeds one step's observation; returns true when a stretch was completed and learned.
     pub fn observe(&mut self, o: &BiasObservation) -> bool {
         let p = self.params;
-        let usable = p.enabled
-            && o.position.east_m.is_finite()
-            && o.position.north_m.is_finite()
-            && o.heading_deg.is_finite()
-            && o.speed_mps >= p.min_speed_mps
-            && o.yaw_rate_dps.abs() <= p.max_yaw_rate_dps;
-        if !usable {
+        if !p.enabled {
             self.stretch = None;
             return false;
         }
-        let (s, c) = o.heading_deg.to_radians().sin_cos();
-        let Some(st) = self.stretch.as_mut() else {
-            self.stretch = Some(Stretch {
-                start: o.position,
-                sin_sum: s,
-                cos_sum: c,
-            });
+        let Some(sample) = straight_stretch_step(
+            &mut self.stretch,
+            o,
+            p.baseline_m,
+            p.min_speed_mps,
+            p.max_yaw_rate_dps,
+        ) else {
             return false;
         };
-        st.sin_sum += s;
-        st.cos_sum += c;
-        if distance_m(st.start, o.position) < p.baseline_m {
-            return false;
-        }
-        let course = azimuth_deg(st.start, o.position);
-        let heading = st.sin_sum.atan2(st.cos_sum).to_degrees();
-        let residual = diff_deg(heading, course);
-        self.stretch = Some(Stretch {
-            start: o.position,
-            sin_sum: s,
-            cos_sum: c,
-        });
-        self.update(course, residual);
+        let residual = diff_deg(sample.heading_deg, sample.course_deg);
+        self.update(sample.course_deg, residual);
         true
     }
 
@@ -225,6 +207,63 @@ impl CompassBias {
         self.covariance = (self.covariance + self.covariance.transpose()) * 0.5;
         self.samples += 1;
     }
+}
+
+/// One completed straight stretch: the GPS course over ground from its start to its end and
+/// the circular mean of the headings observed along it, degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StretchSample {
+    /// The course over ground, start to end, degrees clockwise from north in `[0, 360)`.
+    pub course_deg: f64,
+    /// The circular mean of the headings fed over the stretch, degrees in `(-180, 180]`.
+    pub heading_deg: f64,
+}
+
+/// The straight-stretch detector shared by the bias learner and the compass swing
+/// ([`crate::swing::SwingFit`]): a stretch runs while every observation is finite, at least
+/// `min_speed_mps` fast and at most `max_yaw_rate_dps` turning; once its start is
+/// `baseline_m` behind, it is completed (returned) and the next one starts at that point.
+/// Anything unusable forgets the stretch in progress.
+pub(crate) fn straight_stretch_step(
+    stretch: &mut Option<Stretch>,
+    o: &BiasObservation,
+    baseline_m: f64,
+    min_speed_mps: f64,
+    max_yaw_rate_dps: f64,
+) -> Option<StretchSample> {
+    let usable = o.position.east_m.is_finite()
+        && o.position.north_m.is_finite()
+        && o.heading_deg.is_finite()
+        && o.speed_mps >= min_speed_mps
+        && o.yaw_rate_dps.abs() <= max_yaw_rate_dps;
+    if !usable {
+        *stretch = None;
+        return None;
+    }
+    let (s, c) = o.heading_deg.to_radians().sin_cos();
+    let Some(st) = stretch.as_mut() else {
+        *stretch = Some(Stretch {
+            start: o.position,
+            sin_sum: s,
+            cos_sum: c,
+        });
+        return None;
+    };
+    st.sin_sum += s;
+    st.cos_sum += c;
+    if distance_m(st.start, o.position) < baseline_m {
+        return None;
+    }
+    let sample = StretchSample {
+        course_deg: azimuth_deg(st.start, o.position),
+        heading_deg: st.sin_sum.atan2(st.cos_sum).to_degrees(),
+    };
+    *stretch = Some(Stretch {
+        start: o.position,
+        sin_sum: s,
+        cos_sum: c,
+    });
+    Some(sample)
 }
 
 impl Default for CompassBias {

@@ -107,7 +107,7 @@ use thiserror::Error;
 use crate::error::InvalidValue;
 use crate::geo::En;
 
-pub use bias::{BiasObservation, CompassBias, CompassBiasParams};
+pub use bias::{BiasObservation, CompassBias, CompassBiasParams, StretchSample};
 pub use filter::KalmanFilter;
 pub use params::FilterParams;
 
