@@ -249,7 +249,19 @@ pub struct SimArgs {
 pub struct CalibrateArgs {
     /// CSV of samples: columns `robot_lat_deg,robot_lon_deg,point_lat_deg,point_lon_deg,heading_deg`
     /// (surveyed points) or `heading_deg,azimuth_deg` (like the paper's Table 1).
-    pub file: PathBuf,
+    #[arg(required_unless_present = "swing", conflicts_with = "swing")]
+    pub file: Option<PathBuf>,
+    /// Instead of a file: drive the compass swing (eight 10 m legs, 45° apart) on the simulated
+    /// robot, fit the model from GPS course against the raw compass, and compare it with the
+    /// simulator's true deviation.
+    #[arg(long)]
+    pub swing: bool,
+    /// The seed of the simulated swing.
+    #[arg(long, default_value_t = 1, requires = "swing")]
+    pub seed: u64,
+    /// Length of each swing leg, metres.
+    #[arg(long, default_value_t = 10.0, requires = "swing")]
+    pub leg_length: f64,
     /// Also give the correction to use when driving towards this true direction, degrees.
     #[arg(long, allow_negative_numbers = true)]
     pub direction: Option<f64>,

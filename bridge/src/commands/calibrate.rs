@@ -14,6 +14,8 @@ use crate::cli::CalibrateArgs;
 use crate::error::InputError;
 use crate::input::Table;
 
+mod swing;
+
 const SURVEYED: [&str; 5] = [
     "robot_lat_deg",
     "robot_lon_deg",
@@ -170,18 +172,27 @@ pub fn main(a: &CalibrateArgs) -> Result<()> {
     {
         return Err(InputError::Arg(format!("--direction: '{d}' is not a finite number")).into());
     }
-    let table = Table::read(&a.file)?;
+    let Some(file) = a.file.as_ref() else {
+        return swing::main(a);
+    };
+    let table = Table::read(file)?;
     let (samples, warnings) = samples(&table)?;
     for w in &warnings {
         eprintln!("tramline: warning: {w}");
     }
-    let r = report(&samples, a.direction).map_err(|e| InputError::file(&a.file, e.to_string()))?;
+    let r = report(&samples, a.direction).map_err(|e| InputError::file(file, e.to_string()))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());
     }
+    println!("{} samples from {}", r.samples, file.display());
+    print_report(&r);
+    Ok(())
+}
+
+/// Prints the lines every calibration report shares (after the line naming the samples).
+pub(crate) fn print_report(r: &CalibrationReport) {
     let f = &r.five_coefficient;
-    println!("{} samples from {}", r.samples, a.file.display());
     println!(
         "mean difference (Eq. 7, heading − azimuth): {:+.2}°",
         r.mean_difference_deg
@@ -207,5 +218,4 @@ pub fn main(a: &CalibrateArgs) -> Result<()> {
             d.direction_deg, d.five_coefficient_deg, d.offset_deg
         );
     }
-    Ok(())
 }
