@@ -23,6 +23,7 @@ pub mod link;
 pub mod mission;
 pub mod params;
 pub mod plan;
+pub mod swing;
 pub mod telemetry;
 pub mod vehicle;
 

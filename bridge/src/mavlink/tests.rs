@@ -932,3 +932,67 @@ fn the_paper_field_through_mavlink() {
     assert!(xte_cm.len() > 4000, "{}", xte_cm.len());
     assert!(mean < 30.0 && max < 60.0, "mean {mean} cm, max {max} cm");
 }
+
+fn texts(out: &[Out]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::STATUSTEXT(s) => Some(super::text(&s.text)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn mag_cal_swing_denied_disarmed_cancelled_by_hold_then_fits() {
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 5).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mag_cal = cmd(MavCmd::MAV_CMD_DO_START_MAG_CAL, [0.0; 7]);
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &mag_cal, &mut out);
+    assert_eq!(
+        acks(&out),
+        [(
+            MavCmd::MAV_CMD_DO_START_MAG_CAL,
+            MavResult::MAV_RESULT_DENIED
+        )]
+    );
+    assert!(texts(&out).iter().any(|t| t.contains("arm first")));
+    // Armed: accepted, GUIDED while it drives; HOLD cancels it.
+    out.clear();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &mag_cal, &mut out);
+    assert_eq!(
+        acks(&out)[1],
+        (
+            MavCmd::MAV_CMD_DO_START_MAG_CAL,
+            MavResult::MAV_RESULT_ACCEPTED
+        )
+    );
+    assert_eq!(v.mode(), Mode::Guided);
+    drive(&mut v, &mut sitl, 20, 50, |_, _, _| {});
+    assert!(v.wheels().left_mps.abs() + v.wheels().right_mps.abs() > 0.1);
+    out.clear();
+    v.handle(at(7.0), GCS, &set_mode(4.0), &mut out);
+    assert!(texts(&out).contains(&"MagCal: cancelled".to_string()));
+    drive(&mut v, &mut sitl, 70, 10, |_, _, _| {});
+    assert_eq!(v.wheels().left_mps, 0.0);
+    // Again, to the end: the model is fitted and set, and the vehicle holds.
+    out.clear();
+    v.handle(at(8.0), GCS, &mag_cal, &mut out);
+    assert_eq!(v.mode(), Mode::Guided);
+    let all = drive(&mut v, &mut sitl, 80, 3000, |_, _, _| {});
+    let t = texts(&all);
+    assert!(t.iter().any(|s| s.starts_with("MagCal A")), "{t:?}");
+    assert!(t.iter().any(|s| s.starts_with("MagCal done")), "{t:?}");
+    assert_eq!(v.mode(), Mode::Hold);
+    assert_eq!(v.params().get("TL_CAL_MODE"), 2.0);
+    let truth = tramline_core::sim::PAPER_TABLE1_DEVIATION.to_array();
+    for (name, want) in ["TL_DEV_A", "TL_DEV_B", "TL_DEV_C", "TL_DEV_D", "TL_DEV_E"]
+        .iter()
+        .zip(truth)
+    {
+        let got = f64::from(v.params().get(name));
+        assert!((got - want).abs() < 0.5, "{name}: {got} against {want}");
+    }
+}

@@ -152,6 +152,8 @@ pub struct Vehicle {
     pub comm_errors: u64,
     /// Where the stored mission is kept across restarts (written on every change).
     pub mission_file: Option<std::path::PathBuf>,
+    /// The compass swing in progress (`MAV_CMD_DO_START_MAG_CAL`).
+    swing: Option<super::swing::SwingRun>,
 }
 
 fn out_all(msg: MavMessage) -> Out {
@@ -229,6 +231,7 @@ impl Vehicle {
             now: Now::default(),
             comm_errors: 0,
             mission_file: None,
+            swing: None,
         })
     }
 
@@ -525,6 +528,7 @@ impl Vehicle {
     /// | `SET_MESSAGE_INTERVAL` (511) | param1 message id, param2 µs |
     /// | `REQUEST_MESSAGE` (512) | param1 message id: sent once |
     /// | `REQUEST_AUTOPILOT_CAPABILITIES` (520), `GET_HOME_POSITION` (410) | the message |
+    /// | `DO_START_MAG_CAL` (42424) | the compass swing (armed only; see [`super::swing`]) |
     pub fn command(
         &mut self,
         cmd: MavCmd,
@@ -547,6 +551,7 @@ impl Vehicle {
                     if self.armed {
                         out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Disarmed"));
                     }
+                    self.cancel_swing(out);
                     self.armed = false;
                     R::MAV_RESULT_ACCEPTED
                 } else {
@@ -665,6 +670,7 @@ impl Vehicle {
                 });
                 R::MAV_RESULT_ACCEPTED
             }
+            C::MAV_CMD_DO_START_MAG_CAL => self.start_swing(out),
             _ => R::MAV_RESULT_UNSUPPORTED,
         }
     }
@@ -730,6 +736,7 @@ impl Vehicle {
         if mode == self.mode {
             return MavResult::MAV_RESULT_ACCEPTED;
         }
+        self.cancel_swing(out);
         match mode {
             Mode::Auto => self.exec.resume(),
             Mode::Guided => {
@@ -831,6 +838,7 @@ impl Vehicle {
         let mut events = Vec::new();
         let wheels = match self.mode {
             _ if !self.armed => WheelCommand::STOP,
+            _ if self.swing.is_some() => self.swing_step(&o, out),
             Mode::Hold => WheelCommand::STOP,
             Mode::Manual => self.manual_wheels(now),
             Mode::Auto => {
@@ -923,6 +931,132 @@ impl Vehicle {
         self.ap.note_applied(wheels);
         self.wheels = wheels;
         wheels
+    }
+
+    // ----- the compass swing --------------------------------------------------------------------
+
+    /// `MAV_CMD_DO_START_MAG_CAL`: starts the swing from here (see [`super::swing`]).
+    fn start_swing(&mut self, out: &mut Vec<Out>) -> MavResult {
+        if self.swing.is_some() {
+            return MavResult::MAV_RESULT_TEMPORARILY_REJECTED;
+        }
+        if !self.armed {
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "MagCal: arm first, the swing drives",
+            ));
+            return MavResult::MAV_RESULT_DENIED;
+        }
+        let rtk = self.last_fix.is_some_and(|(f, at)| {
+            f.quality == FixQuality::RtkFixed
+                && self.now.sim_s - at <= self.ap.config().gps_timeout_s
+        });
+        let Some(start) = self.position().filter(|_| rtk) else {
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "MagCal: needs an RTK fixed position",
+            ));
+            return MavResult::MAV_RESULT_FAILED;
+        };
+        let run = match super::swing::SwingRun::new() {
+            Ok(r) => r,
+            Err(e) => {
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    &format!("MagCal: {e}"),
+                ));
+                return MavResult::MAV_RESULT_FAILED;
+            }
+        };
+        let mission = match run.pattern.mission(start) {
+            Ok(m) => m,
+            Err(e) => {
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    &format!("MagCal: {e}"),
+                ));
+                return MavResult::MAV_RESULT_FAILED;
+            }
+        };
+        let _ = self.set_mode(Mode::Guided, out);
+        self.guided = None;
+        self.leg_for = None;
+        self.ap.set_mission(mission);
+        out.push(statustext(
+            MavSeverity::MAV_SEVERITY_INFO,
+            &format!("MagCal: swing, 8 legs of {:.0} m", run.pattern.leg_length_m),
+        ));
+        self.swing = Some(run);
+        MavResult::MAV_RESULT_ACCEPTED
+    }
+
+    fn cancel_swing(&mut self, out: &mut Vec<Out>) {
+        if self.swing.take().is_some() {
+            self.leg_for = None;
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "MagCal: cancelled",
+            ));
+        }
+    }
+
+    /// One control step of the swing: feed the fit, drive, and at the end fit and report.
+    fn swing_step(&mut self, o: &AutopilotOutput, out: &mut Vec<Out>) -> WheelCommand {
+        let cfg = *self.ap.config();
+        let frame = *self.ap.frame();
+        let Some(run) = self.swing.as_mut() else {
+            return WheelCommand::STOP;
+        };
+        run.observe(
+            self.now.sim_s,
+            self.last_fix,
+            self.last_compass,
+            o.estimate
+                .map(|e| (e.heading_deg, e.speed_mps, e.yaw_rate_dps)),
+            &frame,
+            cfg.gps_lever_forward_m,
+            cfg.gps_lever_right_m,
+        );
+        if o.state != tramline_core::autopilot::AutopilotState::Done {
+            return o.wheels;
+        }
+        let result = run.fit.fit();
+        self.swing = None;
+        match result {
+            Ok(r) => {
+                let m = r.model;
+                for (name, v) in [
+                    ("TL_DEV_A", m.a_deg),
+                    ("TL_DEV_B", m.b_deg),
+                    ("TL_DEV_C", m.c_deg),
+                    ("TL_DEV_D", m.d_deg),
+                    ("TL_DEV_E", m.e_deg),
+                    ("TL_CAL_MODE", 2.0),
+                ] {
+                    self.param_set(name, v as f32, out);
+                }
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    &format!(
+                        "MagCal A{:.2} B{:.2} C{:.2} D{:.2} E{:.2}",
+                        m.a_deg, m.b_deg, m.c_deg, m.d_deg, m.e_deg
+                    ),
+                ));
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    &format!(
+                        "MagCal done: rms {:.2} deg, {}/8 headings, {} pts",
+                        r.residual_rms_deg, r.headings, r.samples
+                    ),
+                ));
+            }
+            Err(e) => out.push(statustext(
+                MavSeverity::MAV_SEVERITY_ERROR,
+                &format!("MagCal failed: {e}"),
+            )),
+        }
+        let _ = self.set_mode(Mode::Hold, out);
+        WheelCommand::STOP
     }
 
     fn manual_wheels(&self, now: Now) -> WheelCommand {
