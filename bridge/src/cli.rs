@@ -33,6 +33,26 @@ pub enum Command {
     /// Side-by-side benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot
+    /// in real time: prints the three paths, then serves until Ctrl-C.
+    Devices(DevicesArgs),
+}
+
+/// `tramline devices`.
+#[derive(Debug, Args)]
+pub struct DevicesArgs {
+    /// Expose the simulators on pseudo-terminals (the only mode).
+    #[arg(long)]
+    pub pty: bool,
+    /// Where the simulated robot stands, `LAT,LON` in degrees.
+    #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
+    pub home: String,
+    /// Its initial true heading, degrees.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub heading: f64,
+    /// Seed of the simulator's random processes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// `tramline bench …`.

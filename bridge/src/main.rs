@@ -24,6 +24,7 @@ fn main() -> ExitCode {
             commands::bench::guidance(a)
         }
         Command::Run(a) => commands::run::main(a),
+        Command::Devices(a) => commands::devices::main(a),
         Command::Mission(m) => commands::mission::main(m),
     };
     match result {

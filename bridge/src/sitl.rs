@@ -135,16 +135,29 @@ impl SimFeeder {
     /// As [`SimFeeder::new`] around a plant already set up.
     pub fn with_plant(plant: Plant) -> (Self, DuplexEnds) {
         let (sims, ends) = bench::spawn_duplex(SimOptions::default());
+        (Self::around(plant, sims), ends)
+    }
+
+    /// As [`SimFeeder::with_plant`], the simulators on three pseudo-terminals instead of
+    /// in-memory streams (`tramline devices --pty`): any program can open the returned paths
+    /// as serial ports. Call inside a tokio runtime.
+    ///
+    /// # Errors
+    ///
+    /// A pseudo-terminal could not be opened.
+    pub fn with_plant_on_ptys(plant: Plant) -> std::io::Result<(Self, bench::PtyPaths)> {
+        let (sims, paths) = bench::spawn_pty(SimOptions::default())?;
+        Ok((Self::around(plant, sims), paths))
+    }
+
+    fn around(plant: Plant, sims: DeviceSims) -> Self {
         let max_mps = plant.config().robot.max_wheel_speed_mps();
-        (
-            Self {
-                plant,
-                sims,
-                max_mps,
-                utc0_s: 40_000.0,
-            },
-            ends,
-        )
+        Self {
+            plant,
+            sims,
+            max_mps,
+            utc0_s: 40_000.0,
+        }
     }
 
     /// The wheel speeds the simulated controller applies now.

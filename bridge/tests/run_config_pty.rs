@@ -258,7 +258,16 @@ async fn run_with_robot_toml_drives_the_devices_on_ptys() {
     );
     assert!((i64::from(g.lon) - (LON * 1e7).round() as i64).abs() <= 2);
     assert_eq!(g.fix_type, dialect::GpsFixType::GPS_FIX_TYPE_RTK_FIXED);
-    let sent = String::from_utf8_lossy(&seen.lock().unwrap()).into_owned();
+    // The fix can come back before the first motor command has gone out: wait for both
+    // (bounded), then check.
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let sent = loop {
+        let sent = String::from_utf8_lossy(&seen.lock().unwrap()).into_owned();
+        if (sent.contains("^RWD 400\r") && sent.contains("!M 0 0\r")) || Instant::now() > deadline {
+            break sent;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
     assert!(sent.contains("^RWD 400\r"), "the controller got: {sent:?}");
     assert!(sent.contains("!M 0 0\r"), "the controller got: {sent:?}");
 

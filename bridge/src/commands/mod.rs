@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod calibrate;
+pub mod devices;
 pub mod mission;
 pub mod run;
 pub mod sim;
