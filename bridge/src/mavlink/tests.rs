@@ -996,3 +996,61 @@ fn mag_cal_swing_denied_disarmed_cancelled_by_hold_then_fits() {
         assert!((got - want).abs() < 0.5, "{name}: {got} against {want}");
     }
 }
+
+#[test]
+fn a_lost_gps_holds_then_the_mission_resumes_when_the_fix_is_back() {
+    let mut v = vehicle();
+    v.load_mission(square_items()).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 3).unwrap();
+    // Arm and AUTO once the estimate is up, drive a while.
+    let mut out = drive(&mut v, &mut sitl, 0, 300, |k, v, out| {
+        if k == 20 {
+            v.handle(at(k as f64 * 0.1), GCS, &arm(), out);
+            v.handle(at(k as f64 * 0.1), GCS, &set_mode(10.0), out);
+        }
+    });
+    assert_eq!(v.mode(), Mode::Auto);
+    assert!(!texts(&out).iter().any(|t| t.starts_with("Failsafe")));
+    // The GPS goes silent for 3 s (unplugged): the vehicle holds and says why.
+    out.clear();
+    let mut all = Vec::new();
+    for k in 300..330u64 {
+        let t = at(k as f64 * 0.1);
+        let _ = sitl.take_fix(t.sim_s);
+        let c = sitl.take_heading(t.sim_s);
+        let w = v.control(t, None, c, sitl.answering(), &mut out);
+        sitl.send(t.sim_s, w).unwrap();
+        v.tick(t, &mut out);
+        all.append(&mut out);
+        if v.mode() == Mode::Hold {
+            assert_eq!(
+                w,
+                tramline_core::autopilot::WheelCommand::STOP,
+                "holding means stopped"
+            );
+        }
+    }
+    assert_eq!(v.mode(), Mode::Hold);
+    let said = texts(&all);
+    assert!(
+        said.iter().any(|t| t == "Failsafe: GPS lost: HOLD"),
+        "{said:?}"
+    );
+    assert!(
+        said.iter().any(|t| t == "AUTO resumes when it is back"),
+        "{said:?}"
+    );
+    let critical = all.iter().any(|o| {
+        matches!(&o.msg, MavMessage::HEARTBEAT(h)
+            if h.system_status == MavState::MAV_STATE_CRITICAL)
+    });
+    assert!(critical, "system_status CRITICAL while held");
+    // The fix comes back: AUTO again, and the mission goes on to its end.
+    let rest = drive(&mut v, &mut sitl, 330, 3000, |_, _, _| {});
+    let said = texts(&rest);
+    assert!(
+        said.iter().any(|t| t == "Sensors back: resuming AUTO"),
+        "{said:?}"
+    );
+    assert!(said.iter().any(|t| t == "Mission complete"), "{said:?}");
+}

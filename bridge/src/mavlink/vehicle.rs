@@ -15,7 +15,7 @@
 #![allow(deprecated)]
 
 use tramline_core::autopilot::{
-    Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput, WheelCommand,
+    Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput, Fault, WheelCommand,
 };
 use tramline_core::geo::LatLon;
 use tramline_core::kinematics::WheelSpeeds;
@@ -154,6 +154,8 @@ pub struct Vehicle {
     pub mission_file: Option<std::path::PathBuf>,
     /// The compass swing in progress (`MAV_CMD_DO_START_MAG_CAL`).
     swing: Option<super::swing::SwingRun>,
+    /// Held for lost sensors: the mode to resume when they are back (see [`Vehicle::control`]).
+    sensor_hold: Option<Mode>,
 }
 
 fn out_all(msg: MavMessage) -> Out {
@@ -232,6 +234,7 @@ impl Vehicle {
             comm_errors: 0,
             mission_file: None,
             swing: None,
+            sensor_hold: None,
         })
     }
 
@@ -725,6 +728,58 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 
+    /// The sensor-loss policy. When the autopilot stops for a lost GPS fix or compass, no
+    /// estimate or a diverged filter while AUTO, RTL or GUIDED is driving, the vehicle switches
+    /// to HOLD with a CRITICAL STATUSTEXT and reports system_status CRITICAL. When the autopilot
+    /// runs again and the vehicle is still in that HOLD (the operator has not chosen another
+    /// mode), AUTO resumes the mission at its current item and RTL resumes going home, each
+    /// with a STATUSTEXT; GUIDED stays in HOLD (its target is not kept), for the operator to
+    /// send again.
+    fn sensor_failsafe(&mut self, o: &AutopilotOutput, out: &mut Vec<Out>) {
+        let lost = matches!(
+            o.fault,
+            Some(Fault::GpsLost | Fault::CompassLost | Fault::NoEstimate | Fault::Diverged)
+        );
+        match self.sensor_hold {
+            None if lost
+                && self.armed
+                && self.swing.is_none()
+                && matches!(self.mode, Mode::Auto | Mode::Rtl | Mode::Guided) =>
+            {
+                let resume = self.mode;
+                // STATUSTEXT carries 50 characters: short names, and the policy on its own line.
+                let why = match o.fault {
+                    Some(Fault::GpsLost) => "GPS lost",
+                    Some(Fault::CompassLost) => "compass lost",
+                    Some(Fault::Diverged) => "estimator diverged",
+                    _ => "no estimate",
+                };
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!("Failsafe: {why}: HOLD"),
+                ));
+                let then = match resume {
+                    Mode::Guided => "GUIDED: send the target again".to_string(),
+                    m => format!("{} resumes when it is back", m.name()),
+                };
+                out.push(statustext(MavSeverity::MAV_SEVERITY_WARNING, &then));
+                let _ = self.set_mode(Mode::Hold, out);
+                self.sensor_hold = Some(resume);
+            }
+            Some(resume) if !lost => {
+                self.sensor_hold = None;
+                if self.mode == Mode::Hold && self.armed && resume != Mode::Guided {
+                    out.push(statustext(
+                        MavSeverity::MAV_SEVERITY_INFO,
+                        &format!("Sensors back: resuming {}", resume.name()),
+                    ));
+                    let _ = self.set_mode(resume, out);
+                }
+            }
+            _ => {}
+        }
+    }
+
     fn set_mode(&mut self, mode: Mode, out: &mut Vec<Out>) -> MavResult {
         if mode == Mode::Auto && self.mission.items().len() <= 1 {
             out.push(statustext(
@@ -835,6 +890,7 @@ impl Vehicle {
             compass,
         });
         self.last_out = Some(o);
+        self.sensor_failsafe(&o, out);
         let mut events = Vec::new();
         let wheels = match self.mode {
             _ if !self.armed => WheelCommand::STOP,
@@ -1136,7 +1192,7 @@ impl Vehicle {
             Mode::Manual => base |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
             Mode::Hold => {}
         }
-        let status = if self.failsafe {
+        let status = if self.failsafe || self.sensor_hold.is_some() {
             MavState::MAV_STATE_CRITICAL
         } else if self.armed {
             MavState::MAV_STATE_ACTIVE
