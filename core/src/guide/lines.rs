@@ -264,6 +264,24 @@ fn common_step(
     }
 }
 
+/// The start of every line law's step: the leg's geometry and the shared part
+/// ([`common_step`]). `Ok((geometry, output, speed))` means the law steers, at that forward
+/// speed; `Err(output)` is the step already decided (a degenerate leg, an event, the pivot).
+fn begin(
+    c: &LineCommon,
+    pivot: &mut PivotState,
+    input: &GuideInput,
+) -> Result<(LegGeometry, GuideOutput, f64), GuideOutput> {
+    let Some(g) = LegGeometry::of(input) else {
+        return Err(degenerate(input));
+    };
+    let mut out = blank_output(input, &g);
+    match common_step(c, pivot, input, &g, &mut out) {
+        Ok(v) => Ok((g, out, v)),
+        Err(()) => Err(out),
+    }
+}
+
 /// The yaw rate `yaw_rate_dps` at speed `v` as wheel speeds, within the actuator limits: the
 /// yaw-rate ceiling and the top wheel speed (the forward speed gives way to the turn). Returns
 /// the wheels and whether a limit was hit (for anti-windup).
@@ -376,13 +394,10 @@ impl PurePursuit {
 
     /// One step.
     pub fn step(&mut self, input: &GuideInput) -> GuideOutput {
-        let Some(g) = LegGeometry::of(input) else {
-            return degenerate(input);
-        };
         let p = &self.params;
-        let mut out = blank_output(input, &g);
-        let Ok(v) = common_step(&p.common, &mut self.pivot, input, &g, &mut out) else {
-            return out;
+        let (g, mut out, v) = match begin(&p.common, &mut self.pivot, input) {
+            Ok(driving) => driving,
+            Err(decided) => return decided,
         };
         let ld = (p.lookahead_min_m + p.lookahead_time_s * v).min(p.lookahead_max_m);
         // The goal point is where a circle of radius L_d round the robot meets the line ahead
@@ -460,13 +475,10 @@ impl Stanley {
 
     /// One step.
     pub fn step(&mut self, input: &GuideInput) -> GuideOutput {
-        let Some(g) = LegGeometry::of(input) else {
-            return degenerate(input);
-        };
         let p = &self.params;
-        let mut out = blank_output(input, &g);
-        let Ok(v) = common_step(&p.common, &mut self.pivot, input, &g, &mut out) else {
-            return out;
+        let (g, mut out, v) = match begin(&p.common, &mut self.pivot, input) {
+            Ok(driving) => driving,
+            Err(decided) => return decided,
         };
         let delta = g.heading_error_deg.to_radians()
             + (p.gain_per_s * g.xte_m / (v + p.softening_mps)).atan();
@@ -564,13 +576,10 @@ impl TramlineLaw {
 
     /// One step.
     pub fn step(&mut self, input: &GuideInput) -> GuideOutput {
-        let Some(g) = LegGeometry::of(input) else {
-            return degenerate(input);
-        };
         let p = self.params;
-        let mut out = blank_output(input, &g);
-        let Ok(v) = common_step(&p.common, &mut self.pivot, input, &g, &mut out) else {
-            return out;
+        let (g, mut out, v) = match begin(&p.common, &mut self.pivot, input) {
+            Ok(driving) => driving,
+            Err(decided) => return decided,
         };
         let l = p.return_length_m;
         let theta = g.heading_error_deg.to_radians();
