@@ -165,6 +165,7 @@ async fn compass_driver_configures_and_returns_the_readings() {
             CompassReading {
                 heading_deg: h,
                 valid,
+                warning: false,
             },
             status,
         ))

@@ -141,10 +141,7 @@ async fn compass_on_a_pty() {
         assert!(matches!(next(&mut ev).await, CompassEvent::Configured(_)));
     }
     tx.send(CompassSample::new(
-        CompassReading {
-            heading_deg: 271.3,
-            valid: true,
-        },
+        CompassReading::new(271.3),
         CompassStatus::Normal,
     ))
     .await
@@ -241,10 +238,7 @@ async fn the_bench_exposes_all_three_simulators_on_ptys() {
     }
     sims.compass
         .send(CompassSample::new(
-            CompassReading {
-                heading_deg: 12.3,
-                valid: true,
-            },
+            CompassReading::new(12.3),
             CompassStatus::Warning,
         ))
         .await

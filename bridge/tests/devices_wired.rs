@@ -43,10 +43,7 @@ async fn samples_in_commands_out_through_the_drivers() {
     assert!(dev.answering());
 
     sims.gps.send(GpsEpoch::new(40_000.0, fix())).await.unwrap();
-    let reading = CompassReading {
-        heading_deg: 1.0,
-        valid: true,
-    };
+    let reading = CompassReading::new(1.0);
     sims.compass
         .send(CompassSample::new(reading, CompassStatus::Normal))
         .await

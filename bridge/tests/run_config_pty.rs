@@ -211,10 +211,7 @@ async fn run_with_robot_toml_drives_the_devices_on_ptys() {
                 hdop: Some(0.7),
                 sigma_m: Some(0.02),
             };
-            let reading = CompassReading {
-                heading_deg: 12.5,
-                valid: true,
-            };
+            let reading = CompassReading::new(12.5);
             for i in 0..600 {
                 if stop.load(Ordering::Relaxed) {
                     break;

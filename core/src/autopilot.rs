@@ -129,15 +129,30 @@ impl AutopilotConfig {
     /// The HMR3000's output lag, seconds (see [`AutopilotConfig::compass_lag_s`]).
     pub const HMR3000_LAG_S: f64 = 0.29;
 
+    /// The standard deviation the line-following laws give a heading sent under an HMR3000
+    /// warning, degrees: a distorted field bends the heading by degrees (an assumption, the
+    /// size the simulator gives a warning episode), six times the nominal 0.5°.
+    pub const HMR3000_WARNING_SIGMA_DEG: f64 = 3.0;
+
     /// The configuration that goes with a guidance law, with its default parameters: the
     /// paper's law keeps the paper's estimation; the line-following laws also compensate the
     /// compass's lag, model the skid-steer's slower turns and learn the compass's residual bias
-    /// online. The calibration stays the paper's offset: choose it separately.
+    /// online, and trust a heading sent under a compass warning less
+    /// ([`FilterParams::compass_warning_sigma_deg`]). The calibration stays the paper's offset:
+    /// choose it separately.
     pub fn for_guidance(kind: crate::guide::GuidanceKind) -> Self {
         let guidance = Guidance::with_defaults(kind);
         let line_law = kind != crate::guide::GuidanceKind::Paper;
         Self {
             guidance,
+            filter: FilterParams {
+                compass_warning_sigma_deg: if line_law {
+                    Self::HMR3000_WARNING_SIGMA_DEG
+                } else {
+                    FilterParams::default().compass_warning_sigma_deg
+                },
+                ..FilterParams::default()
+            },
             compass_lag_s: if line_law { Self::HMR3000_LAG_S } else { 0.0 },
             skid_factor: if line_law { 1.2 } else { 1.0 },
             compass_bias: CompassBiasParams {
@@ -572,7 +587,8 @@ impl Autopilot {
             match finite("compass_heading_deg", c.heading_deg) {
                 Ok(h) => {
                     let calibrated = self.config.calibration.correct(h);
-                    calibrated_for_bias = Some(calibrated);
+                    // A warned heading may be bent by a nearby magnet: not a bias to learn.
+                    calibrated_for_bias = (!c.warning).then_some(calibrated);
                     let mut corrected = calibrated - self.bias.residual_deg(calibrated);
                     if self.config.compass_lag_s > 0.0
                         && let Some(e) = self.filter.estimate()
@@ -581,7 +597,7 @@ impl Autopilot {
                     }
                     out.calibrated_heading_deg = Some(corrected);
                     self.last_compass_s = Some(t);
-                    match self.filter.update_compass(corrected) {
+                    match self.filter.update_compass_reading(corrected, c.warning) {
                         Ok(o) => out.compass = o,
                         Err(EstimateError::Invalid(e)) => out.rejected_input = Some(e),
                         Err(_) => diverged = true,
@@ -739,10 +755,7 @@ mod tests {
                     hdop: Some(0.7),
                     sigma_m: None,
                 }),
-                compass: Some(CompassReading {
-                    heading_deg: self.pose.heading_deg,
-                    valid: true,
-                }),
+                compass: Some(CompassReading::new(self.pose.heading_deg)),
             }
         }
     }
@@ -874,10 +887,7 @@ mod tests {
         ));
         assert_eq!(out.wheels, WheelCommand::STOP);
         let mut input = plant.input(0.2);
-        input.compass = Some(CompassReading {
-            heading_deg: f64::INFINITY,
-            valid: true,
-        });
+        input.compass = Some(CompassReading::new(f64::INFINITY));
         let out = ap.step(&input);
         assert!(matches!(
             out.rejected_input,

@@ -99,4 +99,36 @@ pub struct CompassReading {
     pub heading_deg: f64,
     /// False when the sensor flagged an alarm or sent no heading.
     pub valid: bool,
+    /// True when the sensor flagged a magnetic or tilt warning (HMR3000 status `M` or `O`): the
+    /// heading is sent but may carry an extra error, so the filter may trust it less.
+    #[serde(default)]
+    pub warning: bool,
+}
+
+impl CompassReading {
+    /// A normal reading of `heading_deg`.
+    pub fn new(heading_deg: f64) -> Self {
+        Self {
+            heading_deg,
+            valid: true,
+            warning: false,
+        }
+    }
+
+    /// A reading of `heading_deg` sent under a warning.
+    pub fn warned(heading_deg: f64) -> Self {
+        Self {
+            warning: true,
+            ..Self::new(heading_deg)
+        }
+    }
+
+    /// No heading: the sensor sent an alarm (its value field empty).
+    pub fn alarm() -> Self {
+        Self {
+            heading_deg: 0.0,
+            valid: false,
+            warning: false,
+        }
+    }
 }

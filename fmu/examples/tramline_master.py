@@ -29,6 +29,7 @@ SENSORS = [
     "gps_reported_sigma_m",
     "compass_heading_deg",
     "compass_valid",
+    "compass_warning",
 ]
 # Controller outputs that feed the plant's inputs of the same name.
 COMMANDS = ["left_wheel_speed_mps", "right_wheel_speed_mps"]

@@ -88,7 +88,7 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
         gps_sigma_rtk_fixed_m: v.real(c!("gps_sigma_m")),
         compass_sigma_deg: v.real(c!("compass_sigma_deg")),
         use_receiver_sigma: v.boolean(c!("use_receiver_sigma")),
-        ..FilterParams::default()
+        ..base.filter
     };
     AutopilotConfig {
         guidance,
@@ -191,6 +191,7 @@ pub fn evaluate(
         compass: Some(CompassReading {
             heading_deg: v.real(c!("compass_heading_deg")),
             valid: v.boolean(c!("compass_valid")),
+            warning: v.boolean(c!("compass_warning")),
         }),
     };
     let out = next.autopilot.step(&input);

@@ -95,6 +95,7 @@ fn sample(plant: &mut Plant, v: &mut Values) {
     v.set_real(p!("gps_hdop"), gps.hdop.unwrap_or(0.0));
     v.set_real(p!("compass_heading_deg"), compass.heading_deg);
     v.set_bool(p!("compass_valid"), compass.valid);
+    v.set_bool(p!("compass_warning"), compass.warning);
     let truth = plant.truth();
     let ll = plant.frame().to_geodetic(truth.position);
     v.set_real(p!("true_lat_deg"), ll.lat_deg);

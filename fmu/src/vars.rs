@@ -494,6 +494,14 @@ pub const CONTROLLER: &[Var] = &numbered([
         "False when the compass flagged an alarm or sent no heading",
     ),
     v(
+        "compass_warning",
+        Input,
+        Discrete,
+        B(false),
+        None,
+        "True when the compass flagged a warning (HMR3000 status M or O): the heading is used with a larger noise by the line laws",
+    ),
+    v(
         "line_start_lat_deg",
         Input,
         Discrete,
@@ -880,6 +888,14 @@ pub const PLANT: &[Var] = &numbered([
         "False while the compass is in alarm",
     ),
     v(
+        "compass_warning",
+        Output,
+        Discrete,
+        B(false),
+        None,
+        "True while the compass is in a magnetic warning (its heading carries an extra error)",
+    ),
+    v(
         "true_lat_deg",
         Output,
         Continuous,
@@ -966,8 +982,8 @@ mod tests {
             }
         }
         assert_eq!(
-            coupled, 6,
-            "gps lat, lon, quality, sigma; compass heading, valid"
+            coupled, 7,
+            "gps lat, lon, quality, sigma; compass heading, valid, warning"
         );
         for name in ["left_wheel_speed_mps", "right_wheel_speed_mps"] {
             assert!(find(CONTROLLER, name, Output).is_some());

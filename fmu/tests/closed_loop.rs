@@ -308,8 +308,10 @@ fn exchange(ctrl: &mut dyn Fmu, plant: &mut dyn Fmu) {
     }
     let q = plant.int("gps_fix_quality");
     assert_eq!(ctrl.set_int("gps_fix_quality", q), 0);
-    let valid = plant.boolean("compass_valid");
-    assert_eq!(ctrl.set_bool("compass_valid", valid), 0);
+    for n in ["compass_valid", "compass_warning"] {
+        let b = plant.boolean(n);
+        assert_eq!(ctrl.set_bool(n, b), 0);
+    }
     for n in ["left_wheel_speed_mps", "right_wheel_speed_mps"] {
         let v = ctrl.real(n);
         assert_eq!(plant.set_real(n, v), 0);

@@ -96,7 +96,7 @@ fn the_fmi_crate_loads_and_steps_the_fmi2_pair_on_run_trials_trajectory() {
     let (pr, cr): (Vec<u32>, Vec<u32>) = sensors_r.iter().map(|n| (vr(P, n), vr(C, n))).unzip();
     let mut buf = [0.0; 4];
     let mut q = [0i32];
-    let mut valid = [0i32];
+    let mut valid = [0i32; 2];
     let wheels_c = [
         vr(C, "left_wheel_speed_mps"),
         vr(C, "right_wheel_speed_mps"),
@@ -113,9 +113,13 @@ fn the_fmi_crate_loads_and_steps_the_fmi2_pair_on_run_trials_trajectory() {
         c.set_real(&cr, &buf).unwrap();
         p.get_integer(&[vr(P, "gps_fix_quality")], &mut q).unwrap();
         c.set_integer(&[vr(C, "gps_fix_quality")], &q).unwrap();
-        p.get_boolean(&[vr(P, "compass_valid")], &mut valid)
+        p.get_boolean(
+            &[vr(P, "compass_valid"), vr(P, "compass_warning")],
+            &mut valid,
+        )
+        .unwrap();
+        c.set_boolean(&[vr(C, "compass_valid"), vr(C, "compass_warning")], &valid)
             .unwrap();
-        c.set_boolean(&[vr(C, "compass_valid")], &valid).unwrap();
         let mut w = [0.0; 2];
         c.get_real(&wheels_c, &mut w).unwrap();
         p.set_real(&wheels_p, &w).unwrap();

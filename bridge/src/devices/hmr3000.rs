@@ -97,6 +97,11 @@ impl HprStatus {
         matches!(self, Self::LowAlarm | Self::HighAlarm)
     }
 
+    /// True for the two warnings (`M`, `O`): the value is sent but may be off.
+    pub fn is_warning(self) -> bool {
+        matches!(self, Self::LowWarning | Self::HighWarning)
+    }
+
     /// The core's three-level status: alarms, warnings, the rest normal.
     pub fn compass_status(self) -> CompassStatus {
         match self {
@@ -136,20 +141,20 @@ pub struct Hpr {
 
 impl Hpr {
     /// The reading as the autopilot takes it: valid only with a heading, no alarm on any of the
-    /// three (a tilt alarm spoils the heading too) and not while tuning.
+    /// three (a tilt alarm spoils the heading too) and not while tuning; a warning on any of the
+    /// three marks it `warning`.
     pub fn reading(&self) -> CompassReading {
-        let alarm = [self.heading_status, self.pitch_status, self.roll_status]
-            .iter()
-            .any(|s| s.is_alarm());
+        let statuses = [self.heading_status, self.pitch_status, self.roll_status];
+        let alarm = statuses.iter().any(|s| s.is_alarm());
         match self.heading_deg {
-            Some(h) if !alarm && self.heading_status != HprStatus::Tuning => CompassReading {
-                heading_deg: h,
-                valid: true,
-            },
-            _ => CompassReading {
-                heading_deg: 0.0,
-                valid: false,
-            },
+            Some(h) if !alarm && self.heading_status != HprStatus::Tuning => {
+                if statuses.iter().any(|s| s.is_warning()) {
+                    CompassReading::warned(h)
+                } else {
+                    CompassReading::new(h)
+                }
+            }
+            _ => CompassReading::alarm(),
         }
     }
 
@@ -162,6 +167,10 @@ impl Hpr {
     /// 0). An invalid reading or an alarm sends the empty heading field.
     pub fn from_reading(reading: CompassReading, status: CompassStatus) -> Self {
         let heading_status = HprStatus::from_compass_status(status);
+        let heading_status = match heading_status {
+            HprStatus::Normal if reading.warning => HprStatus::HighWarning,
+            s => s,
+        };
         let heading =
             (reading.valid && !heading_status.is_alarm() && reading.heading_deg.is_finite())
                 .then_some(reading.heading_deg.rem_euclid(360.0));

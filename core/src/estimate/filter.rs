@@ -292,8 +292,29 @@ impl KalmanFilter {
     /// - [`EstimateError::NotPositiveDefinite`] or [`EstimateError::Diverged`]: the filter has
     ///   been reset.
     pub fn update_compass(&mut self, heading_deg: f64) -> Result<UpdateOutcome, EstimateError> {
+        self.update_compass_reading(heading_deg, false)
+    }
+
+    /// [`KalmanFilter::update_compass`] for a heading the compass may have flagged with a
+    /// warning: then `R = σ_w²` ([`FilterParams::compass_warning_sigma_deg`]), so a heading
+    /// bent by a magnetic disturbance moves the estimate less and the gate judges it by the
+    /// larger noise.
+    ///
+    /// # Errors
+    ///
+    /// As [`KalmanFilter::update_compass`].
+    pub fn update_compass_reading(
+        &mut self,
+        heading_deg: f64,
+        warning: bool,
+    ) -> Result<UpdateOutcome, EstimateError> {
         let z = wrap_pi(wrap_360(finite("compass_heading_deg", heading_deg)?).to_radians());
-        let sigma = self.params.compass_sigma_deg.to_radians();
+        let sigma = if warning {
+            self.params.compass_warning_sigma_deg
+        } else {
+            self.params.compass_sigma_deg
+        }
+        .to_radians();
         let r = sigma * sigma;
         if !self.heading_seeded {
             self.seed_heading(z, r);

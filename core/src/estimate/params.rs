@@ -35,6 +35,11 @@ pub struct FilterParams {
     pub initial_yaw_rate_sigma_dps: f64,
     /// Standard deviation of a (calibrated) compass heading, degrees.
     pub compass_sigma_deg: f64,
+    /// Standard deviation of a heading the compass sent under a warning (HMR3000 status `M` or
+    /// `O`: the field strength is off, something magnetic is near), degrees. The paper's filter
+    /// knows no warnings: the default equals `compass_sigma_deg`.
+    #[serde(default = "default_compass_sigma_deg")]
+    pub compass_warning_sigma_deg: f64,
     /// GPS position standard deviation per axis for an RTK fixed solution (GGA 4), metres.
     pub gps_sigma_rtk_fixed_m: f64,
     /// Per axis for an RTK float solution (GGA 5), metres.
@@ -77,6 +82,7 @@ impl Default for FilterParams {
     /// | `initial_speed_sigma_mps` | 0.5 | assumption: started at rest or near it |
     /// | `initial_yaw_rate_sigma_dps` | 10 | assumption |
     /// | `compass_sigma_deg` | 0.5 | HMR3000 nominal accuracy (paper §2.2, Honeywell data sheet) |
+    /// | `compass_warning_sigma_deg` | 0.5 | the paper trusts every heading alike; the line laws use 3 |
     /// | `gps_sigma_rtk_fixed_m` | 0.02 | typical RTK fixed (≈ 1 cm + 1 ppm), rounded up for a network (CORS-TR) baseline |
     /// | `gps_sigma_rtk_float_m` | 0.3 | typical RTK float: decimetres |
     /// | `gps_sigma_dgps_m` | 0.7 | typical code DGPS: sub-metre |
@@ -99,6 +105,7 @@ impl Default for FilterParams {
             initial_speed_sigma_mps: 0.5,
             initial_yaw_rate_sigma_dps: 10.0,
             compass_sigma_deg: 0.5,
+            compass_warning_sigma_deg: default_compass_sigma_deg(),
             gps_sigma_rtk_fixed_m: 0.02,
             gps_sigma_rtk_float_m: 0.3,
             gps_sigma_dgps_m: 0.7,
@@ -113,6 +120,11 @@ impl Default for FilterParams {
             max_heading_sigma_deg: 90.0,
         }
     }
+}
+
+/// The default compass standard deviation, degrees (also the default under a warning).
+fn default_compass_sigma_deg() -> f64 {
+    0.5
 }
 
 /// The largest standard deviation accepted anywhere, in its unit: beyond it a square overflows
@@ -156,6 +168,7 @@ impl FilterParams {
             self.initial_yaw_rate_sigma_dps,
         )?;
         sigma("compass_sigma_deg", self.compass_sigma_deg)?;
+        sigma("compass_warning_sigma_deg", self.compass_warning_sigma_deg)?;
         sigma("gps_sigma_rtk_fixed_m", self.gps_sigma_rtk_fixed_m)?;
         sigma("gps_sigma_rtk_float_m", self.gps_sigma_rtk_float_m)?;
         sigma("gps_sigma_dgps_m", self.gps_sigma_dgps_m)?;

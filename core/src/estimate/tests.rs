@@ -838,3 +838,45 @@ mod properties {
         }
     }
 }
+
+#[test]
+fn a_warned_heading_moves_the_estimate_less() {
+    // Two filters settled on heading 10°; each then gets one reading 1° off, one as normal and
+    // one sent under an HMR3000 warning (σ 3° instead of 0.5°).
+    let params = FilterParams {
+        compass_warning_sigma_deg: 3.0,
+        ..FilterParams::default()
+    };
+    let settled = || {
+        let mut kf = KalmanFilter::new(params).unwrap();
+        kf.update_gps(En::new(0.0, 0.0), FixQuality::RtkFixed, None)
+            .unwrap();
+        for _ in 0..20 {
+            kf.predict(0.1, Twist::default()).unwrap();
+            kf.update_compass(10.0).unwrap();
+        }
+        kf
+    };
+    let (mut normal, mut warned) = (settled(), settled());
+    let before = normal.estimate().unwrap().heading_deg;
+    normal.update_compass_reading(11.0, false).unwrap();
+    warned.update_compass_reading(11.0, true).unwrap();
+    let moved_normal = normal.estimate().unwrap().heading_deg - before;
+    let moved_warned = warned.estimate().unwrap().heading_deg - before;
+    assert!(moved_normal > 0.1, "normal reading moved {moved_normal}°");
+    assert!(
+        moved_warned < moved_normal / 5.0 && moved_warned > 0.0,
+        "warned {moved_warned}° vs normal {moved_normal}°"
+    );
+    // The paper's default treats both alike.
+    let mut a = KalmanFilter::new(FilterParams::default()).unwrap();
+    let mut b = a.clone();
+    for kf in [&mut a, &mut b] {
+        kf.update_gps(En::new(0.0, 0.0), FixQuality::RtkFixed, None)
+            .unwrap();
+        kf.update_compass(10.0).unwrap();
+    }
+    a.update_compass_reading(13.0, false).unwrap();
+    b.update_compass_reading(13.0, true).unwrap();
+    assert_eq!(a, b);
+}

@@ -241,7 +241,7 @@ impl CompassModel {
     }
 
     /// A reading now: the filtered heading, white noise, rounded to the resolution; no heading
-    /// (`valid == false`, `heading_deg == 0.0`) during an alarm.
+    /// (`valid == false`, `heading_deg == 0.0`) during an alarm, and `warning` set during a warning.
     pub(crate) fn sample(&mut self, cfg: &CompassConfig) -> CompassReading {
         // Drawn in every status, so the stream does not depend on the episodes.
         let noisy = self.filtered_deg + cfg.noise_sigma_deg * normal(&mut self.rng);
@@ -252,14 +252,9 @@ impl CompassModel {
             wrap_360(noisy)
         };
         match self.status {
-            CompassStatus::Alarm => CompassReading {
-                heading_deg: 0.0,
-                valid: false,
-            },
-            CompassStatus::Normal | CompassStatus::Warning => CompassReading {
-                heading_deg,
-                valid: true,
-            },
+            CompassStatus::Alarm => CompassReading::alarm(),
+            CompassStatus::Normal => CompassReading::new(heading_deg),
+            CompassStatus::Warning => CompassReading::warned(heading_deg),
         }
     }
 }

@@ -88,34 +88,10 @@ fn alarms_make_the_reading_invalid_and_warnings_keep_it() {
     assert_eq!(
         readings,
         vec![
-            (
-                CompassReading {
-                    heading_deg: 85.9,
-                    valid: true
-                },
-                CompassStatus::Normal
-            ),
-            (
-                CompassReading {
-                    heading_deg: 0.0,
-                    valid: false
-                },
-                CompassStatus::Normal
-            ),
-            (
-                CompassReading {
-                    heading_deg: 0.0,
-                    valid: false
-                },
-                CompassStatus::Alarm
-            ),
-            (
-                CompassReading {
-                    heading_deg: 72.9,
-                    valid: true
-                },
-                CompassStatus::Normal
-            ),
+            (CompassReading::new(85.9), CompassStatus::Normal),
+            (CompassReading::alarm(), CompassStatus::Normal),
+            (CompassReading::alarm(), CompassStatus::Alarm),
+            (CompassReading::warned(72.9), CompassStatus::Normal),
         ]
     );
 }
@@ -233,12 +209,13 @@ proptest! {
     #[test]
     fn core_readings_round_trip(h in 0.0..359.94f64, valid: bool, s in 0u8..3) {
         let status = [CompassStatus::Normal, CompassStatus::Warning, CompassStatus::Alarm][s as usize];
-        let reading = CompassReading { heading_deg: h, valid };
+        let reading = CompassReading { heading_deg: h, valid, warning: status == CompassStatus::Warning };
         let got = Hmr3000Decoder::new().feed(encode_hpr(&Hpr::from_reading(reading, status)).as_bytes());
         let Ok(CompassMessage::Hpr(d)) = got[0].clone() else { panic!("{got:?}") };
         prop_assert_eq!(d.status(), status);
         let back = d.reading();
         prop_assert_eq!(back.valid, valid && status != CompassStatus::Alarm);
+        prop_assert_eq!(back.warning, back.valid && status == CompassStatus::Warning);
         if back.valid {
             prop_assert!((back.heading_deg - h).abs() <= 0.05 + 1e-9);
         }
