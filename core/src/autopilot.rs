@@ -587,14 +587,18 @@ impl Autopilot {
             match finite("compass_heading_deg", c.heading_deg) {
                 Ok(h) => {
                     let calibrated = self.config.calibration.correct(h);
-                    // A warned heading may be bent by a nearby magnet: not a bias to learn.
-                    calibrated_for_bias = (!c.warning).then_some(calibrated);
-                    let mut corrected = calibrated - self.bias.residual_deg(calibrated);
-                    if self.config.compass_lag_s > 0.0
-                        && let Some(e) = self.filter.estimate()
-                    {
-                        corrected += self.config.compass_lag_s * e.yaw_rate_dps;
-                    }
+                    let lag_deg = match self.filter.estimate() {
+                        Some(e) if self.config.compass_lag_s > 0.0 => {
+                            self.config.compass_lag_s * e.yaw_rate_dps
+                        }
+                        _ => 0.0,
+                    };
+                    // The learner compares the heading with the course: it sees the heading
+                    // with the lag taken out, or every swerve would teach it the lag as a
+                    // heading-dependent deviation. A warned heading may be bent by a nearby
+                    // magnet: not a bias to learn.
+                    calibrated_for_bias = (!c.warning).then_some(calibrated + lag_deg);
+                    let corrected = calibrated - self.bias.residual_deg(calibrated) + lag_deg;
                     out.calibrated_heading_deg = Some(corrected);
                     self.last_compass_s = Some(t);
                     match self.filter.update_compass_reading(corrected, c.warning) {

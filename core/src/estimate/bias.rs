@@ -12,6 +12,12 @@
 //! every calibrated reading before the heading is fused, so a stale calibration heals by
 //! itself after a few metres of each direction.
 //!
+//! Each sample is filed under the heading of the line being driven (the course of its first
+//! stretch), not its own course: the small swerves of line following make heading and course
+//! differ by something that goes with the swerve (the compass's lag, slip), and fitted against
+//! each stretch's own course that became a slope of the deviation, ten degrees and more wrong at
+//! the headings a pivot sweeps through.
+//!
 //! What it learns is the compass against the course over ground, so a steady crab angle (the
 //! cross slope) is learned too: for following a line the course is what counts.
 
@@ -99,7 +105,14 @@ pub struct CompassBias {
     covariance: Mat5,
     stretch: Option<Stretch>,
     samples: u64,
+    /// The heading the samples are filed under: the course of the first stretch in this
+    /// direction, kept until a course lies more than [`ANCHOR_SNAP_DEG`] from it.
+    #[serde(default)]
+    anchor_deg: Option<f64>,
 }
+
+/// A course this far from the anchor starts a new one (a new line direction), degrees.
+const ANCHOR_SNAP_DEG: f64 = 10.0;
 
 /// One observation for the learner.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,6 +142,7 @@ impl CompassBias {
             covariance: Mat5::identity() * params.prior_sigma_deg.powi(2),
             stretch: None,
             samples: 0,
+            anchor_deg: None,
         })
     }
 
@@ -185,7 +199,18 @@ impl CompassBias {
             return false;
         };
         let residual = diff_deg(sample.heading_deg, sample.course_deg);
-        self.update(sample.course_deg, residual);
+        // Samples are filed under the line's heading, not each stretch's own course: a robot
+        // that corrects a swerve of δ has its heading and course differ by something that goes
+        // with δ (lag, slip, the estimate's delay), and fitted against the course that would
+        // be learned as a slope of the deviation, ±10° and more at headings never driven.
+        // The anchor stays put: one that followed the courses, however slowly, would wander
+        // with the swerves and bring the slope back.
+        let anchor = match self.anchor_deg {
+            Some(a) if diff_deg(sample.course_deg, a).abs() <= ANCHOR_SNAP_DEG => a,
+            _ => sample.course_deg,
+        };
+        self.anchor_deg = Some(anchor);
+        self.update(anchor, residual);
         true
     }
 
@@ -275,6 +300,7 @@ impl Default for CompassBias {
             covariance: Mat5::identity() * params.prior_sigma_deg.powi(2),
             stretch: None,
             samples: 0,
+            anchor_deg: None,
         }
     }
 }
@@ -296,6 +322,43 @@ mod tests {
             });
         }
         learner.interrupt();
+    }
+
+    #[test]
+    fn swerves_along_a_line_do_not_teach_a_slope() {
+        // East–west passes that wander ±2.5° about the line (a 10 m wave), with a compass that
+        // shows only three quarters of each wander (its lag while the robot turns back): the
+        // heading−course difference goes with the wander, not with the heading. Filed under
+        // each stretch's own course, that became a slope of the deviation and ±10° and more
+        // at north and south; filed under the line's heading, it is no deviation at all.
+        let mut learner = CompassBias::new(CompassBiasParams {
+            enabled: true,
+            ..CompassBiasParams::default()
+        })
+        .unwrap();
+        for pass in 0..18 {
+            let bearing = if pass % 2 == 0 { 90.0 } else { 270.0 };
+            let mut p = En::new(0.0, f64::from(pass) * 0.7);
+            for k in 0..280 {
+                let s = f64::from(k) * 0.108;
+                let wander = 2.5 * (std::f64::consts::TAU * s / 10.0).sin();
+                let course = bearing + wander;
+                let (sn, cs) = course.to_radians().sin_cos();
+                p = En::new(p.east_m + 0.108 * sn, p.north_m + 0.108 * cs);
+                learner.observe(&BiasObservation {
+                    position: p,
+                    heading_deg: course - 0.25 * wander,
+                    speed_mps: 1.08,
+                    yaw_rate_dps: 1.5,
+                });
+            }
+            learner.interrupt();
+        }
+        assert!(learner.samples() > 200, "{} samples", learner.samples());
+        for h in [0.0, 45.0, 90.0, 135.0, 180.0, 225.0, 270.0, 315.0] {
+            let r = learner.residual_deg(h);
+            assert!(r.abs() < 0.5, "learned {r:.2}° at {h}°");
+        }
     }
 
     #[test]
