@@ -34,7 +34,9 @@ pub enum Command {
     #[command(subcommand)]
     Bench(BenchCommand),
     /// The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot
-    /// in real time: prints the three paths, then serves until Ctrl-C.
+    /// in real time: prints the three paths, then serves until Ctrl-C; `unplug gps` / `replug
+    /// gps` on standard input pull and plug a device.
+    #[command(long_about = crate::commands::devices::ABOUT)]
     Devices(DevicesArgs),
 }
 
@@ -53,6 +55,10 @@ pub struct DevicesArgs {
     /// Seed of the simulator's random processes.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Keep DIR/gps, DIR/compass, DIR/roboteq as symbolic links to the current ptys (created
+    /// if missing; links left by an earlier run are replaced).
+    #[arg(long, value_name = "DIR")]
+    pub link_dir: Option<PathBuf>,
 }
 
 /// `tramline bench …`.

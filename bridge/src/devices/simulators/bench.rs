@@ -119,3 +119,318 @@ pub fn spawn_pty(opts: SimOptions) -> io::Result<(DeviceSims, PtyPaths)> {
     };
     Ok((spawn_all(opts, g, c, m), paths))
 }
+
+/// One of the bench's three devices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BenchDevice {
+    /// The RTK GPS receiver.
+    Gps,
+    /// The HMR3000 compass.
+    Compass,
+    /// The RoboteQ motor controller.
+    Roboteq,
+}
+
+impl BenchDevice {
+    /// The three, in the order `tramline devices --pty` prints them.
+    pub const ALL: [Self; 3] = [Self::Gps, Self::Compass, Self::Roboteq];
+
+    /// `gps`, `compass` or `roboteq`: the name printed, used for the stable link and in
+    /// the `unplug` / `replug` commands.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Gps => "gps",
+            Self::Compass => "compass",
+            Self::Roboteq => "roboteq",
+        }
+    }
+
+    /// The device called `name` (as [`BenchDevice::name`] spells it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+}
+
+impl std::fmt::Display for BenchDevice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why [`PtyBench::unplug`] or [`PtyBench::replug`] refused.
+#[derive(Debug)]
+pub enum PlugError {
+    /// `unplug` of a device already unplugged.
+    AlreadyUnplugged(BenchDevice),
+    /// `replug` of a device that is plugged in.
+    AlreadyPlugged(BenchDevice),
+    /// Opening the new pty, or changing the link, failed.
+    Io(BenchDevice, io::Error),
+}
+
+impl std::fmt::Display for PlugError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::AlreadyUnplugged(d) => write!(f, "{d} is already unplugged"),
+            Self::AlreadyPlugged(d) => write!(f, "{d} is plugged in; unplug it first"),
+            Self::Io(d, e) => write!(f, "{d}: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for PlugError {}
+
+/// A plugged-in simulator: its pty's slave path, its feeding side, and its task (which owns
+/// the pty master).
+#[derive(Debug)]
+struct Plugged<F> {
+    path: PathBuf,
+    feed: F,
+    task: tokio::task::JoinHandle<io::Result<()>>,
+}
+
+impl<F> Plugged<F> {
+    /// Closes the pty master (the task owns it) and waits until it is closed.
+    async fn pull(self) {
+        self.task.abort();
+        // Cancelled (or ended by itself): either way the pty is closed once this returns.
+        let _ = self.task.await;
+    }
+}
+
+/// The three simulators on pseudo-terminals, each of which can be unplugged (its pty master
+/// closed: the program that has the slave open sees its port fail or hang up, as with a
+/// pulled USB adapter) and plugged in again on a new pty. With a link directory, `DIR/gps`,
+/// `DIR/compass` and `DIR/roboteq` are symbolic links to the current ptys, like udev's
+/// `/dev/serial/by-id/…` links: removed on unplug, pointed at the new pty on replug.
+///
+/// A replugged simulator starts afresh: the HMR3000 silent until configured again, the
+/// RoboteQ with its power-up settings (echo on, `^RWD` 1000 ms). While the RoboteQ is
+/// unplugged its applied output is 0 (the controller's serial watchdog stops the motors).
+#[derive(Debug)]
+pub struct PtyBench {
+    opts: SimOptions,
+    link_dir: Option<PathBuf>,
+    gps: Option<Plugged<mpsc::Sender<GpsEpoch>>>,
+    compass: Option<Plugged<mpsc::Sender<CompassSample>>>,
+    motors: Option<Plugged<watch::Receiver<MotorOutput>>>,
+    /// Epochs and samples dropped because a simulator was behind (nobody reading its port).
+    dropped: u64,
+}
+
+impl PtyBench {
+    /// Opens the three ptys and starts the simulators on them; with `link_dir` (created if
+    /// missing), also the links `link_dir/gps`, `…/compass`, `…/roboteq` to them. A link left
+    /// by an earlier run is replaced; any other file of those names is an error. Call inside
+    /// a tokio runtime.
+    ///
+    /// # Errors
+    /// Creating the directory, opening a pty, or making a link failed (the error names the
+    /// path).
+    pub fn open(opts: SimOptions, link_dir: Option<&std::path::Path>) -> io::Result<Self> {
+        if let Some(dir) = link_dir {
+            std::fs::create_dir_all(dir).map_err(|e| named(dir, e))?;
+            for d in BenchDevice::ALL {
+                let link = dir.join(d.name());
+                match std::fs::symlink_metadata(&link) {
+                    Ok(m) if !m.file_type().is_symlink() => {
+                        return Err(io::Error::new(
+                            io::ErrorKind::AlreadyExists,
+                            format!(
+                                "{}: exists and is not a symbolic link; not replacing it",
+                                link.display()
+                            ),
+                        ));
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let mut bench = Self {
+            opts,
+            link_dir: link_dir.map(std::path::Path::to_path_buf),
+            gps: None,
+            compass: None,
+            motors: None,
+            dropped: 0,
+        };
+        for d in BenchDevice::ALL {
+            bench.replug(d).map_err(|e| match e {
+                PlugError::Io(_, e) => e,
+                other => io::Error::other(other.to_string()),
+            })?;
+        }
+        Ok(bench)
+    }
+
+    /// The current pty of `device` (`None` while unplugged).
+    pub fn path(&self, device: BenchDevice) -> Option<&std::path::Path> {
+        match device {
+            BenchDevice::Gps => self.gps.as_ref().map(|p| p.path.as_path()),
+            BenchDevice::Compass => self.compass.as_ref().map(|p| p.path.as_path()),
+            BenchDevice::Roboteq => self.motors.as_ref().map(|p| p.path.as_path()),
+        }
+    }
+
+    /// The stable link of `device`, with a link directory.
+    pub fn link(&self, device: BenchDevice) -> Option<PathBuf> {
+        self.link_dir.as_ref().map(|d| d.join(device.name()))
+    }
+
+    /// True while `device` is plugged in.
+    pub fn is_plugged(&self, device: BenchDevice) -> bool {
+        self.path(device).is_some()
+    }
+
+    /// Unplugs `device`: removes its link first (so nothing opens a reused pts number through
+    /// it), then closes its pty. Returns once the pty is closed.
+    ///
+    /// # Errors
+    /// [`PlugError::AlreadyUnplugged`]; [`PlugError::Io`] if the link could not be removed
+    /// (the pty is closed anyway).
+    pub async fn unplug(&mut self, device: BenchDevice) -> Result<(), PlugError> {
+        if !self.is_plugged(device) {
+            return Err(PlugError::AlreadyUnplugged(device));
+        }
+        let unlinked = match self.link(device) {
+            Some(link) => match std::fs::remove_file(&link) {
+                Err(e) if e.kind() != io::ErrorKind::NotFound => Err(named(&link, e)),
+                _ => Ok(()),
+            },
+            None => Ok(()),
+        };
+        self.pull(device).await;
+        unlinked.map_err(|e| PlugError::Io(device, e))
+    }
+
+    /// Plugs `device` in again: a new pty (usually under another pts number), its simulator
+    /// started afresh, and its link pointed at it. Returns the new pty's path.
+    ///
+    /// # Errors
+    /// [`PlugError::AlreadyPlugged`]; [`PlugError::Io`] if the pty could not be opened or the
+    /// link made (the device then stays unplugged).
+    pub fn replug(&mut self, device: BenchDevice) -> Result<PathBuf, PlugError> {
+        if self.is_plugged(device) {
+            return Err(PlugError::AlreadyPlugged(device));
+        }
+        let io_err = |e| PlugError::Io(device, e);
+        let pty = Pty::open().map_err(io_err)?;
+        let path = pty.path().to_path_buf();
+        if let Some(link) = self.link(device) {
+            point_link(&link, &path).map_err(io_err)?;
+        }
+        match device {
+            BenchDevice::Gps => {
+                let (tx, rx) = mpsc::channel(16);
+                let task = tokio::spawn(gps::run(pty, rx, self.opts.gps));
+                self.gps = Some(Plugged {
+                    path: path.clone(),
+                    feed: tx,
+                    task,
+                });
+            }
+            BenchDevice::Compass => {
+                let (tx, rx) = mpsc::channel(16);
+                let task = tokio::spawn(compass::run(pty, rx));
+                self.compass = Some(Plugged {
+                    path: path.clone(),
+                    feed: tx,
+                    task,
+                });
+            }
+            BenchDevice::Roboteq => {
+                let (tx, rx) = watch::channel(MotorOutput::default());
+                let task = tokio::spawn(roboteq::run(pty, self.opts.motors, tx));
+                self.motors = Some(Plugged {
+                    path: path.clone(),
+                    feed: rx,
+                    task,
+                });
+            }
+        }
+        Ok(path)
+    }
+
+    /// Hands the GPS simulator one epoch (dropped while unplugged, or when the simulator is
+    /// behind because nobody reads its port: a receiver does not wait for its listener).
+    pub fn send_gps(&mut self, epoch: GpsEpoch) {
+        if let Some(p) = &self.gps
+            && p.feed.try_send(epoch).is_err()
+        {
+            self.dropped += 1;
+        }
+    }
+
+    /// Hands the compass simulator one sample (dropped as [`PtyBench::send_gps`] drops).
+    pub fn send_compass(&mut self, sample: CompassSample) {
+        if let Some(p) = &self.compass
+            && p.feed.try_send(sample).is_err()
+        {
+            self.dropped += 1;
+        }
+    }
+
+    /// What the RoboteQ simulator applies to the motors now; all zero while it is unplugged.
+    pub fn motor_output(&self) -> MotorOutput {
+        self.motors
+            .as_ref()
+            .map_or_else(MotorOutput::default, |p| *p.feed.borrow())
+    }
+
+    /// Epochs and samples dropped so far (a simulator behind, nobody reading its port).
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Removes the links this bench made (those still pointing at its ptys) and closes the
+    /// ptys.
+    pub async fn close(mut self) {
+        for d in BenchDevice::ALL {
+            if let (Some(link), Some(path)) = (self.link(d), self.path(d))
+                && std::fs::read_link(&link).is_ok_and(|to| to == path)
+            {
+                let _ = std::fs::remove_file(&link);
+            }
+        }
+        for d in BenchDevice::ALL {
+            self.pull(d).await;
+        }
+    }
+
+    async fn pull(&mut self, device: BenchDevice) {
+        match device {
+            BenchDevice::Gps => {
+                if let Some(p) = self.gps.take() {
+                    p.pull().await;
+                }
+            }
+            BenchDevice::Compass => {
+                if let Some(p) = self.compass.take() {
+                    p.pull().await;
+                }
+            }
+            BenchDevice::Roboteq => {
+                if let Some(p) = self.motors.take() {
+                    p.pull().await;
+                }
+            }
+        }
+    }
+}
+
+fn named(path: &std::path::Path, e: io::Error) -> io::Error {
+    io::Error::new(e.kind(), format!("{}: {e}", path.display()))
+}
+
+/// Points `link` at `target` atomically: a new link beside it, renamed over it.
+fn point_link(link: &std::path::Path, target: &std::path::Path) -> io::Result<()> {
+    let mut tmp = link.as_os_str().to_owned();
+    tmp.push(".new");
+    let tmp = PathBuf::from(tmp);
+    let _ = std::fs::remove_file(&tmp);
+    std::os::unix::fs::symlink(target, &tmp).map_err(|e| named(&tmp, e))?;
+    std::fs::rename(&tmp, link).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        named(link, e)
+    })
+}
