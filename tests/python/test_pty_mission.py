@@ -51,9 +51,13 @@ class Devices:
         self.lines = queue.Queue()
         threading.Thread(target=self._pump, daemon=True).start()
         self.paths = {}
-        for _ in range(3):
-            name, path = self.line(20.0).split(" ", 1)
-            self.paths[name] = path
+        try:
+            for _ in range(3):
+                name, path = self.line(20.0).split(" ", 1)
+                self.paths[name] = path
+        except BaseException:
+            self.stop()
+            raise
 
     def _pump(self):
         for line in self.proc.stdout:
