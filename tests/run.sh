@@ -71,9 +71,6 @@ export TRAMLINE_BIN="$PWD/target/debug/tramline"
 export TRAMLINE_FMU_DIR="$PWD/target/fmu"
 
 say "python end-to-end suites"
-# (until the first suite lands there is nothing to collect; pytest would exit 5)
-if compgen -G 'tests/python/test_*.py' >/dev/null; then
-  "$PYENV/bin/python" -m pytest -q tests/python
-fi
+"$PYENV/bin/python" -m pytest -q tests/python
 
 say "all checks passed"
