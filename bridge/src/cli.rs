@@ -67,6 +67,30 @@ pub enum BenchCommand {
     /// Every guidance law on the 18-line replica, identical seeds and disturbances, on three
     /// layouts (south–north, east–west, diagonal); writes bench.json.
     Guidance(BenchGuidanceArgs),
+    /// Latency in real-time SITL from the last byte of a GPS GGA or HMR3000 $PTNTHPR sentence
+    /// to the first byte of the resulting RoboteQ motor command: p50, p99, max; writes
+    /// latency.json. Build with --release for meaningful figures.
+    Latency(BenchLatencyArgs),
+}
+
+/// `tramline bench latency`.
+#[derive(Debug, Args)]
+pub struct BenchLatencyArgs {
+    /// Seconds of real time to measure (10 samples per second per sentence).
+    #[arg(long, default_value_t = 60.0)]
+    pub seconds: f64,
+    /// Where the simulated robot starts, `LAT,LON` in degrees (it drives a line north).
+    #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
+    pub home: String,
+    /// Seed of the simulator's random processes.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Directory for latency.json.
+    #[arg(long, default_value = ".")]
+    pub out: PathBuf,
+    /// Print latency.json to standard output instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `tramline bench guidance`.

@@ -23,6 +23,9 @@ fn main() -> ExitCode {
         Command::Bench(tramline_bridge::cli::BenchCommand::Guidance(a)) => {
             commands::bench::guidance(a)
         }
+        Command::Bench(tramline_bridge::cli::BenchCommand::Latency(a)) => {
+            commands::bench::latency(a)
+        }
         Command::Run(a) => commands::run::main(a),
         Command::Devices(a) => commands::devices::main(a),
         Command::Mission(m) => commands::mission::main(m),

@@ -337,6 +337,14 @@ async fn scripted_conversation_rejection_and_missing_reply() {
         next(&mut events).await,
         MotorEvent::Faults(tramline_bridge::devices::roboteq::FaultFlags(4))
     );
+    // 11.8 V is below the default low level (22.0 V, the paper's 24 V pack).
+    assert_eq!(
+        next(&mut events).await,
+        MotorEvent::BatteryLow {
+            volts: 11.8,
+            level: 22.0
+        }
+    );
     cmd.send(MotorCommand {
         left: 300,
         right: -300,

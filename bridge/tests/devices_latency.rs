@@ -1,7 +1,8 @@
-//! The benchmark, in real time over in-memory streams: from the last byte of a GPS or
-//! compass sentence to the first byte of the resulting motor command, through the driver, the
-//! autopilot step and the RoboteQ driver. Printed (run with `--no-capture`), not asserted: a
-//! shared 2-core machine makes wall-clock figures noisy.
+//! A latency probe over in-memory streams, without the SITL loop: from the last byte of a GPS
+//! or compass sentence to the first byte of the resulting motor command, through the driver,
+//! the autopilot step and the RoboteQ driver. Printed (run with `--no-capture`), not asserted:
+//! a shared 2-core machine makes wall-clock figures noisy. The benchmark, in real-time
+//! SITL, is `tramline bench latency` (`bridge/src/commands/bench/latency.rs`).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::time::Duration;

@@ -18,10 +18,12 @@ use tramline_core::geo::LatLon;
 use tramline_core::guide::GuidanceKind;
 use tramline_core::mission::{FieldPattern, Side};
 
-use crate::cli::BenchGuidanceArgs;
+use crate::cli::{BenchGuidanceArgs, BenchLatencyArgs};
 use crate::error::InputError;
 use crate::input::parse_numbers;
 use crate::tracks::write_atomic;
+
+pub mod latency;
 
 /// `bench.json`.
 #[derive(Debug, Serialize)]
@@ -161,6 +163,75 @@ pub fn guidance(a: &BenchGuidanceArgs) -> Result<()> {
         println!("{json}");
     } else {
         print!("{}", table(&report));
+        println!("\nwrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The latency table a user reads.
+pub fn latency_table(r: &latency::LatencyReport) -> String {
+    let c = &r.config;
+    let mut s = String::new();
+    let load = |l: Option<f64>| l.map_or("?".to_string(), |l| format!("{l:.2}"));
+    let _ = writeln!(
+        s,
+        "last sentence byte -> first motor command byte, real-time SITL, {} Hz, {:.0} s \
+         ({} ticks, {} commands), {} build, load {} -> {} on {} CPUs\n",
+        c.control_hz,
+        c.seconds,
+        c.ticks,
+        c.commands,
+        c.build,
+        load(c.load_1m_start),
+        load(c.load_1m_end),
+        c.cpus
+    );
+    let _ = writeln!(
+        s,
+        "{:<18} {:>6} {:>10} {:>10} {:>10} {:>10}",
+        "sentence", "n", "p50 us", "p99 us", "max us", "mean us"
+    );
+    for (key, name) in [("gga", "GPS GGA"), ("ptnthpr", "HMR3000 $PTNTHPR")] {
+        match r.sources.get(key) {
+            Some(x) => {
+                let _ = writeln!(
+                    s,
+                    "{:<18} {:>6} {:>10.0} {:>10.0} {:>10.0} {:>10.0}",
+                    name, x.n, x.p50_us, x.p99_us, x.max_us, x.mean_us
+                );
+            }
+            None => {
+                let _ = writeln!(s, "{name:<18} {:>6}", 0);
+            }
+        }
+    }
+    s
+}
+
+/// `tramline bench latency`.
+pub fn latency(a: &BenchLatencyArgs) -> Result<()> {
+    if !(a.seconds.is_finite() && (1.0..=86_400.0).contains(&a.seconds)) {
+        return Err(InputError::Arg(format!(
+            "--seconds must be within [1, 86400], got {}",
+            a.seconds
+        ))
+        .into());
+    }
+    let [lat, lon] = parse_numbers::<2>("--home", &a.home)?;
+    let home = LatLon::new(lat, lon).map_err(|e| InputError::Arg(format!("--home: {e}")))?;
+    if std::io::stderr().is_terminal() {
+        eprintln!("measuring for {} s of real time…", a.seconds);
+    }
+    let report = latency::measure(a.seconds, home, a.seed)?;
+    let json = serde_json::to_string_pretty(&report).context("serialising latency.json")?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating the output directory {}", a.out.display()))?;
+    let path = a.out.join("latency.json");
+    write_atomic(&path, json.as_bytes())?;
+    if a.json {
+        println!("{json}");
+    } else {
+        print!("{}", latency_table(&report));
         println!("\nwrote {}", path.display());
     }
     Ok(())

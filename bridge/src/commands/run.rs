@@ -326,6 +326,11 @@ async fn run(
                             tracing::warn!("{n}");
                         }
                     }
+                    // Port changes, RoboteQ faults, the battery: STATUSTEXT and SYS_STATUS.
+                    for n in dev.take_notices() {
+                        vehicle.notice(&n, &mut out);
+                    }
+                    vehicle.set_motor_status(&dev.motor_status());
                 }
                 step += 1;
             }

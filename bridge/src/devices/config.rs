@@ -111,6 +111,10 @@ pub struct MotorsSection {
     /// Send `^ECHOF 1` at start.
     #[serde(default)]
     pub echo_off: bool,
+    /// Battery volts (`?V`) below which a low-battery WARNING goes to the ground station; 0
+    /// turns it off.
+    #[serde(default = "default_low_battery_v")]
+    pub low_battery_v: f64,
 }
 
 /// `[reconnect]`.
@@ -160,6 +164,9 @@ fn default_watchdog_ms() -> u32 {
 }
 fn default_reply_timeout_ms() -> u64 {
     100
+}
+fn default_low_battery_v() -> f64 {
+    crate::devices::driver::roboteq::DEFAULT_LOW_BATTERY_V
 }
 fn default_poll_ms() -> u64 {
     1000
@@ -296,6 +303,12 @@ impl RobotToml {
                 format!("must be 1 or 2, got {}", self.motors.left_channel),
             );
         }
+        within(
+            "motors.low_battery_v",
+            self.motors.low_battery_v,
+            0.0,
+            100.0,
+        )?;
         if self.motors.watchdog_ms > 65_000 {
             return err(
                 "motors.watchdog_ms",
@@ -359,6 +372,7 @@ impl RobotToml {
             echo_off: self.motors.echo_off,
             left_channel: self.motors.left_channel,
             backoff: self.backoff(),
+            low_battery_v: self.motors.low_battery_v,
         }
     }
 }

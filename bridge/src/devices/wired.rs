@@ -2,6 +2,21 @@
 //! fixes and the compass driver's readings from their channels, hands the control loop the
 //! latest of each, and sends its wheel commands to the RoboteQ driver.
 //!
+//! It also turns what the drivers report into [`Notice`]s for the ground station (the run loop
+//! sends each as a STATUSTEXT), once per change rather than once per retry:
+//!
+//! | event | notice | level |
+//! |---|---|---|
+//! | a port that was open ends | `GPS port lost: PATH` (`Compass …`, `RoboteQ …`) | WARNING (RoboteQ: CRITICAL) |
+//! | a port never opened fails to open | `GPS port cannot open: PATH` | as above |
+//! | a lost (or never opened) port opens | `GPS port back` | INFO |
+//! | `?FF` changes to non-zero | `RoboteQ fault: overheat, undervoltage` (the bits' names) | CRITICAL |
+//! | `?FF` returns to 0 | `RoboteQ faults cleared` | INFO |
+//! | a command not acknowledged after its retries: the driver stops the motors | `RoboteQ: !M 300 300 no reply, motors stopped` (`stop unconfirmed` if the stop was not acknowledged either; the first failure of a run) | CRITICAL |
+//! | another command not acknowledged (`^RWD`) | `RoboteQ: ^RWD 500 no reply` | CRITICAL |
+//! | a motor command acknowledged after failures | `RoboteQ answering again` | INFO |
+//! | the battery falls below `motors.low_battery_v` | `Battery low: 21.8 V (below 22.0 V)` | WARNING |
+//!
 //! [`spawn_drivers`] starts the three drivers on any [`Connector`]s: serial ports
 //! (`tramline run --config robot.toml`) or the in-memory streams of the device simulators
 //! (SITL, `tramline sim --full-stack`). Nothing here blocks: the control loop polls at 10 Hz,
@@ -68,6 +83,7 @@ impl DeviceNote {
             | Self::Motors(MotorEvent::Link(LinkEvent::Connected)) => true,
             Self::Motors(MotorEvent::Faults(ff)) => ff.0 == 0,
             Self::Motors(MotorEvent::ShutdownStop { acknowledged }) => *acknowledged,
+            Self::Motors(MotorEvent::Answering) => true,
             _ => false,
         }
     }
@@ -95,8 +111,125 @@ impl std::fmt::Display for DeviceNote {
             Self::Motors(MotorEvent::Link(e)) => {
                 write!(f, "{}", Self::Link("motors", e.clone()))
             }
+            Self::Motors(MotorEvent::Answering) => {
+                write!(f, "motors: commands acknowledged again")
+            }
+            Self::Motors(MotorEvent::BatteryLow { volts, level }) => {
+                write!(f, "motors: battery {volts:.1} V, below {level:.1} V")
+            }
         }
     }
+}
+
+/// How much a [`Notice`] matters (the run loop maps it to a MAVLink severity).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Level {
+    /// News that is not trouble (a port back, faults cleared).
+    Info,
+    /// Trouble the vehicle copes with (a sensor port lost, a low battery).
+    Warning,
+    /// The motors are not under control (the RoboteQ lost, a fault, a command unacknowledged).
+    Critical,
+}
+
+/// A line for the ground station about the devices. See the [module docs](self).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Notice {
+    /// How much it matters.
+    pub level: Level,
+    /// The text, e.g. `GPS port lost: /dev/ttyUSB0`.
+    pub text: String,
+}
+
+impl Notice {
+    fn new(level: Level, text: impl Into<String>) -> Self {
+        Self {
+            level,
+            text: text.into(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LinkState {
+    /// Not opened yet, no failure reported.
+    Never,
+    Up,
+    /// Lost, or failed to open: `… back` comes when it opens.
+    Down,
+}
+
+/// One device's link as the notices follow it.
+#[derive(Debug)]
+struct Tracked {
+    /// `GPS`, `Compass`, `RoboteQ`.
+    label: &'static str,
+    /// The connector's name (the port path).
+    port: String,
+    level: Level,
+    state: LinkState,
+}
+
+impl Tracked {
+    fn new(label: &'static str, port: String, level: Level) -> Self {
+        Self {
+            label,
+            port,
+            level,
+            state: LinkState::Never,
+        }
+    }
+
+    fn on(&mut self, e: &LinkEvent) -> Option<Notice> {
+        let (state, notice) = match (self.state, e) {
+            (LinkState::Down, LinkEvent::Connected) => (
+                LinkState::Up,
+                Some(Notice::new(
+                    Level::Info,
+                    format!("{} port back", self.label),
+                )),
+            ),
+            (_, LinkEvent::Connected) => (LinkState::Up, None),
+            (LinkState::Up, LinkEvent::Disconnected(_)) => (
+                LinkState::Down,
+                Some(Notice::new(
+                    self.level,
+                    format!("{} port lost: {}", self.label, self.port),
+                )),
+            ),
+            (LinkState::Never, LinkEvent::ConnectFailed(_)) => (
+                LinkState::Down,
+                Some(Notice::new(
+                    self.level,
+                    format!("{} port cannot open: {}", self.label, self.port),
+                )),
+            ),
+            // Retries of an outage already reported.
+            (s, _) => (s, None),
+        };
+        self.state = state;
+        notice
+    }
+}
+
+/// The RoboteQ's reports as the notices follow them.
+#[derive(Debug, Default)]
+struct MotorTrack {
+    faults: Option<u16>,
+    /// The last failed `!` command and why, until its stop is reported.
+    failed: Option<(String, String)>,
+    /// A failure was reported and no command was acknowledged since.
+    failing: bool,
+}
+
+/// The state behind the notices.
+#[derive(Debug)]
+struct NoticeTrack {
+    /// Gathered for [`DriverDevices::take_notices`].
+    notices: Vec<Notice>,
+    /// GPS, compass, RoboteQ.
+    links: [Tracked; 3],
+    motors: MotorTrack,
 }
 
 /// The robot's devices through their drivers. See the [module docs](self).
@@ -114,6 +247,8 @@ pub struct DriverDevices {
     mounting_offset_deg: f64,
     compass_configured: u32,
     notes: Vec<DeviceNote>,
+    /// The notices and what they follow (boxed: the run loop holds this struct in an enum).
+    track: Box<NoticeTrack>,
     trigger: Option<ShutdownTrigger>,
     tasks: JoinSet<()>,
 }
@@ -125,6 +260,11 @@ where
     C: Connector + 'static,
     M: Connector + 'static,
 {
+    let links = [
+        Tracked::new("GPS", gps.name(), Level::Warning),
+        Tracked::new("Compass", compass.name(), Level::Warning),
+        Tracked::new("RoboteQ", motors.name(), Level::Critical),
+    ];
     let (trigger, shutdown) = shutdown_pair();
     let mut tasks = JoinSet::new();
     let (gps_tx, gps_rx) = mpsc::channel(EVENT_QUEUE);
@@ -152,6 +292,11 @@ where
         mounting_offset_deg: opts.compass_mounting_offset_deg,
         compass_configured: 0,
         notes: Vec::new(),
+        track: Box::new(NoticeTrack {
+            notices: Vec::new(),
+            links,
+            motors: MotorTrack::default(),
+        }),
         trigger: Some(trigger),
         tasks,
     }
@@ -168,7 +313,7 @@ impl DriverDevices {
                 self.fix = None;
                 self.gps_seen = true;
             }
-            GpsEvent::Link(e) => self.notes.push(DeviceNote::Link("gps", e)),
+            GpsEvent::Link(e) => self.note(DeviceNote::Link("gps", e)),
         }
     }
 
@@ -181,7 +326,7 @@ impl DriverDevices {
                 self.heading = Some(reading);
             }
             CompassEvent::Configured(_) => self.compass_configured += 1,
-            CompassEvent::Link(e) => self.notes.push(DeviceNote::Link("compass", e)),
+            CompassEvent::Link(e) => self.note(DeviceNote::Link("compass", e)),
         }
     }
 
@@ -194,8 +339,94 @@ impl DriverDevices {
             self.on_compass(ev);
         }
         while let Ok(ev) = self.motor_events.try_recv() {
-            self.notes.push(DeviceNote::Motors(ev));
+            self.note(DeviceNote::Motors(ev));
         }
+    }
+
+    /// Keeps `n` for [`DriverDevices::take_notes`] and the notice it gives, if any, for
+    /// [`DriverDevices::take_notices`].
+    fn note(&mut self, n: DeviceNote) {
+        if let Some(notice) = self.notice_for(&n) {
+            self.track.notices.push(notice);
+        }
+        self.notes.push(n);
+    }
+
+    fn notice_for(&mut self, n: &DeviceNote) -> Option<Notice> {
+        let NoticeTrack {
+            links, motors: m, ..
+        } = &mut *self.track;
+        match n {
+            DeviceNote::Link("gps", e) => links[0].on(e),
+            DeviceNote::Link(_, e) => links[1].on(e),
+            DeviceNote::Motors(MotorEvent::Link(e)) => links[2].on(e),
+            DeviceNote::Motors(MotorEvent::Faults(ff)) => {
+                let before = m.faults.replace(ff.0);
+                if ff.0 != 0 && before != Some(ff.0) {
+                    let names = ff.names();
+                    Some(Notice::new(
+                        Level::Critical,
+                        if names.is_empty() {
+                            format!("RoboteQ fault flags {}", ff.0)
+                        } else {
+                            format!("RoboteQ fault: {}", names.join(", "))
+                        },
+                    ))
+                } else if ff.0 == 0 && before.is_some_and(|b| b != 0) {
+                    Some(Notice::new(Level::Info, "RoboteQ faults cleared"))
+                } else {
+                    None
+                }
+            }
+            DeviceNote::Motors(MotorEvent::CommandFailed { command, reason }) => {
+                if command.starts_with('!') {
+                    // The driver stops the motors next: reported with that.
+                    m.failed = Some((command.clone(), reason.clone()));
+                    None
+                } else {
+                    Some(Notice::new(
+                        Level::Critical,
+                        format!("RoboteQ: {command} {reason}"),
+                    ))
+                }
+            }
+            DeviceNote::Motors(MotorEvent::StoppedAfterFailure { acknowledged }) => {
+                let failed = m.failed.take();
+                if m.failing {
+                    return None;
+                }
+                m.failing = true;
+                let what = match failed {
+                    Some((c, r)) => format!("{c} {r}"),
+                    None => "a command failed".to_string(),
+                };
+                let then = if *acknowledged {
+                    "motors stopped"
+                } else {
+                    "stop unconfirmed"
+                };
+                Some(Notice::new(
+                    Level::Critical,
+                    format!("RoboteQ: {what}, {then}"),
+                ))
+            }
+            DeviceNote::Motors(MotorEvent::Answering) => {
+                let was = std::mem::replace(&mut m.failing, false);
+                was.then(|| Notice::new(Level::Info, "RoboteQ answering again"))
+            }
+            DeviceNote::Motors(MotorEvent::BatteryLow { volts, level }) => Some(Notice::new(
+                Level::Warning,
+                format!("Battery low: {volts:.1} V (below {level:.1} V)"),
+            )),
+            DeviceNote::Motors(MotorEvent::ShutdownStop { .. }) => None,
+        }
+    }
+
+    /// The notices for the ground station gathered since the last call (see the
+    /// [module docs](self)); the run loop sends each as a STATUSTEXT.
+    pub fn take_notices(&mut self) -> Vec<Notice> {
+        self.drain();
+        std::mem::take(&mut self.track.notices)
     }
 
     /// The notes (link changes, motor failures) gathered since the last call.

@@ -35,6 +35,8 @@ use super::mission::{Change, Item, MissionProtocol};
 use super::params::{PARAMS, ParamKind, ParamStore, Params, wide};
 use super::telemetry::{self, Rates};
 use super::{Dest, Out, Peer, SYSTEM_ID, chars, text};
+use crate::devices::driver::roboteq::RoboteqStatus;
+use crate::devices::wired::{Level, Notice};
 
 /// The force-arm magic number (ARM_DISARM param2).
 pub const FORCE_ARM: f32 = 21196.0;
@@ -156,6 +158,10 @@ pub struct Vehicle {
     swing: Option<super::swing::SwingRun>,
     /// Held for lost sensors: the mode to resume when they are back (see [`Vehicle::control`]).
     sensor_hold: Option<Mode>,
+    /// The motor controller as last reported (see [`Vehicle::set_motor_status`]).
+    motor_status: Option<RoboteqStatus>,
+    /// The id of the last multi-chunk STATUSTEXT.
+    text_id: u16,
 }
 
 fn out_all(msg: MavMessage) -> Out {
@@ -235,6 +241,8 @@ impl Vehicle {
             mission_file: None,
             swing: None,
             sensor_hold: None,
+            motor_status: None,
+            text_id: 0,
         })
     }
 
@@ -1132,6 +1140,49 @@ impl Vehicle {
         WheelCommand::from_speeds(speeds, max)
     }
 
+    // ----- the devices ---------------------------------------------------------------------------
+
+    /// A notice about the devices (a port lost or back, RoboteQ faults, an unacknowledged
+    /// command, a low battery) as a STATUSTEXT to every link: INFO, WARNING or CRITICAL. A text
+    /// longer than a STATUSTEXT's 50 characters goes in chunks sharing a non-zero `id`
+    /// (MAVLink 2 long STATUSTEXT, which QGroundControl and MAVProxy reassemble).
+    pub fn notice(&mut self, n: &Notice, out: &mut Vec<Out>) {
+        let sev = match n.level {
+            Level::Info => MavSeverity::MAV_SEVERITY_INFO,
+            Level::Warning => MavSeverity::MAV_SEVERITY_WARNING,
+            Level::Critical => MavSeverity::MAV_SEVERITY_CRITICAL,
+        };
+        const CHUNK: usize = 50;
+        let bytes = n.text.as_bytes();
+        if bytes.len() <= CHUNK {
+            out.push(statustext(sev, &n.text));
+            return;
+        }
+        self.text_id = self.text_id.checked_add(1).unwrap_or(1);
+        let mut chunks: Vec<&[u8]> = bytes.chunks(CHUNK).collect();
+        // A last chunk without a NUL tells the receiver more follows: end with an empty one.
+        if bytes.len() % CHUNK == 0 {
+            chunks.push(&[]);
+        }
+        for (seq, c) in chunks.into_iter().enumerate() {
+            let mut text = [0u8; CHUNK];
+            text[..c.len()].copy_from_slice(c);
+            out.push(out_all(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity: sev,
+                text: ::mavlink::types::CharArray::new(text),
+                id: self.text_id,
+                chunk_seq: u8::try_from(seq).unwrap_or(u8::MAX),
+            })));
+        }
+    }
+
+    /// The motor controller as its driver last saw it: SYS_STATUS then reports the battery
+    /// voltage (`voltage_battery`, mV; the battery sensor present, and healthy unless below
+    /// the low level) and the motor outputs unhealthy while the fault flags are not 0.
+    pub fn set_motor_status(&mut self, s: &RoboteqStatus) {
+        self.motor_status = Some(*s);
+    }
+
     // ----- telemetry ---------------------------------------------------------------------------
 
     /// Streams that are due, mission re-requests, and the GCS failsafe.
@@ -1255,8 +1306,19 @@ impl Vehicle {
         {
             health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG;
         }
-        if self.motors_ok {
+        let faults = self
+            .motor_status
+            .and_then(|s| s.faults)
+            .is_some_and(|f| f.0 != 0);
+        if self.motors_ok && !faults {
             health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+        }
+        let mut present = present;
+        if let Some(s) = self.motor_status.filter(|s| s.battery_v.is_some()) {
+            present |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+            if !s.battery_low {
+                health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+            }
         }
         (present, health)
     }
@@ -1268,7 +1330,14 @@ impl Vehicle {
             onboard_control_sensors_enabled: present,
             onboard_control_sensors_health: health,
             load: 0,
-            voltage_battery: u16::MAX,
+            // mV; u16::MAX is "unknown" (no controller reading yet, or `--sitl direct`).
+            voltage_battery: self
+                .motor_status
+                .and_then(|s| s.battery_v)
+                .filter(|v| v.is_finite())
+                .map_or(u16::MAX, |v| {
+                    (v * 1000.0).round().clamp(0.0, 65_534.0) as u16
+                }),
             current_battery: -1,
             drop_rate_comm: 0,
             errors_comm: self.comm_errors.min(u64::from(u16::MAX)) as u16,

@@ -7,7 +7,9 @@
 //! no reply within [`RoboteqConfig::reply_timeout`] is retried [`RoboteqConfig::retries`]
 //! times, then the driver commands both channels to 0 and reports
 //! [`MotorEvent::CommandFailed`] and [`MotorEvent::StoppedAfterFailure`]; the next command
-//! from the autopilot is tried afresh. On shutdown it commands a stop and waits for its `+`.
+//! from the autopilot is tried afresh ([`MotorEvent::Answering`] once one is acknowledged
+//! again). On shutdown it commands a stop and waits for its `+`. A battery reading below
+//! [`RoboteqConfig::low_battery_v`] is reported once per fall ([`MotorEvent::BatteryLow`]).
 //!
 //! The echo (on by default) is skipped: the driver takes the first `+`/`-` (or the `KEY=`
 //! answering its query) after writing a command, and drops replies left over from a
@@ -56,7 +58,18 @@ pub struct RoboteqConfig {
     pub left_channel: u8,
     /// Reconnection delays.
     pub backoff: Backoff,
+    /// Battery volts below which [`MotorEvent::BatteryLow`] is reported (once per fall: it is
+    /// reported again only after a reading at least [`BATTERY_REARM_V`] above); 0 turns it off.
+    pub low_battery_v: f64,
 }
+
+/// How far above [`RoboteqConfig::low_battery_v`] the battery must read again before a new
+/// fall below it is reported (a pack sags under load and recovers at rest).
+pub const BATTERY_REARM_V: f64 = 0.5;
+
+/// The default low-battery level: the paper's robot runs 24 V motors from a 24 V lead-acid
+/// pack (two 12 V blocks); 22.0 V, 11.0 V a block, is nearly flat under load.
+pub const DEFAULT_LOW_BATTERY_V: f64 = 22.0;
 
 impl Default for RoboteqConfig {
     fn default() -> Self {
@@ -68,6 +81,7 @@ impl Default for RoboteqConfig {
             echo_off: false,
             left_channel: 1,
             backoff: Backoff::default(),
+            low_battery_v: DEFAULT_LOW_BATTERY_V,
         }
     }
 }
@@ -83,6 +97,9 @@ pub struct RoboteqStatus {
     pub faults: Option<FaultFlags>,
     /// Battery volts (the second `?V` value, ÷10).
     pub battery_v: Option<f64>,
+    /// The battery fell below [`RoboteqConfig::low_battery_v`] and has not recovered by
+    /// [`BATTERY_REARM_V`] since.
+    pub battery_low: bool,
     /// The last command the controller acknowledged.
     pub acknowledged: Option<MotorCommand>,
     /// Commands that failed after their retries, since start.
@@ -113,6 +130,15 @@ pub enum MotorEvent {
     ShutdownStop {
         /// It was acknowledged.
         acknowledged: bool,
+    },
+    /// A motor command was acknowledged again after one failed.
+    Answering,
+    /// The battery read below [`RoboteqConfig::low_battery_v`] (reported once per fall).
+    BatteryLow {
+        /// The reading, V.
+        volts: f64,
+        /// The level, V.
+        level: f64,
     },
 }
 
@@ -204,6 +230,8 @@ pub struct RoboteqDriver {
     events: mpsc::Sender<MotorEvent>,
     status: watch::Sender<RoboteqStatus>,
     config: RoboteqConfig,
+    /// A motor command failed and none was acknowledged since.
+    failing: bool,
 }
 
 impl RoboteqDriver {
@@ -221,6 +249,7 @@ impl RoboteqDriver {
                 events,
                 status,
                 config,
+                failing: false,
             },
             rx,
         )
@@ -322,8 +351,15 @@ impl RoboteqDriver {
                     let c = Command::Motors { ch1, ch2 };
                     let r = io_or!(link.exchange(c, &cfg).await);
                     match r {
-                        Ok(_) => self.status.send_modify(|s| s.acknowledged = Some(cmd)),
+                        Ok(_) => {
+                            self.status.send_modify(|s| s.acknowledged = Some(cmd));
+                            if self.failing {
+                                self.failing = false;
+                                self.event(MotorEvent::Answering).await;
+                            }
+                        }
                         Err(_) => {
+                            self.failing = true;
                             self.fail(c, &r).await;
                             let mut ok = true;
                             for ch in [1, 2] {
@@ -357,11 +393,34 @@ impl RoboteqDriver {
                     {
                         // V=internal:battery:5V-out; battery is the second, in tenths.
                         if let Some(&dv) = values.get(1) {
-                            self.status.send_modify(|s| s.battery_v = Some(dv as f64 / 10.0));
+                            let v = dv as f64 / 10.0;
+                            self.battery(v).await;
                         }
                     }
                 }
             }
+        }
+    }
+
+    /// Records a battery reading; reports a fall below the low level once.
+    async fn battery(&self, v: f64) {
+        let level = self.config.low_battery_v;
+        let was_low = self.status.borrow().battery_low;
+        let low = if level > 0.0 {
+            if was_low {
+                v < level + BATTERY_REARM_V
+            } else {
+                v < level
+            }
+        } else {
+            false
+        };
+        self.status.send_modify(|s| {
+            s.battery_v = Some(v);
+            s.battery_low = low;
+        });
+        if low && !was_low {
+            self.event(MotorEvent::BatteryLow { volts: v, level }).await;
         }
     }
 
