@@ -1,4 +1,5 @@
-//! The command line: `tramline sim | calibrate | xte | bench | run | mission`.
+//! The command line: `tramline sim | calibrate | xte | bench | run | mission | devices | log |
+//! replay | report`.
 
 use std::path::PathBuf;
 
@@ -36,6 +37,66 @@ pub enum Command {
     /// The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot
     /// in real time: prints the three paths, then serves until Ctrl-C.
     Devices(DevicesArgs),
+    /// Flight logs (MCAP): what a file holds, and repairing an unfinished one.
+    #[command(subcommand)]
+    Log(LogCommand),
+    /// Re-run the autopilot on a flight log's inputs: bit-identical unchanged, or with another
+    /// guidance law or speed, what would have happened.
+    Replay(ReplayArgs),
+    /// The report of `tramline sim` (table, report.json, tracks, picture) from a flight log.
+    Report(ReportArgs),
+}
+
+/// `tramline log …`.
+#[derive(Debug, Subcommand)]
+pub enum LogCommand {
+    /// Messages per topic, metadata, attachments, and whether the file was finished.
+    Info(LogFileArgs),
+    /// Re-index an unfinished log (after a crash or kill -9) into FILE.recovered.mcap next to
+    /// it, keeping the original.
+    Recover(LogFileArgs),
+}
+
+/// A flight log to read.
+#[derive(Debug, Args)]
+pub struct LogFileArgs {
+    /// The .mcap file.
+    pub file: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `tramline replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The .mcap flight log.
+    pub file: PathBuf,
+    /// Another guidance law (paper, pure-pursuit, stanley or tramline).
+    #[arg(long)]
+    pub guidance: Option<String>,
+    /// Another cruise speed, m/s.
+    #[arg(long)]
+    pub speed: Option<f64>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `tramline report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The .mcap flight log.
+    pub file: PathBuf,
+    /// Directory for report.json, tracks.csv, tracks.geojson and tracks.png.
+    #[arg(long, default_value = "out/report")]
+    pub out: PathBuf,
+    /// Field logs: legs shorter than this are transits, not lines, metres.
+    #[arg(long, default_value_t = 3.0)]
+    pub min_line_length: f64,
+    /// Print report.json to standard output instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `tramline devices`.
@@ -209,6 +270,18 @@ pub struct RunArgs {
     /// bytes of the real devices, over in-memory streams), or from the simulator directly.
     #[arg(long, value_enum, default_value_t = SitlArg::Drivers, conflicts_with = "config")]
     pub sitl: SitlArg,
+    /// Where the flight logs go (default: robot.toml's `[log] dir`, else STATE_DIR/logs).
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Start a new log file after this many MB of messages (0: never; default 256).
+    #[arg(long, value_name = "MB")]
+    pub log_rotate_mb: Option<f64>,
+    /// Start a new log file after this many minutes (0: never; default 60).
+    #[arg(long, value_name = "MIN")]
+    pub log_rotate_min: Option<f64>,
+    /// Do not write a flight log.
+    #[arg(long)]
+    pub no_log: bool,
 }
 
 /// `tramline run --sitl`.
@@ -286,6 +359,9 @@ pub struct SimArgs {
     /// driver to the controller simulator (in-memory streams, as fast as the CPU allows).
     #[arg(long)]
     pub full_stack: bool,
+    /// Do not write the flight log (OUT/flight.mcap; see docs/flightlog.md).
+    #[arg(long)]
+    pub no_log: bool,
 }
 
 /// `tramline calibrate`.

@@ -13,6 +13,7 @@
 //! | [`mavlink`] | MAVLink 2 towards ground stations: links, the vehicle state machine, mission and parameter protocols |
 //! | [`sitl`] | the simulated robot behind those traits |
 //! | [`clock`] | real time or `--speedup N` |
+//! | [`flightlog`] | the MCAP flight log: writer thread, schemas, raw-byte taps, reading, recovery, lines from a log |
 //! | [`report`] | `report.json` and the table beside the paper's Table 2 |
 //! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
 //! | [`plot`] | `tracks.png` |
@@ -25,6 +26,7 @@ pub mod clock;
 pub mod commands;
 pub mod devices;
 pub mod error;
+pub mod flightlog;
 pub mod full_stack;
 pub mod input;
 pub mod mavlink;

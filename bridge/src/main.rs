@@ -26,6 +26,9 @@ fn main() -> ExitCode {
         Command::Run(a) => commands::run::main(a),
         Command::Devices(a) => commands::devices::main(a),
         Command::Mission(m) => commands::mission::main(m),
+        Command::Log(c) => commands::log::main(c),
+        Command::Replay(a) => commands::replay::main(a),
+        Command::Report(a) => commands::report::main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

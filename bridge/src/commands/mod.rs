@@ -3,7 +3,10 @@
 pub mod bench;
 pub mod calibrate;
 pub mod devices;
+pub mod log;
 pub mod mission;
+pub mod replay;
+pub mod report;
 pub mod run;
 pub mod sim;
 pub mod xte;

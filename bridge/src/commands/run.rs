@@ -26,6 +26,10 @@ use crate::devices::config::RobotToml;
 use crate::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
 use crate::devices::{Devices, MotorSink};
 use crate::error::InputError;
+use crate::flightlog::recorder::RunRecorder;
+use crate::flightlog::tap::{TapConnector, TimeFn};
+use crate::flightlog::writer::Naming;
+use crate::flightlog::{self, FlightLog, LogHandle, LogOptions, Rotation, Topic};
 use crate::input::parse_numbers;
 use crate::mavlink::link::{self, INBOUND_QUEUE, Inbound, LinkCtx, LinkSpec, Router};
 use crate::mavlink::params::ParamStore;
@@ -33,6 +37,7 @@ use crate::mavlink::plan;
 use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use crate::mavlink::{Dest, Out, dialect};
 use crate::sitl::{SimFeeder, Sitl};
+use tramline_core::autopilot::AutopilotInput;
 
 /// The links used when none is given: QGroundControl and MAVSDK on this machine.
 pub const DEFAULT_LINKS: [&str; 2] = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"];
@@ -128,6 +133,90 @@ pub fn autopilot_for(robot: Option<&RobotToml>) -> AutopilotConfig {
     c
 }
 
+/// The log directory when neither `--log-dir` nor robot.toml's `[log] dir` names one.
+pub fn default_log_dir(state_dir: &std::path::Path) -> PathBuf {
+    state_dir.join("logs")
+}
+
+/// Repairs the unfinished logs in the log directory, then starts this run's log (none with
+/// `--no-log`).
+fn start_log(
+    a: &RunArgs,
+    robot: Option<&RobotToml>,
+    state_dir: &std::path::Path,
+    base: &AutopilotConfig,
+    home: LatLon,
+) -> anyhow::Result<Option<FlightLog>> {
+    if a.no_log {
+        return Ok(None);
+    }
+    let section = robot.map(|r| r.log.clone()).unwrap_or_default();
+    let dir = a
+        .log_dir
+        .clone()
+        .or(section.dir.clone())
+        .unwrap_or_else(|| default_log_dir(state_dir));
+    for r in flightlog::recover::repair_dir(&dir) {
+        match r {
+            Ok(x) => eprintln!(
+                "tramline run: an unfinished log repaired: {} messages into {}",
+                x.messages,
+                x.path.display()
+            ),
+            Err(e) => eprintln!("tramline run: warning: {e:#}"),
+        }
+    }
+    let mut opts = LogOptions::new(
+        robot.map_or_else(|| "sitl".to_string(), |r| r.robot.name.clone()),
+        serde_json::json!({
+            "kind": "run",
+            "autopilot": base,
+            "home": home,
+            "heading_deg": a.heading,
+            "seed": a.seed,
+            "speedup": a.speedup,
+            "sitl": robot.is_none().then(|| format!("{:?}", a.sitl).to_lowercase()),
+            "robot": robot,
+            "mavlink": a.mavlink,
+        }),
+    );
+    let max_mb = a.log_rotate_mb.unwrap_or(section.rotate_mb);
+    let max_min = a.log_rotate_min.unwrap_or(section.rotate_min);
+    opts.rotation = Rotation {
+        max_bytes: (max_mb > 0.0).then_some((max_mb * 1e6) as u64),
+        max_age: (max_min > 0.0).then(|| std::time::Duration::from_secs_f64(max_min * 60.0)),
+    };
+    let mut attach = |name: &str, media: &str, path: &std::path::Path| {
+        if let Ok(b) = std::fs::read(path) {
+            opts.attachments
+                .push((name.to_string(), media.to_string(), b));
+        }
+    };
+    if let Some(m) = &a.mission {
+        attach("mission", "application/json", m);
+    } else {
+        attach(
+            "mission.plan",
+            "application/json",
+            &state_dir.join("mission.plan"),
+        );
+    }
+    if let Some(c) = &a.config {
+        attach("robot.toml", "application/toml", c);
+    }
+    attach("params.parm", "text/plain", &state_dir.join("params.parm"));
+    let f = FlightLog::start(
+        Naming::Rotating {
+            dir: dir.clone(),
+            prefix: "run".into(),
+        },
+        opts,
+    )
+    .with_context(|| format!("starting the flight log in {}", dir.display()))?;
+    eprintln!("tramline run: flight log {}", f.current_path().display());
+    Ok(Some(f))
+}
+
 #[allow(clippy::too_many_arguments)]
 async fn run(
     a: &RunArgs,
@@ -163,6 +252,12 @@ async fn run(
         ),
     };
     let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store))?;
+    let flight = start_log(a, robot.as_ref(), &state_dir, &base, home)?;
+    let log = flight
+        .as_ref()
+        .map_or_else(LogHandle::disabled, FlightLog::handle);
+    let mut recorder = RunRecorder::new(log.clone());
+    let log_now: TimeFn = Arc::new(move || clock.wall_s() * clock.speedup());
     // The mission: --mission, else the one stored by the last run (moved aside if it does
     // not load, like a refused parameter file).
     let mission_file = state_dir.join("mission.plan");
@@ -205,9 +300,24 @@ async fn run(
                 compass_mounting_offset_deg: r.compass.mounting_offset_deg,
             };
             let dev = spawn_drivers(
-                r.gps_connector(),
-                r.compass_connector(),
-                r.motors_connector(),
+                TapConnector::new(
+                    r.gps_connector(),
+                    Topic::RawGps,
+                    log.clone(),
+                    log_now.clone(),
+                ),
+                TapConnector::new(
+                    r.compass_connector(),
+                    Topic::RawCompass,
+                    log.clone(),
+                    log_now.clone(),
+                ),
+                TapConnector::new(
+                    r.motors_connector(),
+                    Topic::RawMotors,
+                    log.clone(),
+                    log_now.clone(),
+                ),
                 opts,
             );
             let what = format!(
@@ -222,9 +332,14 @@ async fn run(
         (None, SitlArg::Drivers) => {
             let (feeder, ends) = SimFeeder::new(&SimConfig::paper(), home, a.heading, a.seed)?;
             let mut dev = spawn_drivers(
-                ends.gps,
-                ends.compass,
-                ends.motors,
+                TapConnector::new(ends.gps, Topic::RawGps, log.clone(), log_now.clone()),
+                TapConnector::new(
+                    ends.compass,
+                    Topic::RawCompass,
+                    log.clone(),
+                    log_now.clone(),
+                ),
+                TapConnector::new(ends.motors, Topic::RawMotors, log.clone(), log_now.clone()),
                 DriverOptions::default(),
             );
             if !dev.wait_ready(READY_WAIT).await {
@@ -313,7 +428,14 @@ async fn run(
                 let compass = devices.take_heading(t.sim_s);
                 let ok = devices.answering();
                 vehicle.comm_errors = router.stats.skipped.load(Ordering::Relaxed);
+                let before = recorder.before_step(&vehicle, t.sim_s);
                 let w = vehicle.control(t, gps, compass, ok, &mut out);
+                recorder.after_step(
+                    &vehicle,
+                    before,
+                    &AutopilotInput { time_s: t.sim_s, gps, compass },
+                    &w,
+                );
                 if let Err(e) = devices.send(t.sim_s, w) {
                     tracing::error!("{e}");
                 }
@@ -325,22 +447,36 @@ async fn run(
                         } else {
                             tracing::warn!("{n}");
                         }
+                        flightlog::record_text(
+                            &log,
+                            t.sim_s,
+                            if n.is_routine() { 2 } else { 3 },
+                            "devices",
+                            &n.to_string(),
+                        );
                     }
                 }
                 step += 1;
             }
             m = in_rx.recv(), if inbound_open => match m {
-                Some(m) => vehicle.handle(now(step), m.peer, &m.msg, &mut out),
+                Some(m) => {
+                    let t = now(step);
+                    recorder.mavlink_in(t.sim_s, &m.peer, &m.msg);
+                    vehicle.handle(t, m.peer, &m.msg, &mut out);
+                    recorder.events(&vehicle, t.sim_s);
+                }
                 None => {
                     tracing::error!("every MAVLink link has ended");
                     inbound_open = false;
                 }
             },
         }
+        let t_s = step as f64 * CONTROL_DT_S;
         for o in out.drain(..) {
             if let dialect::MavMessage::STATUSTEXT(t) = &o.msg {
                 tracing::info!("{}", crate::mavlink::text(&t.text));
             }
+            recorder.mavlink_out(t_s, &o);
             router.send(&o);
         }
     }
@@ -368,6 +504,24 @@ async fn run(
     let _ = sd_tx.send(true);
     for t in tasks {
         let _ = tokio::time::timeout(std::time::Duration::from_secs(1), t).await;
+    }
+    flightlog::record_text(&log, step as f64 * CONTROL_DT_S, 2, "run", "stopped");
+    if let Some(f) = flight {
+        match f.finish() {
+            Ok(sum) => {
+                for f in &sum.files {
+                    eprintln!(
+                        "tramline run: flight log {} ({} messages)",
+                        f.path.display(),
+                        f.total
+                    );
+                }
+                if sum.dropped > 0 {
+                    eprintln!("tramline run: flight log dropped {} messages", sum.dropped);
+                }
+            }
+            Err(e) => eprintln!("tramline run: flight log: {e:#}"),
+        }
     }
     let s = &router.stats;
     eprintln!(

@@ -1,22 +1,28 @@
 //! `tramline sim`: the paper's field trial, replayed; the report, the tracks and the picture.
 
+use std::cell::Cell;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use tramline_core::analysis::along_track_m;
-use tramline_core::autopilot::AutopilotConfig;
+use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotInput, WheelCommand};
 use tramline_core::calibrate::{Calibration, fit_five_coefficient, paper_table1};
+use tramline_core::geo::En;
 use tramline_core::geo::LatLon;
 use tramline_core::guide::GuidanceKind;
-use tramline_core::mission::{FieldPattern, Side};
+use tramline_core::kinematics::WheelSpeeds;
+use tramline_core::mission::{FieldPattern, Mission, Side};
 use tramline_core::paper;
+use tramline_core::sensors::{CompassReading, GpsFix};
+use tramline_core::sim::CompassStatus;
 use tramline_core::trial::{
     Direct, TerrainPlan, TrialConfig, TrialIo, TrialRecord, TrialResult, run_trial_with,
 };
 
 use crate::cli::{CalibrationArg, SimArgs, TerrainArg};
 use crate::error::InputError;
+use crate::flightlog::{self, FlightLog, LogHandle, LogOptions, Topic};
 use crate::full_stack::FullStack;
 use crate::input::parse_numbers;
 use crate::plot::{PlotLine, render};
@@ -83,6 +89,76 @@ pub fn run_with(
     io: &mut impl TrialIo,
     show_progress: bool,
 ) -> Result<(TrialResult, Vec<TrialRecord>)> {
+    run_logged(cfg, io, show_progress, &LogHandle::disabled())
+}
+
+/// A [`TrialIo`] that remembers what the autopilot was handed and what the plant was driven
+/// with, for the flight log.
+struct Recording<'a, I> {
+    inner: &'a mut I,
+    sensed: &'a Cell<(Option<GpsFix>, Option<CompassReading>)>,
+    log: &'a LogHandle,
+}
+
+impl<I: TrialIo> TrialIo for Recording<'_, I> {
+    fn sense(
+        &mut self,
+        time_s: f64,
+        gps: GpsFix,
+        compass: CompassReading,
+        status: CompassStatus,
+    ) -> (Option<GpsFix>, Option<CompassReading>) {
+        let s = self.inner.sense(time_s, gps, compass, status);
+        self.sensed.set(s);
+        s
+    }
+
+    fn actuate(&mut self, time_s: f64, wheels: &WheelCommand) -> WheelSpeeds {
+        let w = self.inner.actuate(time_s, wheels);
+        flightlog::record_command(self.log, time_s, wheels);
+        self.log.log(
+            Topic::MotorsApplied,
+            time_s,
+            &serde_json::json!({"time_s": time_s, "left_mps": w.left_mps, "right_mps": w.right_mps}),
+        );
+        w
+    }
+}
+
+/// The autopilot a trial starts with (as `run_trial` builds it), for the log's first state.
+pub fn initial_autopilot(cfg: &TrialConfig) -> Result<Autopilot> {
+    Ok(Autopilot::new(cfg.autopilot, cfg.pattern.mission()?)?)
+}
+
+/// [`run_with`], every tick recorded to `log`.
+pub fn run_logged(
+    cfg: &TrialConfig,
+    io: &mut impl TrialIo,
+    show_progress: bool,
+    log: &LogHandle,
+) -> Result<(TrialResult, Vec<TrialRecord>)> {
+    let mission = cfg.pattern.mission()?;
+    let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
+    let legs: Vec<(En, En)> = mission
+        .legs()
+        .iter()
+        .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
+        .collect();
+    if log.enabled() {
+        let ap = initial_autopilot(cfg)?;
+        log.log(
+            Topic::AutopilotState,
+            0.0,
+            &serde_json::json!({"time_s": 0.0, "step": 0, "full": true, "fields": ap}),
+        );
+        flightlog::record_text(log, 0.0, 2, "sim", "trial started");
+    }
+    let sensed = Cell::new((None, None));
+    let mut io = Recording {
+        inner: io,
+        sensed: &sensed,
+        log,
+    };
     let lines = u64::from(cfg.pattern.lines);
     let bar = if show_progress {
         ProgressBar::new(lines)
@@ -96,7 +172,23 @@ pub fn run_with(
     );
     let mut records = Vec::with_capacity(8192);
     let mut done = 0u64;
-    let result = run_trial_with(cfg, io, |r| {
+    let result = run_trial_with(cfg, &mut io, |r| {
+        if log.enabled() {
+            let (gps, compass) = sensed.get();
+            let input = AutopilotInput {
+                time_s: r.time_s,
+                gps,
+                compass,
+            };
+            flightlog::record_step(
+                log,
+                &frame,
+                &input,
+                &r.output,
+                legs.get(r.output.leg_index).copied(),
+            );
+            log.log(Topic::SimRecord, r.time_s, r);
+        }
         if matches!(
             r.output.state,
             tramline_core::autopilot::AutopilotState::Arrived
@@ -121,7 +213,15 @@ pub fn plot_lines(
     result: &TrialResult,
     records: &[TrialRecord],
 ) -> Result<Vec<PlotLine>> {
-    let mission = cfg.pattern.mission()?;
+    plot_lines_of(&cfg.pattern.mission()?, result, records)
+}
+
+/// [`plot_lines`] of any mission (the legs a field log drove).
+pub fn plot_lines_of(
+    mission: &Mission,
+    result: &TrialResult,
+    records: &[TrialRecord],
+) -> Result<Vec<PlotLine>> {
     let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
     let table = paper::table2();
     let mut out = Vec::new();
@@ -163,16 +263,19 @@ pub fn write_outputs(
     result: &TrialResult,
     records: &[TrialRecord],
 ) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mission = cfg.pattern.mission()?;
-    let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
-    write_atomic(&dir.join("tracks.csv"), &csv_bytes(&frame, records)?)?;
-    let gj = geojson(&frame, &mission, records);
-    write_atomic(
-        &dir.join("tracks.geojson"),
-        serde_json::to_string(&gj)?.as_bytes(),
-    )?;
-    let title = format!(
+    write_outputs_of(
+        dir,
+        &cfg.pattern.mission()?,
+        &title(cfg, report),
+        report,
+        result,
+        records,
+    )
+}
+
+/// The picture's title for trial `cfg`.
+pub fn title(cfg: &TrialConfig, report: &Report) -> String {
+    format!(
         "Tramline sim: {} lines of {} m, bearing {}°, {} guidance, seed {} — mean of means {:.2} cm (paper 4.14 cm)",
         cfg.pattern.lines,
         cfg.pattern.length_m,
@@ -180,11 +283,31 @@ pub fn write_outputs(
         cfg.autopilot.guidance.kind().name(),
         cfg.seed,
         report.summary.mean_of_means_cm
-    );
+    )
+}
+
+/// [`write_outputs`] for any mission, with the picture titled `title`.
+pub fn write_outputs_of(
+    dir: &Path,
+    mission: &Mission,
+    title: &str,
+    report: &Report,
+    result: &TrialResult,
+    records: &[TrialRecord],
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mission = mission.clone();
+    let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
+    write_atomic(&dir.join("tracks.csv"), &csv_bytes(&frame, records)?)?;
+    let gj = geojson(&frame, &mission, records);
+    write_atomic(
+        &dir.join("tracks.geojson"),
+        serde_json::to_string(&gj)?.as_bytes(),
+    )?;
     render(
         &dir.join("tracks.png"),
-        &title,
-        &plot_lines(cfg, result, records)?,
+        title,
+        &plot_lines_of(&mission, result, records)?,
     )?;
     // The report last: its presence means every other file is complete.
     write_atomic(
@@ -194,17 +317,50 @@ pub fn write_outputs(
     Ok(())
 }
 
+/// The flight log's name in `--out`.
+pub const LOG_NAME: &str = "flight.mcap";
+
+/// Starts the flight log of trial `cfg` at `path`: the trial as configuration and as an
+/// attachment, with its mission.
+///
+/// # Errors
+///
+/// The file cannot be created.
+pub fn start_log(path: &Path, cfg: &TrialConfig) -> Result<FlightLog> {
+    let mut opts = LogOptions::new("sim", serde_json::json!({"kind": "sim", "trial": cfg}));
+    opts.attachments.push((
+        "trial.json".into(),
+        "application/json".into(),
+        serde_json::to_vec_pretty(cfg)?,
+    ));
+    opts.attachments.push((
+        "mission.json".into(),
+        "application/json".into(),
+        serde_json::to_vec_pretty(&cfg.pattern.mission()?)?,
+    ));
+    FlightLog::start(flightlog::writer::Naming::Single(path.to_path_buf()), opts)
+}
+
 /// `tramline sim`.
 pub fn main(a: &SimArgs) -> Result<()> {
     let cfg = trial_config(a)?;
+    let flight = if a.no_log {
+        None
+    } else {
+        std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+        Some(start_log(&a.out.join(LOG_NAME), &cfg)?)
+    };
+    let log = flight
+        .as_ref()
+        .map_or_else(LogHandle::disabled, FlightLog::handle);
     let started = std::time::Instant::now();
     let (result, records, wire) = if a.full_stack {
         let mut io = FullStack::new(cfg.autopilot.max_wheel_speed_mps)?;
-        let (result, records) = run_with(&cfg, &mut io, !a.json)?;
+        let (result, records) = run_logged(&cfg, &mut io, !a.json, &log)?;
         io.shutdown();
         (result, records, Some(io.stats))
     } else {
-        let (result, records) = run(&cfg, !a.json)?;
+        let (result, records) = run_logged(&cfg, &mut Direct, !a.json, &log)?;
         (result, records, None)
     };
     let wall = started.elapsed().as_secs_f64();
@@ -219,7 +375,10 @@ pub fn main(a: &SimArgs) -> Result<()> {
             }),
         );
     }
+    log.metadata_json("report_config", &config);
+    flightlog::record_text(&log, result.duration_s, 2, "sim", "trial ended");
     let report = Report::from_trial(config, &result);
+    let logged = flight.map(FlightLog::finish).transpose()?;
     write_outputs(&a.out, &cfg, &report, &result, &records)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -238,6 +397,17 @@ pub fn main(a: &SimArgs) -> Result<()> {
             result.duration_s / wall.max(1e-9),
             a.out.display()
         );
+        if let Some(l) = &logged {
+            for f in &l.files {
+                println!(
+                    "flight log: {} ({} messages on {} topics, {} dropped)",
+                    f.path.display(),
+                    f.total,
+                    f.messages.len(),
+                    l.dropped
+                );
+            }
+        }
     }
     if !result.completed {
         anyhow::bail!(

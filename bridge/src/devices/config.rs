@@ -32,6 +32,31 @@ pub struct RobotToml {
     /// Reopening vanished ports.
     #[serde(default)]
     pub reconnect: ReconnectSection,
+    /// The flight log (docs/flightlog.md).
+    #[serde(default)]
+    pub log: LogSection,
+}
+
+/// `[log]`: where `tramline run` writes its flight logs and when it starts a new file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LogSection {
+    /// The log directory (default: STATE_DIR/logs).
+    pub dir: Option<std::path::PathBuf>,
+    /// A new file after this many MB of messages (0: never).
+    pub rotate_mb: f64,
+    /// A new file after this many minutes (0: never).
+    pub rotate_min: f64,
+}
+
+impl Default for LogSection {
+    fn default() -> Self {
+        Self {
+            dir: None,
+            rotate_mb: 256.0,
+            rotate_min: 60.0,
+        }
+    }
 }
 
 /// `[robot]`.

@@ -263,6 +263,11 @@ impl Vehicle {
         self.home
     }
 
+    /// The autopilot (read-only: the flight log records its state).
+    pub fn autopilot(&self) -> &Autopilot {
+        &self.ap
+    }
+
     /// The last autopilot output.
     pub fn last_output(&self) -> Option<&AutopilotOutput> {
         self.last_out.as_ref()

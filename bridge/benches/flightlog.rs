@@ -1,0 +1,107 @@
+//! The flight log's cost (docs/flightlog.md). Targets: logging adds under 5 % to the 10 Hz
+//! cycle (100 ms) and the writer sustains over 100 000 messages per second.
+//!
+//! - `flightlog/per cycle`: everything `tramline run` does for the log in one control tick —
+//!   the replica's clone and step, the step's messages (input, output, fix, Map-panel fix,
+//!   heading, estimate, pose, guidance), the command, the event checks — into a live writer.
+//! - `flightlog/throughput`: 20 000 messages (a real step's output, about 700 bytes of JSON)
+//!   through the channel into zstd chunks on disk, the file finished (index, fsync) included.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use std::hint::black_box;
+use std::time::Duration;
+
+use tramline_bridge::flightlog::writer::Naming;
+use tramline_bridge::flightlog::{FlightLog, LogOptions, Topic, record_command, record_step};
+use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput};
+use tramline_core::geo::{EnuFrame, LatLon};
+use tramline_core::mission::FieldPattern;
+use tramline_core::trial::{TrialConfig, run_trial};
+
+fn inputs() -> (Vec<AutopilotInput>, Vec<AutopilotOutput>, Autopilot) {
+    let home = LatLon::new(36.94, 30.84).expect("valid");
+    let mut cfg = TrialConfig::new(FieldPattern::paper(home));
+    cfg.pattern.lines = 2;
+    let mut i = Vec::new();
+    let mut o = Vec::new();
+    run_trial(&cfg, |r| {
+        i.push(AutopilotInput {
+            time_s: r.time_s,
+            gps: Some(r.gps),
+            compass: Some(r.compass),
+        });
+        o.push(r.output);
+    })
+    .expect("the trial runs");
+    let ap = Autopilot::new(
+        AutopilotConfig::default(),
+        cfg.pattern.mission().expect("ok"),
+    )
+    .expect("ok");
+    (i, o, ap)
+}
+
+fn bench(c: &mut Criterion) {
+    let (ins, outs, ap) = inputs();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let frame = EnuFrame::new(LatLon::new(36.94, 30.84).expect("valid")).expect("frame");
+    let mut g = c.benchmark_group("flightlog");
+    g.measurement_time(Duration::from_secs(5));
+    {
+        let mut opts = LogOptions::new("bench", serde_json::json!({}));
+        opts.queue = 1 << 20;
+        let log =
+            FlightLog::start(Naming::Single(dir.path().join("cycle.mcap")), opts).expect("log");
+        let h = log.handle();
+        let mut k = 0usize;
+        let mut replica = ap.clone();
+        g.bench_function("per cycle", |b| {
+            b.iter(|| {
+                let n = k % ins.len();
+                k += 1;
+                // The replica: a clone and a step, as the run loop's recorder does.
+                let mut r = black_box(&replica).clone();
+                let _ = r.step(&ins[n]);
+                if n == 0 {
+                    replica = ap.clone();
+                }
+                record_step(&h, &frame, &ins[n], &outs[n], None);
+                record_command(&h, ins[n].time_s, &outs[n].wheels);
+            });
+        });
+        let s = log.finish().expect("finish");
+        println!(
+            "per cycle: {} messages written, {} dropped",
+            s.files.iter().map(|f| f.total).sum::<u64>(),
+            s.dropped
+        );
+    }
+    const N: u64 = 20_000;
+    g.throughput(Throughput::Elements(N));
+    g.sample_size(10);
+    let mut file = 0;
+    g.bench_function("throughput", |b| {
+        b.iter(|| {
+            file += 1;
+            let mut opts = LogOptions::new("bench", serde_json::json!({}));
+            opts.queue = 1 << 20;
+            let log = FlightLog::start(
+                Naming::Single(dir.path().join(format!("t{file}.mcap"))),
+                opts,
+            )
+            .expect("log");
+            let h = log.handle();
+            for i in 0..N {
+                let o = &outs[i as usize % outs.len()];
+                h.log(Topic::AutopilotOutput, o.time_s, o);
+            }
+            let s = log.finish().expect("finish");
+            assert_eq!(s.dropped, 0);
+            let _ = std::fs::remove_file(dir.path().join(format!("t{file}.mcap")));
+        });
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,293 @@
+//! `tramline report LOG.mcap --out DIR`: the report of `tramline sim` (the table, report.json,
+//! tracks.csv, tracks.geojson, tracks.png) from a flight log, lines cut at waypoint boundaries.
+//!
+//! A `tramline sim` log carries the truth of each tick (`/sim/record`): its report equals the
+//! run's own. A field log (`tramline run`) has no truth: XTE is measured from the GPS fixes
+//! (the paper measured it from RTK fixes), and each leg the autopilot drove of at least
+//! `--min-line-length` metres is a line, numbered in order (shorter legs are transits).
+
+use anyhow::{Context as _, Result};
+use tramline_core::analysis::signed_xte_m;
+use tramline_core::autopilot::{AutopilotInput, AutopilotOutput};
+use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
+use tramline_core::kinematics::Pose;
+use tramline_core::mission::{Leg, Mission};
+use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
+use tramline_core::sim::Terrain;
+use tramline_core::trial::{TrialConfig, TrialRecord, TrialResult};
+
+use crate::cli::ReportArgs;
+use crate::flightlog::lines::{self, Tick};
+use crate::flightlog::read::LogFile;
+use crate::report::Report;
+
+/// A report made from a log, with what its files are drawn from.
+#[derive(Debug, Clone)]
+pub struct FromLog {
+    /// The report.
+    pub report: Report,
+    /// The legs.
+    pub mission: Mission,
+    /// The picture's title.
+    pub title: String,
+    /// The lines.
+    pub result: TrialResult,
+    /// Every tick.
+    pub records: Vec<TrialRecord>,
+}
+
+/// Shortest leg of a field log counted as a line, metres.
+pub const MIN_LINE_M: f64 = 3.0;
+
+/// The report of `log`.
+///
+/// # Errors
+///
+/// A log without the configuration metadata or the autopilot's topics, or a line whose
+/// statistics cannot be computed.
+pub fn from_log(log: &LogFile) -> Result<FromLog> {
+    from_log_with(log, MIN_LINE_M)
+}
+
+/// [`from_log`] with another shortest line (field logs).
+///
+/// # Errors
+///
+/// As [`from_log`].
+pub fn from_log_with(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
+    let conf = log.configuration()?;
+    if conf.get("kind").and_then(serde_json::Value::as_str) == Some("sim") {
+        sim(log, &conf)
+    } else {
+        field(log, min_line_m)
+    }
+}
+
+fn sim(log: &LogFile, conf: &serde_json::Value) -> Result<FromLog> {
+    let cfg: TrialConfig = serde_json::from_value(
+        conf.get("trial")
+            .cloned()
+            .context("the sim log's configuration has no trial")?,
+    )
+    .context("the sim log's trial configuration")?;
+    let mission = cfg.pattern.mission()?;
+    let frame = EnuFrame::new(mission.start())?;
+    let legs: Vec<(En, En)> = mission
+        .legs()
+        .iter()
+        .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
+        .collect();
+    let records: Vec<TrialRecord> = log.decode("/sim/record")?;
+    if records.is_empty() {
+        anyhow::bail!("the sim log has no /sim/record messages");
+    }
+    let ticks: Vec<Tick> = records
+        .iter()
+        .map(|r| Tick {
+            time_s: r.time_s,
+            position: r.truth.position,
+            gps: r.gps.quality.is_measurement().then_some(r.gps_local),
+            state: r.output.state,
+            leg_index: r.output.leg_index,
+            line: r.output.line,
+            leg: legs.get(r.output.leg_index).copied(),
+            fault: r.output.fault.is_some(),
+        })
+        .collect();
+    let result = lines::result(&ticks, |l| cfg.terrain.terrain_of(l))?;
+    let config = match log
+        .metadata
+        .get("report_config")
+        .and_then(|m| m.get("json"))
+    {
+        Some(j) => serde_json::from_str(j).context("the log's report_config metadata")?,
+        None => serde_json::to_value(&cfg)?,
+    };
+    let report = Report::from_trial(config, &result);
+    let title = crate::commands::sim::title(&cfg, &report);
+    Ok(FromLog {
+        report,
+        mission,
+        title,
+        result,
+        records,
+    })
+}
+
+#[derive(serde::Deserialize)]
+struct GuidanceMsg {
+    time_s: f64,
+    leg_start: Option<LatLon>,
+    leg_end: Option<LatLon>,
+}
+
+#[derive(serde::Deserialize)]
+struct EstimateMsg {
+    time_s: f64,
+    position: LatLon,
+}
+
+fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
+    let inputs: Vec<AutopilotInput> = log.decode("/autopilot/input")?;
+    let outputs: Vec<AutopilotOutput> = log.decode("/autopilot/output")?;
+    let guidance: Vec<GuidanceMsg> = log.decode("/guidance/command")?;
+    if outputs.is_empty() {
+        anyhow::bail!("the log has no autopilot steps (/autopilot/output)");
+    }
+    // The legs in the order driven; the frame at the first one's start.
+    let mut legs: Vec<(LatLon, LatLon)> = Vec::new();
+    let mut leg_of_step = Vec::with_capacity(outputs.len());
+    for (i, o) in outputs.iter().enumerate() {
+        let g = guidance.get(i).filter(|g| g.time_s == o.time_s);
+        let leg = g.and_then(|g| g.leg_start.zip(g.leg_end));
+        if let Some(l) = leg
+            && legs.last() != Some(&l)
+        {
+            legs.push(l);
+        }
+        leg_of_step.push(leg.map(|_| legs.len() - 1));
+    }
+    let origin = legs
+        .first()
+        .map(|l| l.0)
+        .context("the log's guidance has no legs")?;
+    let frame = EnuFrame::new(origin)?;
+    let mut numbered = Vec::with_capacity(legs.len());
+    let mut n = 0u32;
+    for (a, b) in &legs {
+        let line = (distance_m(frame.to_local(*a), frame.to_local(*b)) >= min_line_m).then(|| {
+            n += 1;
+            n
+        });
+        numbered.push(Leg {
+            from: *a,
+            to: *b,
+            line,
+        });
+    }
+    let mission = Mission::from_legs(numbered.clone()).context("the logged legs")?;
+    let local: Vec<(En, En)> = numbered
+        .iter()
+        .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
+        .collect();
+    let estimates: std::collections::HashMap<u64, LatLon> = log
+        .decode::<EstimateMsg>("/nav/estimate")?
+        .into_iter()
+        .map(|e| (e.time_s.to_bits(), e.position))
+        .collect();
+    let mut ticks = Vec::with_capacity(outputs.len());
+    let mut records = Vec::with_capacity(outputs.len());
+    let mut last_fix: Option<GpsFix> = None;
+    let mut last_compass: Option<CompassReading> = None;
+    for (i, o) in outputs.iter().enumerate() {
+        let input = inputs.get(i).filter(|x| x.time_s == o.time_s);
+        if let Some(f) = input.and_then(|x| x.gps) {
+            last_fix = Some(f);
+        }
+        if let Some(c) = input.and_then(|x| x.compass) {
+            last_compass = Some(c);
+        }
+        let fix = input
+            .and_then(|x| x.gps)
+            .filter(|f| f.quality.is_measurement());
+        let position = match (fix, o.estimate) {
+            (Some(f), _) => frame.to_local(f.position),
+            // No fix this tick: the estimate (logged as latitude and longitude).
+            (None, Some(_)) => match estimates.get(&o.time_s.to_bits()) {
+                Some(p) => frame.to_local(*p),
+                None => continue,
+            },
+            (None, None) => continue,
+        };
+        let k = leg_of_step[i];
+        let leg = k.and_then(|k| local.get(k).copied());
+        let line = k.and_then(|k| numbered.get(k)).and_then(|l| l.line);
+        let mut output = *o;
+        output.leg_index = k.unwrap_or(0);
+        output.line = line;
+        let xte = leg
+            .and_then(|(a, b)| signed_xte_m(position, a, b).ok())
+            .unwrap_or(f64::NAN);
+        ticks.push(Tick {
+            time_s: o.time_s,
+            position,
+            gps: fix.map(|f| frame.to_local(f.position)),
+            state: o.state,
+            leg_index: output.leg_index,
+            line,
+            leg,
+            fault: o.fault.is_some(),
+        });
+        let gps = last_fix.unwrap_or(GpsFix {
+            position: frame.to_geodetic(position),
+            quality: FixQuality::Invalid,
+            hdop: None,
+            sigma_m: None,
+        });
+        records.push(TrialRecord {
+            time_s: o.time_s,
+            truth: Pose {
+                position,
+                heading_deg: o.estimate.map_or(0.0, |e| e.heading_deg),
+            },
+            gps,
+            gps_local: frame.to_local(gps.position),
+            compass: last_compass.unwrap_or(CompassReading::alarm()),
+            output,
+            xte_true_m: xte,
+            xte_gps_m: if fix.is_some() { xte } else { f64::NAN },
+        });
+    }
+    let result = lines::result(&ticks, |_| Terrain::Smooth)?;
+    let mut report = Report::from_trial(log.configuration()?, &result);
+    for l in &mut report.lines {
+        // The field's terrain is not known; what the robot's GPS saw is the measure itself.
+        l.terrain = None;
+        l.gps = None;
+    }
+    report.summary.gps_mean_of_means_cm = None;
+    let title = format!(
+        "Tramline field log: {} lines — mean of means {:.2} cm (paper 4.14 cm)",
+        report.lines.len(),
+        report.summary.mean_of_means_cm
+    );
+    Ok(FromLog {
+        report,
+        mission,
+        title,
+        result,
+        records,
+    })
+}
+
+/// `tramline report`.
+pub fn main(a: &ReportArgs) -> Result<()> {
+    if !(a.min_line_length.is_finite() && a.min_line_length >= 0.0) {
+        return Err(crate::error::InputError::Arg(format!(
+            "--min-line-length must be a non-negative number, got {}",
+            a.min_line_length
+        ))
+        .into());
+    }
+    let log = LogFile::read(&a.file)?;
+    let r = from_log_with(&log, a.min_line_length)?;
+    crate::commands::sim::write_outputs_of(
+        &a.out, &r.mission, &r.title, &r.report, &r.result, &r.records,
+    )?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r.report)?);
+    } else {
+        print!("{}", r.report.table());
+        println!(
+            "from {}{}; wrote {}/{{report.json,tracks.csv,tracks.geojson,tracks.png}}",
+            a.file.display(),
+            if log.finished {
+                ""
+            } else {
+                " (unfinished: read up to its last complete chunk)"
+            },
+            a.out.display()
+        );
+    }
+    Ok(())
+}

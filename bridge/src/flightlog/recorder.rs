@@ -1,0 +1,229 @@
+//! What `tramline run` records around its vehicle, from the run loop only: the vehicle is
+//! asked, never hooked (the one accessor is [`crate::mavlink::vehicle::Vehicle::autopilot`]).
+//!
+//! Replay needs the autopilot's state wherever the run loop changed it between steps (a new
+//! leg, a parameter change, the command actually applied in HOLD or MANUAL): the recorder keeps
+//! a replica stepped with the same inputs, and before each step logs the fields in which the
+//! vehicle's autopilot differs from it (`/autopilot/state`; the first is the whole state).
+
+use serde_json::Value;
+use tramline_core::autopilot::{Autopilot, AutopilotInput};
+
+use super::{LogHandle, Topic};
+use crate::mavlink::vehicle::Vehicle;
+
+/// The recorder of one run.
+#[derive(Debug)]
+pub struct RunRecorder {
+    log: LogHandle,
+    replica: Option<Autopilot>,
+    mode: String,
+    armed: bool,
+    items: usize,
+    params: Option<crate::mavlink::params::Params>,
+    step: u64,
+    /// `/autopilot/state` messages written (patches, the first state included).
+    pub patches: u64,
+}
+
+fn fields_differing(now: &Value, was: &Value) -> serde_json::Map<String, Value> {
+    let mut m = serde_json::Map::new();
+    if let (Some(a), Some(b)) = (now.as_object(), was.as_object()) {
+        for (k, v) in a {
+            if b.get(k) != Some(v) {
+                m.insert(k.clone(), v.clone());
+            }
+        }
+    }
+    m
+}
+
+impl RunRecorder {
+    /// A recorder writing to `log`.
+    pub fn new(log: LogHandle) -> Self {
+        Self {
+            log,
+            replica: None,
+            mode: String::new(),
+            armed: false,
+            items: 0,
+            params: None,
+            step: 0,
+            patches: 0,
+        }
+    }
+
+    /// The log.
+    pub fn log(&self) -> &LogHandle {
+        &self.log
+    }
+
+    /// Before `vehicle.control`: records the autopilot's state where it is not what the
+    /// replica predicts. Returns the autopilot as it is now, to step the replica with after.
+    pub fn before_step(&mut self, vehicle: &Vehicle, t_s: f64) -> Option<Autopilot> {
+        if !self.log.enabled() {
+            return None;
+        }
+        let ap = vehicle.autopilot().clone();
+        if self.replica.as_ref() != Some(&ap) {
+            let now = serde_json::to_value(&ap).unwrap_or(Value::Null);
+            let (full, fields) = match &self.replica {
+                None => (true, now),
+                Some(r) => {
+                    let was = serde_json::to_value(r).unwrap_or(Value::Null);
+                    (false, Value::Object(fields_differing(&now, &was)))
+                }
+            };
+            self.log.log(
+                Topic::AutopilotState,
+                t_s,
+                &serde_json::json!({"time_s": t_s, "step": self.step, "full": full, "fields": fields}),
+            );
+            self.patches += 1;
+        }
+        Some(ap)
+    }
+
+    /// After `vehicle.control`: steps the replica, records the step and the command.
+    pub fn after_step(
+        &mut self,
+        vehicle: &Vehicle,
+        before: Option<Autopilot>,
+        input: &AutopilotInput,
+        sent: &tramline_core::autopilot::WheelCommand,
+    ) {
+        let Some(mut replica) = before else { return };
+        let _ = replica.step(input);
+        self.replica = Some(replica);
+        self.step += 1;
+        let ap = vehicle.autopilot();
+        if let Some(o) = vehicle.last_output() {
+            super::record_step(
+                &self.log,
+                ap.frame(),
+                input,
+                o,
+                ap.current_leg_local().map(|(a, b, _)| (a, b)),
+            );
+        }
+        super::record_command(&self.log, input.time_s, sent);
+        self.events(vehicle, input.time_s);
+    }
+
+    /// Records mode, arming, mission and parameter changes since the last call.
+    pub fn events(&mut self, vehicle: &Vehicle, t_s: f64) {
+        if !self.log.enabled() {
+            return;
+        }
+        let mode = vehicle.mode().name().to_string();
+        if mode != self.mode {
+            self.event(t_s, "mode", &self.mode.clone(), &mode);
+            self.mode = mode;
+        }
+        if vehicle.armed() != self.armed {
+            let (from, to) = if self.armed {
+                ("armed", "disarmed")
+            } else {
+                ("disarmed", "armed")
+            };
+            self.event(t_s, "arming", from, to);
+            self.armed = vehicle.armed();
+        }
+        let items = vehicle.items().len();
+        if items != self.items {
+            self.event(
+                t_s,
+                "mission",
+                &format!("{} items", self.items),
+                &format!("{items} items"),
+            );
+            self.items = items;
+        }
+        if self.params.as_ref() != Some(vehicle.params()) {
+            let p = vehicle.params();
+            let values: serde_json::Map<String, Value> = crate::mavlink::params::PARAMS
+                .iter()
+                .enumerate()
+                .filter_map(|(i, d)| {
+                    p.at(i).map(|v| {
+                        (
+                            d.name.to_string(),
+                            serde_json::json!(crate::mavlink::params::wide(v)),
+                        )
+                    })
+                })
+                .collect();
+            self.log.log(
+                Topic::Params,
+                t_s,
+                &serde_json::json!({"time_s": t_s, "values": values}),
+            );
+            self.params = Some(p.clone());
+        }
+    }
+
+    fn event(&self, t_s: f64, kind: &str, from: &str, to: &str) {
+        self.log.log(
+            Topic::VehicleEvent,
+            t_s,
+            &serde_json::json!({"time_s": t_s, "kind": kind, "from": from, "to": to}),
+        );
+    }
+
+    /// Records a MAVLink message received.
+    pub fn mavlink_in(
+        &self,
+        t_s: f64,
+        peer: &crate::mavlink::Peer,
+        msg: &crate::mavlink::dialect::MavMessage,
+    ) {
+        if !self.log.enabled() {
+            return;
+        }
+        use ::mavlink::Message as _;
+        self.log.log(
+            Topic::MavlinkIn,
+            t_s,
+            &serde_json::json!({
+                "time_s": t_s, "direction": "in", "link": format!("{:?}", peer.link),
+                "system": peer.system, "component": peer.component,
+                "id": msg.message_id(), "name": msg.message_name(), "text": format!("{msg:?}"),
+            }),
+        );
+    }
+
+    /// Records a MAVLink message sent (and a STATUSTEXT also as text).
+    pub fn mavlink_out(&self, t_s: f64, o: &crate::mavlink::Out) {
+        if !self.log.enabled() {
+            return;
+        }
+        use ::mavlink::Message as _;
+        let msg = &o.msg;
+        self.log.log(
+            Topic::MavlinkOut,
+            t_s,
+            &serde_json::json!({
+                "time_s": t_s, "direction": "out", "link": format!("{:?}", o.to),
+                "system": 1, "component": 1,
+                "id": msg.message_id(), "name": msg.message_name(), "text": format!("{msg:?}"),
+            }),
+        );
+        if let crate::mavlink::dialect::MavMessage::STATUSTEXT(t) = msg {
+            use crate::mavlink::dialect::MavSeverity as S;
+            let level = match t.severity {
+                S::MAV_SEVERITY_EMERGENCY | S::MAV_SEVERITY_ALERT => 5,
+                S::MAV_SEVERITY_CRITICAL | S::MAV_SEVERITY_ERROR => 4,
+                S::MAV_SEVERITY_WARNING => 3,
+                S::MAV_SEVERITY_NOTICE | S::MAV_SEVERITY_INFO => 2,
+                S::MAV_SEVERITY_DEBUG => 1,
+            };
+            super::record_text(
+                &self.log,
+                t_s,
+                level,
+                "vehicle",
+                &crate::mavlink::text(&t.text),
+            );
+        }
+    }
+}

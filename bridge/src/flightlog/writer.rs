@@ -1,0 +1,414 @@
+//! The writer thread: MCAP with zstd chunks, a chunk closed, flushed and fsynced at least
+//! every [`LogOptions::flush_every`], files rotated by size and age, a statistics sidecar
+//! (`FILE.stats.json`) beside each finished file.
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, Result};
+use serde::Serialize;
+
+use super::{Counters, Entry, Item, LogHandle, QUEUE, Topic, now_epoch_ns, schemas};
+
+/// When a new file is started.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Rotation {
+    /// After this many bytes of messages (before compression).
+    pub max_bytes: Option<u64>,
+    /// After this long.
+    pub max_age: Option<Duration>,
+}
+
+/// What goes into every file besides the messages.
+#[derive(Debug, Clone)]
+pub struct LogOptions {
+    /// The robot's id (metadata `robot`).
+    pub robot_id: String,
+    /// The configuration of the run (metadata `configuration`, as JSON).
+    pub configuration: serde_json::Value,
+    /// Files to attach: name, media type, bytes (the mission, the config file).
+    pub attachments: Vec<(String, String, Vec<u8>)>,
+    /// Rotation (none: one file).
+    pub rotation: Rotation,
+    /// The longest time between two flushes (each closes a chunk and fsyncs).
+    pub flush_every: Duration,
+    /// Messages the queue holds before drops.
+    pub queue: usize,
+}
+
+impl LogOptions {
+    /// Options for robot `robot_id` with `configuration`, flushing every 500 ms, no rotation.
+    pub fn new(robot_id: impl Into<String>, configuration: serde_json::Value) -> Self {
+        Self {
+            robot_id: robot_id.into(),
+            configuration,
+            attachments: Vec::new(),
+            rotation: Rotation::default(),
+            flush_every: Duration::from_millis(500),
+            queue: QUEUE,
+        }
+    }
+}
+
+/// One finished file and what was written into it.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FileSummary {
+    /// The file.
+    pub path: PathBuf,
+    /// Messages written, per topic (topics with none left out).
+    pub messages: BTreeMap<String, u64>,
+    /// Messages written in all.
+    pub total: u64,
+    /// Flushes (chunks closed and fsynced).
+    pub flushes: u64,
+}
+
+/// Everything the writer wrote.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct LogSummary {
+    /// The files, in order.
+    pub files: Vec<FileSummary>,
+    /// Messages the loop could not queue (channel full, or the writer gone).
+    pub dropped: u64,
+    /// Messages that could not be serialised.
+    pub unserialisable: u64,
+}
+
+/// Where the files of a log go: one fixed file, or numbered files in a directory.
+#[derive(Debug, Clone)]
+pub enum Naming {
+    /// Exactly this file (no rotation).
+    Single(PathBuf),
+    /// `DIR/PREFIX-<UTC start>-<part>.mcap`.
+    Rotating {
+        /// The directory.
+        dir: PathBuf,
+        /// The name's start.
+        prefix: String,
+    },
+}
+
+impl Naming {
+    fn path(&self, part: u32, start_ns: u64) -> PathBuf {
+        match self {
+            Naming::Single(p) => p.clone(),
+            Naming::Rotating { dir, prefix } => {
+                let secs = i64::try_from(start_ns / 1_000_000_000).unwrap_or(0);
+                let stamp = chrono::DateTime::from_timestamp(secs, 0).map_or_else(
+                    || secs.to_string(),
+                    |d| d.format("%Y%m%dT%H%M%SZ").to_string(),
+                );
+                dir.join(format!("{prefix}-{stamp}-{part:03}.mcap"))
+            }
+        }
+    }
+}
+
+/// A flight log being written: the handle for the loop, the writer thread.
+#[derive(Debug)]
+pub struct FlightLog {
+    handle: LogHandle,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<Result<Vec<FileSummary>>>>,
+    current: Arc<Mutex<PathBuf>>,
+}
+
+impl FlightLog {
+    /// Opens the first file (errors here, not later in the thread) and starts the writer.
+    ///
+    /// # Errors
+    ///
+    /// The file cannot be created or its header written.
+    pub fn start(naming: Naming, opts: LogOptions) -> Result<Self> {
+        Self::start_at(naming, opts, now_epoch_ns())
+    }
+
+    /// As [`FlightLog::start`], robot time 0 being Unix-epoch nanoseconds `epoch_ns`.
+    ///
+    /// # Errors
+    ///
+    /// As [`FlightLog::start`].
+    pub fn start_at(naming: Naming, opts: LogOptions, epoch_ns: u64) -> Result<Self> {
+        if let Naming::Rotating { dir, .. } = &naming {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("creating the log directory {}", dir.display()))?;
+        }
+        let first = Part::open(naming.path(0, now_epoch_ns()), &opts)?;
+        let current = Arc::new(Mutex::new(first.path.clone()));
+        let (tx, rx) = sync_channel(opts.queue.max(1));
+        let counters = Arc::new(Counters::default());
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = {
+            let stop = stop.clone();
+            let current = current.clone();
+            std::thread::Builder::new()
+                .name("flightlog".into())
+                .spawn(move || run(rx, &stop, first, &naming, &opts, &current))
+                .context("starting the flight-log thread")?
+        };
+        Ok(Self {
+            handle: LogHandle {
+                tx: Some(tx),
+                counters,
+                epoch_ns: epoch_ns.max(1),
+            },
+            stop,
+            thread: Some(thread),
+            current,
+        })
+    }
+
+    /// The loop's handle.
+    pub fn handle(&self) -> LogHandle {
+        self.handle.clone()
+    }
+
+    /// The file being written now.
+    pub fn current_path(&self) -> PathBuf {
+        self.current
+            .lock()
+            .map_or_else(|p| p.into_inner().clone(), |p| p.clone())
+    }
+
+    /// Writes what is queued, finishes the file (summary and index) and its sidecar.
+    ///
+    /// # Errors
+    ///
+    /// A write failed (the messages up to the last flush are on disk).
+    pub fn finish(mut self) -> Result<LogSummary> {
+        self.stop.store(true, Ordering::SeqCst);
+        let files = match self.thread.take().map(JoinHandle::join) {
+            Some(Ok(r)) => r?,
+            Some(Err(_)) => anyhow::bail!("the flight-log thread panicked"),
+            None => Vec::new(),
+        };
+        let c = &self.handle.counters;
+        Ok(LogSummary {
+            files,
+            dropped: c.dropped.load(Ordering::Relaxed),
+            unserialisable: c.unserialisable.load(Ordering::Relaxed),
+        })
+    }
+}
+
+impl Drop for FlightLog {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn run(
+    rx: Receiver<Item>,
+    stop: &AtomicBool,
+    mut part: Part,
+    naming: &Naming,
+    opts: &LogOptions,
+    current: &Mutex<PathBuf>,
+) -> Result<Vec<FileSummary>> {
+    let mut done = Vec::new();
+    let mut index = 0u32;
+    let tick = opts.flush_every.min(Duration::from_millis(100));
+    loop {
+        match rx.recv_timeout(tick) {
+            Ok(e) => part.item(&e)?,
+            Err(RecvTimeoutError::Timeout) => {}
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        if stop.load(Ordering::SeqCst) {
+            while let Ok(e) = rx.try_recv() {
+                part.item(&e)?;
+            }
+            break;
+        }
+        if part.last_flush.elapsed() >= opts.flush_every {
+            part.flush()?;
+        }
+        let r = opts.rotation;
+        let full = r.max_bytes.is_some_and(|b| part.bytes >= b);
+        let old = r.max_age.is_some_and(|a| part.started.elapsed() >= a);
+        if matches!(naming, Naming::Rotating { .. }) && (full || old) {
+            index += 1;
+            let next = Part::open(naming.path(index, now_epoch_ns()), opts)?;
+            done.push(std::mem::replace(&mut part, next).finish()?);
+            if let Ok(mut c) = current.lock() {
+                c.clone_from(&part.path);
+            }
+        }
+    }
+    done.push(part.finish()?);
+    Ok(done)
+}
+
+/// One file being written.
+struct Part {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    sync: File,
+    channels: [u16; Topic::ALL.len()],
+    sequence: [u32; Topic::ALL.len()],
+    counts: [u64; Topic::ALL.len()],
+    started: Instant,
+    last_flush: Instant,
+    bytes: u64,
+    flushes: u64,
+}
+
+impl Part {
+    fn open(path: PathBuf, opts: &LogOptions) -> Result<Self> {
+        let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        let sync = file
+            .try_clone()
+            .with_context(|| format!("opening {} for fsync", path.display()))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .create(BufWriter::new(file))
+            .with_context(|| format!("writing the MCAP header of {}", path.display()))?;
+        let err = |e: mcap::McapError| anyhow::anyhow!("{}: {e}", path.display());
+        let mut channels = [0u16; Topic::ALL.len()];
+        for (i, t) in Topic::ALL.iter().enumerate() {
+            let schema = serde_json::to_vec(&schemas::schema(t.schema_name()))?;
+            let sid = writer
+                .add_schema(t.schema_name(), "jsonschema", &schema)
+                .map_err(err)?;
+            channels[i] = writer
+                .add_channel(sid, t.name(), "json", &BTreeMap::new())
+                .map_err(err)?;
+        }
+        let now = now_epoch_ns();
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "robot".into(),
+                metadata: BTreeMap::from([
+                    ("id".to_string(), opts.robot_id.clone()),
+                    ("program".to_string(), "tramline".to_string()),
+                    ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
+                ]),
+            })
+            .map_err(err)?;
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "configuration".into(),
+                metadata: BTreeMap::from([(
+                    "json".to_string(),
+                    serde_json::to_string(&opts.configuration)?,
+                )]),
+            })
+            .map_err(err)?;
+        for (name, media_type, data) in &opts.attachments {
+            writer
+                .attach(&mcap::Attachment {
+                    log_time: now,
+                    create_time: now,
+                    name: name.clone(),
+                    media_type: media_type.clone(),
+                    data: Cow::Borrowed(data),
+                })
+                .map_err(err)?;
+        }
+        let mut p = Self {
+            path,
+            writer,
+            sync,
+            channels,
+            sequence: [0; Topic::ALL.len()],
+            counts: [0; Topic::ALL.len()],
+            started: Instant::now(),
+            last_flush: Instant::now(),
+            bytes: 0,
+            flushes: 0,
+        };
+        // The header, schemas, channels, metadata and attachments are on disk before the
+        // first message.
+        p.flush()?;
+        Ok(p)
+    }
+
+    fn item(&mut self, item: &Item) -> Result<()> {
+        match item {
+            Item::Message(e) => self.write(e),
+            Item::Metadata(name, map) => self
+                .writer
+                .write_metadata(&mcap::records::Metadata {
+                    name: name.clone(),
+                    metadata: map.clone(),
+                })
+                .map_err(|err| anyhow::anyhow!("{}: {err}", self.path.display())),
+        }
+    }
+
+    fn write(&mut self, e: &Entry) -> Result<()> {
+        let i = e.topic.index();
+        self.sequence[i] = self.sequence[i].wrapping_add(1);
+        self.writer
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: self.channels[i],
+                    sequence: self.sequence[i],
+                    log_time: e.time_ns,
+                    publish_time: e.time_ns,
+                },
+                &e.data,
+            )
+            .map_err(|err| anyhow::anyhow!("{}: {err}", self.path.display()))?;
+        self.counts[i] += 1;
+        self.bytes += e.data.len() as u64;
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<()> {
+        self.writer
+            .flush()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
+        self.sync
+            .sync_data()
+            .with_context(|| format!("fsync of {}", self.path.display()))?;
+        self.last_flush = Instant::now();
+        self.flushes += 1;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<FileSummary> {
+        self.writer
+            .finish()
+            .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
+        self.sync
+            .sync_all()
+            .with_context(|| format!("fsync of {}", self.path.display()))?;
+        let messages: BTreeMap<String, u64> = Topic::ALL
+            .iter()
+            .zip(self.counts)
+            .filter(|(_, n)| *n > 0)
+            .map(|(t, n)| (t.name().to_string(), n))
+            .collect();
+        let summary = FileSummary {
+            path: self.path.clone(),
+            total: messages.values().sum(),
+            messages,
+            flushes: self.flushes,
+        };
+        crate::tracks::write_atomic(
+            &sidecar(&self.path),
+            serde_json::to_string_pretty(&summary)?.as_bytes(),
+        )?;
+        Ok(summary)
+    }
+}
+
+/// The statistics sidecar of a log file: `FILE.stats.json`.
+pub fn sidecar(path: &Path) -> PathBuf {
+    let mut s = path.as_os_str().to_owned();
+    s.push(".stats.json");
+    PathBuf::from(s)
+}

@@ -1,0 +1,253 @@
+"""The flight log (docs/flightlog.md) read by the Python `mcap` reader, as Foxglove would.
+
+- `tramline sim` and `tramline run` write MCAP files whose per-topic counts equal the writer's
+  statistics (the FILE.stats.json sidecar), and every JSON message validates against the
+  JSON schema of its channel; the Foxglove channels carry the exact schema names.
+- `kill -9` mid-run: `tramline log recover` (and the bridge at its next start) re-index the
+  unfinished file, and the reader gets every message written before the kill was seen.
+- `tramline replay` of a sim log is bit-identical; with another guidance law it prints another
+  XTE table; `tramline report` of a sim log equals that run's own report.json.
+
+Every wait is bounded; every process started is stopped.
+"""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import jsonschema
+import pytest
+from mcap.reader import NonSeekingReader, make_reader
+
+from mavlink_helpers import Bridge, mavlink, small_mission
+
+FOXGLOVE = {
+    "/gps/location": "foxglove.LocationFix",
+    "/nav/location": "foxglove.LocationFix",
+    "/nav/pose": "foxglove.PoseInFrame",
+    "/log": "foxglove.Log",
+}
+
+
+def run(cmd, timeout=240, check=True):
+    p = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout)
+    if check:
+        assert p.returncode == 0, f"{cmd} failed ({p.returncode}):\n{p.stdout}\n{p.stderr}"
+    return p
+
+
+def read_all(path: Path, seeking=True):
+    """(summary, [(schema, channel, message)]) of a log."""
+    with open(path, "rb") as f:
+        if seeking:
+            r = make_reader(f)
+            summary = r.get_summary()
+            msgs = list(r.iter_messages(log_time_order=False))
+        else:
+            r = NonSeekingReader(f)
+            summary = None
+            msgs = list(r.iter_messages(log_time_order=False))
+    return summary, msgs
+
+
+def check_messages(msgs):
+    """Schemas validate, timestamps are Unix-epoch ns, sequences count up per channel."""
+    validators = {}
+    seqs = defaultdict(list)
+    for schema, channel, message in msgs:
+        assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+        if channel.topic in FOXGLOVE:
+            assert schema.name == FOXGLOVE[channel.topic], channel.topic
+        v = validators.get(schema.id)
+        if v is None:
+            s = json.loads(schema.data)
+            jsonschema.Draft202012Validator.check_schema(s)
+            v = validators[schema.id] = jsonschema.Draft202012Validator(s)
+        doc = json.loads(message.data)
+        errors = list(v.iter_errors(doc))
+        assert not errors, f"{channel.topic} #{message.sequence}: {errors[0].message}"
+        # After 2020 and before 2100, in nanoseconds; never 0.
+        assert 1.6e18 < message.log_time < 4.1e18, message.log_time
+        seqs[channel.topic].append(message.sequence)
+    for topic, s in seqs.items():
+        assert s == list(range(1, len(s) + 1)), f"{topic}: sequence numbers {s[:5]}…"
+
+
+@pytest.fixture(scope="module")
+def sim_out(tramline_bin, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sim")
+    run([tramline_bin, "sim", "--lines", "2", "--length", "10", "--out", out])
+    return out
+
+
+def test_sim_log_counts_equal_the_writers_and_messages_validate(sim_out):
+    path = sim_out / "flight.mcap"
+    stats = json.loads((sim_out / "flight.mcap.stats.json").read_text())
+    summary, msgs = read_all(path)
+    counts = Counter(c.topic for _, c, _ in msgs)
+    assert dict(counts) == stats["messages"]
+    assert sum(counts.values()) == stats["total"]
+    # The file's own statistics agree too.
+    by_id = {c.id: c.topic for c in summary.channels.values()}
+    own = {by_id[k]: v for k, v in summary.statistics.channel_message_counts.items() if v}
+    assert own == stats["messages"]
+    check_messages(msgs)
+    # One step per 100 ms tick, and its record, input and output each once.
+    ticks = counts["/autopilot/output"]
+    assert ticks > 100
+    assert counts["/autopilot/input"] == ticks == counts["/sim/record"] == counts["/gps/fix"]
+    assert counts["/gps/location"] == ticks and counts["/nav/pose"] > 0.9 * ticks
+    # Metadata and attachments.
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        meta = {m.name: m.metadata for m in r.iter_metadata()}
+        names = [a.name for a in r.iter_attachments()]
+    assert meta["robot"]["id"] == "sim" and meta["robot"]["version"]
+    conf = json.loads(meta["configuration"]["json"])
+    assert conf["kind"] == "sim" and conf["trial"]["pattern"]["lines"] == 2
+    assert set(names) == {"trial.json", "mission.json"}
+    # A fix for the Map panel where the GPS fix was.
+    loc = [json.loads(m.data) for _, c, m in msgs if c.topic == "/gps/location"]
+    fix = [json.loads(m.data) for _, c, m in msgs if c.topic == "/gps/fix"]
+    assert loc[10]["latitude"] == fix[10]["fix"]["position"]["lat_deg"]
+    assert abs(loc[0]["latitude"] - 36.94) < 1e-3
+
+
+def test_log_info_agrees_with_the_reader(tramline_bin, sim_out):
+    info = json.loads(run([tramline_bin, "log", "info", sim_out / "flight.mcap", "--json"]).stdout)
+    stats = json.loads((sim_out / "flight.mcap.stats.json").read_text())
+    assert info["finished"] is True and info["messages"] == stats["messages"]
+
+
+def test_replay_of_a_sim_log_is_bit_identical(tramline_bin, sim_out):
+    p = run([tramline_bin, "replay", sim_out / "flight.mcap"])
+    m = re.search(r"bit-identical: (\d+) of (\d+) steps", p.stdout)
+    assert m, p.stdout
+    _, msgs = read_all(sim_out / "flight.mcap")
+    steps = sum(1 for _, c, _ in msgs if c.topic == "/autopilot/output")
+    assert int(m.group(1)) == int(m.group(2)) == steps
+
+
+def test_replay_with_another_law_prints_another_table(tramline_bin, sim_out):
+    p = run([tramline_bin, "replay", sim_out / "flight.mcap", "--guidance", "stanley"])
+    m = re.search(r"mean of means: logged ([\d.]+) cm, replayed ([\d.]+) cm", p.stdout)
+    assert m, p.stdout
+    own = json.loads((sim_out / "report.json").read_text())
+    assert float(m.group(1)) == pytest.approx(own["summary"]["mean_of_means_cm"], abs=0.006)
+    assert m.group(1) != m.group(2)
+    assert "stanley guidance" in p.stdout
+    steps = re.search(r"(\d+) of (\d+) steps command other wheel speeds", p.stdout)
+    assert steps and int(steps.group(1)) > 0
+
+
+def test_report_from_a_sim_log_equals_the_runs_own(tramline_bin, sim_out, tmp_path):
+    run([tramline_bin, "report", sim_out / "flight.mcap", "--out", tmp_path])
+    own = json.loads((sim_out / "report.json").read_text())
+    again = json.loads((tmp_path / "report.json").read_text())
+    assert again == own
+    assert (tmp_path / "tracks.csv").read_text() == (sim_out / "tracks.csv").read_text()
+    for f in ("tracks.geojson", "tracks.png"):
+        assert (tmp_path / f).stat().st_size > 0
+
+
+def test_a_bad_log_is_named(tramline_bin, tmp_path):
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"not an mcap file")
+    p = run([tramline_bin, "replay", bad], check=False)
+    assert p.returncode != 0 and "x.mcap" in p.stderr and "not an MCAP file" in p.stderr
+
+
+def only_log(log_dir: Path) -> Path:
+    files = [p for p in log_dir.glob("*.mcap") if not p.name.endswith(".recovered.mcap")]
+    assert len(files) == 1, files
+    return files[0]
+
+
+def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
+    logs = tmp_path / "logs"
+    b = Bridge(tramline_bin, tmp_path / "state", extra=["--log-dir", str(logs)])
+    try:
+        b.start()
+        assert b.upload(small_mission()).type == mavlink.MAV_MISSION_ACCEPTED
+        ack = b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+        ack = b.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10)
+        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
+        assert b.recv("MISSION_ITEM_REACHED", 60.0) is not None
+    finally:
+        assert b.stop() == 0
+    path = only_log(logs)
+    stats = json.loads(Path(str(path) + ".stats.json").read_text())
+    _, msgs = read_all(path)
+    counts = Counter(c.topic for _, c, _ in msgs)
+    assert dict(counts) == stats["messages"]
+    check_messages(msgs)
+    events = [json.loads(m.data) for _, c, m in msgs if c.topic == "/vehicle/event"]
+    kinds = {(e["kind"], e["to"]) for e in events}
+    assert ("arming", "armed") in kinds and ("mode", "AUTO") in kinds
+    assert ("mission", "4 items") in kinds
+    commands = [json.loads(m.data)["name"] for _, c, m in msgs if c.topic == "/mavlink/in"]
+    assert "COMMAND_LONG" in commands and "MISSION_ITEM_INT" in commands
+    gps = [json.loads(m.data)["text"] for _, c, m in msgs if c.topic == "/raw/gps"]
+    assert any("GGA" in t for t in gps), gps[:3]
+    motors = [json.loads(m.data) for _, c, m in msgs if c.topic == "/raw/motors"]
+    assert any(x["direction"] == "tx" and "!G" in x["text"] for x in motors)
+    # The run loop's changes of the autopilot are there for replay.
+    p = run([tramline_bin, "replay", path])
+    m = re.search(r"bit-identical: (\d+) of (\d+) steps", p.stdout)
+    assert m and m.group(1) == m.group(2) and int(m.group(1)) == counts["/autopilot/output"]
+
+
+def count_steps_nonseeking(path: Path) -> int:
+    try:
+        _, msgs = read_all(path, seeking=False)
+    except Exception:  # noqa: BLE001 - a chunk being written: count what reads
+        return 0
+    return sum(1 for _, c, _ in msgs if c.topic == "/autopilot/output")
+
+
+def test_kill_9_then_recover_keeps_everything_flushed(tramline_bin, tmp_path):
+    logs = tmp_path / "logs"
+    state = tmp_path / "state"
+    b = Bridge(tramline_bin, state, extra=["--log-dir", str(logs)])
+    try:
+        b.start()
+        path = only_log(logs)
+        # At least 5 s of robot time on disk, read while the bridge runs.
+        seen = 0
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and seen < 50:
+            time.sleep(0.3)
+            seen = count_steps_nonseeking(path)
+        assert seen >= 50, f"only {seen} steps readable in {path}"
+        os.kill(b.proc.pid, signal.SIGKILL)
+        b.proc.wait(timeout=10)
+    finally:
+        b.stop()
+    # Unfinished: no footer, and no sidecar.
+    assert not Path(str(path) + ".stats.json").exists()
+    p = run([tramline_bin, "log", "recover", path])
+    rec = path.with_name(path.stem + ".recovered.mcap")
+    assert rec.exists() and path.exists(), p.stdout
+    summary, msgs = read_all(rec)
+    steps = sum(1 for _, c, _ in msgs if c.topic == "/autopilot/output")
+    assert steps >= seen
+    check_messages(msgs)
+    n = int(re.search(r"recovered (\d+) messages", p.stdout).group(1))
+    assert n == len(msgs) == sum(summary.statistics.channel_message_counts.values())
+    # The bridge repairs it by itself at its next start.
+    rec.unlink()
+    b = Bridge(tramline_bin, state, extra=["--log-dir", str(logs)])
+    try:
+        b.start()
+    finally:
+        assert b.stop() == 0
+    assert rec.exists()
+    assert "an unfinished log repaired" in b.log.read_text()
+    _, again = read_all(rec)
+    assert len(again) == len(msgs)
