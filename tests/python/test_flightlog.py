@@ -196,7 +196,9 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
     gps = [json.loads(m.data)["text"] for _, c, m in msgs if c.topic == "/raw/gps"]
     assert any("GGA" in t for t in gps), gps[:3]
     motors = [json.loads(m.data) for _, c, m in msgs if c.topic == "/raw/motors"]
-    assert any(x["direction"] == "tx" and "!G" in x["text"] for x in motors)
+    # The RoboteQ driver commands both channels with `!M left right` and reads the `+` back.
+    assert any(x["direction"] == "tx" and re.match(r"!M -?\d+ -?\d+\r", x["text"]) for x in motors)
+    assert any(x["direction"] == "rx" and "+" in x["text"] for x in motors)
     # The run loop's changes of the autopilot are there for replay.
     p = run([tramline_bin, "replay", path])
     m = re.search(r"bit-identical: (\d+) of (\d+) steps", p.stdout)
@@ -204,11 +206,15 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
 
 
 def count_steps_nonseeking(path: Path) -> int:
-    try:
-        _, msgs = read_all(path, seeking=False)
-    except Exception:  # noqa: BLE001 - a chunk being written: count what reads
-        return 0
-    return sum(1 for _, c, _ in msgs if c.topic == "/autopilot/output")
+    """Steps readable in a log being written (no footer yet): up to the first broken record."""
+    n = 0
+    with open(path, "rb") as f:
+        try:
+            for _, c, _ in NonSeekingReader(f).iter_messages(log_time_order=False):
+                n += c.topic == "/autopilot/output"
+        except Exception:  # noqa: BLE001 - the end of what was flushed
+            pass
+    return n
 
 
 def test_kill_9_then_recover_keeps_everything_flushed(tramline_bin, tmp_path):
