@@ -412,3 +412,194 @@ pub fn sidecar(path: &Path) -> PathBuf {
     s.push(".stats.json");
     PathBuf::from(s)
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::flightlog::read::LogFile;
+    use crate::flightlog::recover;
+
+    fn opts() -> LogOptions {
+        let mut o = LogOptions::new("test", serde_json::json!({"kind": "test"}));
+        o.attachments.push((
+            "mission.plan".into(),
+            "application/json".into(),
+            b"{}".to_vec(),
+        ));
+        o
+    }
+
+    #[test]
+    fn what_is_logged_reads_back_with_its_counts_times_and_sequences() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("a.mcap");
+        let log = FlightLog::start_at(Naming::Single(path.clone()), opts(), 1_000_000_000).unwrap();
+        let h = log.handle();
+        for i in 0..250 {
+            h.log(
+                Topic::GpsFix,
+                f64::from(i) * 0.1,
+                &serde_json::json!({"i": i}),
+            );
+        }
+        h.log(Topic::Log, 0.0, &serde_json::json!({"m": "x"}));
+        let s = log.finish().unwrap();
+        assert_eq!(s.dropped, 0);
+        assert_eq!(s.files[0].messages["/gps/fix"], 250);
+        assert_eq!(s.files[0].total, 251);
+        let r = LogFile::read(&path).unwrap();
+        assert!(r.finished && r.stopped.is_none());
+        assert_eq!(r.counts()["/gps/fix"], 250);
+        let gps: Vec<_> = r
+            .messages
+            .iter()
+            .filter(|m| m.topic == "/gps/fix")
+            .collect();
+        assert_eq!(gps[0].sequence, 1);
+        assert_eq!(gps[249].sequence, 250);
+        // Robot time 0 at the given epoch: 1 s, then 100 ms steps.
+        assert_eq!(gps[0].log_time, 1_000_000_000);
+        assert_eq!(gps[10].log_time, 2_000_000_000);
+        assert_eq!(gps[0].schema_name, "tramline.GpsFix");
+        assert_eq!(r.metadata["robot"]["id"], "test");
+        assert_eq!(r.attachments[0].name, "mission.plan");
+        // The sidecar says the same.
+        let side: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(sidecar(&path)).unwrap()).unwrap();
+        assert_eq!(side["messages"]["/gps/fix"], 250);
+    }
+
+    #[test]
+    fn a_full_queue_drops_and_counts_instead_of_blocking() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut o = opts();
+        o.queue = 4;
+        let log = FlightLog::start(Naming::Single(dir.path().join("q.mcap")), o).unwrap();
+        let h = log.handle();
+        let t = std::time::Instant::now();
+        for _ in 0..20_000 {
+            h.log(
+                Topic::Log,
+                0.0,
+                &serde_json::json!({"m": "a fairly long line of text"}),
+            );
+        }
+        // 20 000 sends never wait for the disk (bounded, generous).
+        assert!(t.elapsed() < Duration::from_secs(20));
+        let s = log.finish().unwrap();
+        assert_eq!(s.dropped + s.files[0].total, 20_000);
+        assert!(s.dropped > 0, "a queue of 4 kept up with 20 000 sends");
+    }
+
+    #[test]
+    fn time_is_never_zero() {
+        let h = LogHandle::disabled();
+        assert!(h.time_ns(-5.0) >= 1 && h.time_ns(f64::NAN) >= 1);
+        assert!(h.time_ns(1.0) > h.time_ns(0.0));
+    }
+
+    #[test]
+    fn files_rotate_by_size_each_complete() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut o = opts();
+        o.rotation.max_bytes = Some(2_000);
+        o.flush_every = Duration::from_millis(10);
+        let log = FlightLog::start(
+            Naming::Rotating {
+                dir: dir.path().to_path_buf(),
+                prefix: "run".into(),
+            },
+            o,
+        )
+        .unwrap();
+        let h = log.handle();
+        for i in 0..400 {
+            h.log(
+                Topic::GpsFix,
+                f64::from(i) * 0.1,
+                &serde_json::json!({"i": i}),
+            );
+            if i % 50 == 0 {
+                std::thread::sleep(Duration::from_millis(30));
+            }
+        }
+        let s = log.finish().unwrap();
+        assert!(s.files.len() >= 2, "{} files", s.files.len());
+        let total: u64 = s.files.iter().map(|f| f.total).sum();
+        assert_eq!(total, 400);
+        let read: u64 = s
+            .files
+            .iter()
+            .map(|f| LogFile::read(&f.path).unwrap().messages.len() as u64)
+            .sum();
+        assert_eq!(read, 400);
+        assert!(
+            s.files
+                .iter()
+                .all(|f| f.path.to_string_lossy().contains("run-"))
+        );
+    }
+
+    #[test]
+    fn an_unfinished_file_is_recovered_up_to_its_last_flush() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("crash.mcap");
+        let mut o = opts();
+        o.flush_every = Duration::from_millis(20);
+        let log = FlightLog::start(Naming::Single(path.clone()), o).unwrap();
+        let h = log.handle();
+        for i in 0..100 {
+            h.log(
+                Topic::GpsFix,
+                f64::from(i) * 0.1,
+                &serde_json::json!({"i": i}),
+            );
+        }
+        // Wait (bounded) until a flush has put all 100 on disk, then copy the file as a crash
+        // would leave it: no summary, no footer.
+        let mut copy = Vec::new();
+        for _ in 0..200 {
+            std::thread::sleep(Duration::from_millis(20));
+            copy = std::fs::read(&path).unwrap();
+            if LogFile::parse(&copy).unwrap().messages.len() == 100 {
+                break;
+            }
+        }
+        drop(log.finish().unwrap());
+        let crashed = dir.path().join("crashed.mcap");
+        std::fs::write(&crashed, &copy).unwrap();
+        // Half a record more, as if killed while writing.
+        let mut torn = copy.clone();
+        torn.extend_from_slice(&[0x06, 0x40, 0, 0]);
+        std::fs::write(&crashed, &torn).unwrap();
+        let r = LogFile::read(&crashed).unwrap();
+        assert!(!r.finished);
+        let rec = recover::recover(&crashed).unwrap();
+        assert_eq!(rec.messages, 100);
+        assert_eq!(rec.path, dir.path().join("crashed.recovered.mcap"));
+        let again = LogFile::read(&rec.path).unwrap();
+        assert!(again.finished);
+        assert_eq!(again.messages.len(), 100);
+        assert_eq!(again.metadata["robot"]["id"], "test");
+        assert_eq!(again.attachments.len(), 1);
+        // The original is kept; the directory pass skips what was recovered already.
+        assert!(crashed.exists());
+        assert!(recover::repair_dir(dir.path()).is_empty());
+        std::fs::remove_file(&rec.path).unwrap();
+        let fixed = recover::repair_dir(dir.path());
+        assert_eq!(fixed.len(), 1);
+        assert_eq!(fixed[0].as_ref().unwrap().messages, 100);
+    }
+
+    #[test]
+    fn not_an_mcap_file_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("x.mcap");
+        std::fs::write(&p, b"hello").unwrap();
+        let e = LogFile::read(&p).unwrap_err();
+        assert!(format!("{e:#}").contains("x.mcap"), "{e:#}");
+        assert!(format!("{e:#}").contains("not an MCAP file"), "{e:#}");
+    }
+}
