@@ -178,7 +178,8 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
         assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
         ack = b.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 10)
         assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
-        assert b.recv("MISSION_ITEM_REACHED", 60.0) is not None
+        done = b.recv("STATUSTEXT", 90.0, lambda m: "Mission complete" in m.text)
+        assert done is not None, "the mission did not complete"
     finally:
         assert b.stop() == 0
     path = only_log(logs)
@@ -203,6 +204,14 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
     p = run([tramline_bin, "replay", path])
     m = re.search(r"bit-identical: (\d+) of (\d+) steps", p.stdout)
     assert m and m.group(1) == m.group(2) and int(m.group(1)) == counts["/autopilot/output"]
+    # The field report: the mission's legs of 6, 2 and 4 m; the 2 m one is a transit.
+    run([tramline_bin, "report", path, "--out", tmp_path / "report"])
+    rep = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert [line["line"] for line in rep["lines"]] == [1, 2]
+    assert all(line["n"] >= 10 and line["mean_xte_cm"] < 30 for line in rep["lines"])
+    assert rep["config"]["kind"] == "run"
+    for f in ("tracks.csv", "tracks.geojson", "tracks.png"):
+        assert (tmp_path / "report" / f).stat().st_size > 0
 
 
 def count_steps_nonseeking(path: Path) -> int:

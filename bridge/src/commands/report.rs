@@ -238,7 +238,7 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
             xte_gps_m: if fix.is_some() { xte } else { f64::NAN },
         });
     }
-    let result = lines::result(&ticks, |_| Terrain::Smooth)?;
+    let result = lines::result_with(&ticks, |_| Terrain::Smooth, false)?;
     let mut report = Report::from_trial(log.configuration()?, &result);
     for l in &mut report.lines {
         // The field's terrain is not known; what the robot's GPS saw is the measure itself.

@@ -45,6 +45,20 @@ struct Open {
 ///
 /// A line whose statistics cannot be computed (fewer than three points, a degenerate leg).
 pub fn result(ticks: &[Tick], terrain_of: impl Fn(u32) -> Terrain) -> anyhow::Result<TrialResult> {
+    result_with(ticks, terrain_of, true)
+}
+
+/// [`result`]; unless `strict`, a line whose statistics cannot be computed (a leg cut short)
+/// is left out instead.
+///
+/// # Errors
+///
+/// As [`result`], when `strict`.
+pub fn result_with(
+    ticks: &[Tick],
+    terrain_of: impl Fn(u32) -> Terrain,
+    strict: bool,
+) -> anyhow::Result<TrialResult> {
     let mut r = TrialResult {
         lines: Vec::new(),
         completed: false,
@@ -84,7 +98,11 @@ pub fn result(ticks: &[Tick], terrain_of: impl Fn(u32) -> Terrain) -> anyhow::Re
         }
         let closes = matches!(t.state, AutopilotState::Arrived | AutopilotState::Done);
         if closes && let Some(o) = open.take() {
-            r.lines.push(close(o, t.time_s, &terrain_of)?);
+            match close(o, t.time_s, &terrain_of) {
+                Ok(l) => r.lines.push(l),
+                Err(e) if strict => return Err(e),
+                Err(_) => {}
+            }
         }
         r.duration_s = t.time_s;
         r.final_position = t.position;

@@ -94,18 +94,19 @@ impl RunRecorder {
     ) {
         let Some(mut replica) = before else { return };
         let _ = replica.step(input);
-        self.replica = Some(replica);
         self.step += 1;
-        let ap = vehicle.autopilot();
+        // The leg as of the step: the replica's (the run loop may already have moved the
+        // vehicle's autopilot on to the next waypoint's leg).
         if let Some(o) = vehicle.last_output() {
             super::record_step(
                 &self.log,
-                ap.frame(),
+                replica.frame(),
                 input,
                 o,
-                ap.current_leg_local().map(|(a, b, _)| (a, b)),
+                replica.current_leg_local().map(|(a, b, _)| (a, b)),
             );
         }
+        self.replica = Some(replica);
         super::record_command(&self.log, input.time_s, sent);
         self.events(vehicle, input.time_s);
     }
