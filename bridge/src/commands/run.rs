@@ -252,7 +252,12 @@ async fn run(
         ),
     };
     let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store))?;
-    let flight = start_log(a, robot.as_ref(), &state_dir, &base, home)?;
+    // A log that cannot be started does not keep the robot from running.
+    let flight = start_log(a, robot.as_ref(), &state_dir, &base, home).unwrap_or_else(|e| {
+        tracing::error!("no flight log: {e:#}");
+        eprintln!("tramline run: warning: no flight log: {e:#}");
+        None
+    });
     let log = flight
         .as_ref()
         .map_or_else(LogHandle::disabled, FlightLog::handle);
