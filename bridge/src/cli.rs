@@ -180,6 +180,9 @@ TL_DEV_A..E, ...) persist in STATE_DIR/params.parm. A file that does not parse i
 its line named, moved aside to params.parm.bad-N, and the defaults are used. The mission
 persists in STATE_DIR/mission.plan.
 
+Every run is recorded to an MCAP flight log in --log-dir (default STATE_DIR/logs): see
+docs/flightlog.md, `tramline log`, `tramline replay` and `tramline report`.
+
 Stop with Ctrl-C or SIGTERM: the motors are commanded to stop first. See docs/run.md.";
 
 /// `tramline mission …`.
