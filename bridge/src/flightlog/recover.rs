@@ -64,6 +64,8 @@ fn write(log: &LogFile, path: &Path) -> Result<()> {
     let err = |e: mcap::McapError| anyhow::anyhow!("{}: {e}", path.display());
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
+        // zstd on this thread: no worker threads competing with the control loop.
+        .compression_threads(0)
         .profile("")
         .create(BufWriter::new(file))
         .map_err(err)?;

@@ -272,6 +272,8 @@ impl Part {
             .with_context(|| format!("opening {} for fsync", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // zstd on this thread: no worker threads competing with the control loop.
+            .compression_threads(0)
             .profile("")
             .create(BufWriter::new(file))
             .with_context(|| format!("writing the MCAP header of {}", path.display()))?;
