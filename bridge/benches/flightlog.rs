@@ -6,6 +6,9 @@
 //!   heading, estimate, pose, guidance), the command, the event checks — into a live writer.
 //! - `flightlog/throughput`: 20 000 messages (a real step's output, about 700 bytes of JSON)
 //!   through the channel into zstd chunks on disk, the file finished (index, fsync) included.
+//! - `flightlog/throughput, a tick's mix`: the same for 2 000 ticks of a step's ten messages
+//!   (input, output, fix, Map-panel fix, heading, estimate, its Map-panel fix, pose, guidance,
+//!   command: 20 000 messages of 100–700 bytes).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -98,6 +101,30 @@ fn bench(c: &mut Criterion) {
             let s = log.finish().expect("finish");
             assert_eq!(s.dropped, 0);
             let _ = std::fs::remove_file(dir.path().join(format!("t{file}.mcap")));
+        });
+    });
+    // The mix of a real tick: the ten messages of a step with an estimate.
+    let ticks: Vec<usize> = (0..ins.len())
+        .filter(|&i| outs[i].estimate.is_some())
+        .cycle()
+        .take((N / 10) as usize)
+        .collect();
+    g.bench_function("throughput, a tick's mix", |b| {
+        b.iter(|| {
+            file += 1;
+            let mut opts = LogOptions::new("bench", serde_json::json!({}));
+            opts.queue = 1 << 20;
+            let path = dir.path().join(format!("m{file}.mcap"));
+            let log = FlightLog::start(Naming::Single(path.clone()), opts).expect("log");
+            let h = log.handle();
+            for &n in &ticks {
+                record_step(&h, &frame, &ins[n], &outs[n], None);
+                record_command(&h, ins[n].time_s, &outs[n].wheels);
+            }
+            let s = log.finish().expect("finish");
+            assert_eq!(s.dropped, 0);
+            assert_eq!(s.files[0].total, N);
+            let _ = std::fs::remove_file(path);
         });
     });
     g.finish();
