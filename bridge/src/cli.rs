@@ -1,4 +1,5 @@
-//! The command line: `tramline sim | calibrate | xte | bench | run | mission`.
+//! The command line: `tramline sim | calibrate | xte | bench | run | mission | devices | log |
+//! replay | report`.
 
 use std::path::PathBuf;
 
@@ -38,6 +39,66 @@ pub enum Command {
     /// gps` on standard input pull and plug a device.
     #[command(long_about = crate::commands::devices::ABOUT)]
     Devices(DevicesArgs),
+    /// Flight logs (MCAP): what a file holds, and repairing an unfinished one.
+    #[command(subcommand)]
+    Log(LogCommand),
+    /// Re-run the autopilot on a flight log's inputs: bit-identical unchanged, or with another
+    /// guidance law or speed, what would have happened.
+    Replay(ReplayArgs),
+    /// The report of `tramline sim` (table, report.json, tracks, picture) from a flight log.
+    Report(ReportArgs),
+}
+
+/// `tramline log …`.
+#[derive(Debug, Subcommand)]
+pub enum LogCommand {
+    /// Messages per topic, metadata, attachments, and whether the file was finished.
+    Info(LogFileArgs),
+    /// Re-index an unfinished log (after a crash or kill -9) into FILE.recovered.mcap next to
+    /// it, keeping the original.
+    Recover(LogFileArgs),
+}
+
+/// A flight log to read.
+#[derive(Debug, Args)]
+pub struct LogFileArgs {
+    /// The .mcap file.
+    pub file: PathBuf,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `tramline replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The .mcap flight log.
+    pub file: PathBuf,
+    /// Another guidance law (paper, pure-pursuit, stanley or tramline).
+    #[arg(long)]
+    pub guidance: Option<String>,
+    /// Another cruise speed, m/s.
+    #[arg(long)]
+    pub speed: Option<f64>,
+    /// Print JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `tramline report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The .mcap flight log.
+    pub file: PathBuf,
+    /// Directory for report.json, tracks.csv, tracks.geojson and tracks.png.
+    #[arg(long, default_value = "out/report")]
+    pub out: PathBuf,
+    /// Field logs: legs shorter than this are transits, not lines, metres.
+    #[arg(long, default_value_t = 3.0)]
+    pub min_line_length: f64,
+    /// Print report.json to standard output instead of the table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `tramline devices`.
@@ -149,6 +210,9 @@ TL_DEV_A..E, ...) persist in STATE_DIR/params.parm. A file that does not parse i
 its line named, moved aside to params.parm.bad-N, and the defaults are used. The mission
 persists in STATE_DIR/mission.plan.
 
+Every run is recorded to an MCAP flight log in --log-dir (default STATE_DIR/logs): see
+docs/flightlog.md, `tramline log`, `tramline replay` and `tramline report`.
+
 Stop with Ctrl-C or SIGTERM: the motors are commanded to stop first. See docs/run.md.";
 
 /// `tramline mission …`.
@@ -239,6 +303,18 @@ pub struct RunArgs {
     /// bytes of the real devices, over in-memory streams), or from the simulator directly.
     #[arg(long, value_enum, default_value_t = SitlArg::Drivers, conflicts_with = "config")]
     pub sitl: SitlArg,
+    /// Where the flight logs go (default: robot.toml's `[log] dir`, else STATE_DIR/logs).
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Start a new log file after this many MB of messages (0: never; default 256).
+    #[arg(long, value_name = "MB")]
+    pub log_rotate_mb: Option<f64>,
+    /// Start a new log file after this many minutes (0: never; default 60).
+    #[arg(long, value_name = "MIN")]
+    pub log_rotate_min: Option<f64>,
+    /// Do not write a flight log.
+    #[arg(long)]
+    pub no_log: bool,
 }
 
 /// `tramline run --sitl`.
@@ -316,6 +392,9 @@ pub struct SimArgs {
     /// driver to the controller simulator (in-memory streams, as fast as the CPU allows).
     #[arg(long)]
     pub full_stack: bool,
+    /// Do not write the flight log (OUT/flight.mcap; see docs/flightlog.md).
+    #[arg(long)]
+    pub no_log: bool,
 }
 
 /// `tramline calibrate`.
