@@ -28,6 +28,7 @@ pub mod error;
 pub mod full_stack;
 pub mod input;
 pub mod mavlink;
+pub mod persist;
 pub mod plot;
 pub mod report;
 pub mod sitl;

@@ -166,20 +166,25 @@ async fn run(
     // The mission: --mission, else the one stored by the last run (moved aside if it does
     // not load, like a refused parameter file).
     let mission_file = state_dir.join("mission.plan");
+    use crate::persist::Outcome;
+    let mut state_warnings: Vec<&str> = Vec::new();
     let (items, from_state) = match items {
         Some(i) => (Some(i), false),
-        None if mission_file.exists() => match plan::load(&mission_file) {
-            Ok(i) => (Some(i), true),
-            Err(e) => {
-                let aside = mission_file.with_extension("plan.bad");
-                let _ = std::fs::rename(&mission_file, &aside);
-                let w = format!("{e}; refused, moved to {}", aside.display());
+        None => {
+            let o = Vehicle::read_mission_file(&mission_file)?;
+            if let Some(w) = o.warning() {
                 tracing::error!("{w}");
                 eprintln!("tramline: warning: {w}");
-                (None, false)
+                state_warnings.push(if matches!(o, Outcome::Refused(_)) {
+                    "mission.plan refused, kept aside"
+                } else {
+                    "mission.plan has no check line"
+                });
             }
-        },
-        None => (None, false),
+            let i = o.value();
+            let from = i.is_some();
+            (i, from)
+        }
     };
     if let Some(items) = items {
         let n = items.len();
@@ -195,6 +200,16 @@ async fn run(
     vehicle.mission_file = Some(mission_file);
     if !from_state && a.mission.is_some() {
         vehicle.save_mission()?;
+    }
+    vehicle.state_file = Some(state_dir.join("vehicle.state"));
+    if let Some((w, refused)) = vehicle.restore_state()? {
+        tracing::error!("{w}");
+        eprintln!("tramline: warning: {w}");
+        state_warnings.push(if refused {
+            "vehicle.state refused, kept aside"
+        } else {
+            "vehicle.state has no check line"
+        });
     }
     let (mut rig, what) = match (&robot, a.sitl) {
         (Some(r), _) => {
@@ -275,12 +290,27 @@ async fn run(
             to: Dest::All,
             msg: dialect::MavMessage::STATUSTEXT(dialect::STATUSTEXT_DATA {
                 severity: dialect::MavSeverity::MAV_SEVERITY_ERROR,
-                text: crate::mavlink::chars("params.parm refused, defaults used"),
+                text: crate::mavlink::chars(if loaded.refused {
+                    "params.parm refused, defaults used"
+                } else {
+                    "params.parm has no check line"
+                }),
                 id: 0,
                 chunk_seq: 0,
             }),
         });
         tracing::warn!("{w}");
+    }
+    for w in state_warnings {
+        out.push(Out {
+            to: Dest::All,
+            msg: dialect::MavMessage::STATUSTEXT(dialect::STATUSTEXT_DATA {
+                severity: dialect::MavSeverity::MAV_SEVERITY_WARNING,
+                text: crate::mavlink::chars(w),
+                id: 0,
+                chunk_seq: 0,
+            }),
+        });
     }
     let mut interval = tokio::time::interval(clock.control_period());
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);

@@ -9,13 +9,16 @@
 //! `params.parm` in the state directory, one `NAME VALUE` per line (a comma also separates, as
 //! in ArduPilot's `.parm` files; `#` starts a comment). It is written whole on every change,
 //! through a temporary file, `fsync` and `rename`, so a power cut leaves the old or the new
-//! file, never half of one. A file that does not parse is refused with the file and line named,
-//! and moved aside (`params.parm.bad-N`) rather than overwritten.
+//! file, never half of one, and starts with a check line `# tramline v1 crc32 XXXXXXXX`
+//! (see [`crate::persist`]). A file that does not parse or whose check does not match is
+//! refused with the file and line (or reason) named, and moved aside (`params.parm.bad-N`)
+//! rather than overwritten. A file without a check line (written or edited by hand) is used,
+//! with a warning: after editing a saved file by hand, delete its check line.
 
 use std::fmt::Write as _;
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::persist;
 use tramline_core::autopilot::AutopilotConfig;
 use tramline_core::calibrate::{Calibration, FiveCoefficient, fit_five_coefficient, paper_table1};
 use tramline_core::guide::{Guidance, GuidanceKind};
@@ -533,8 +536,10 @@ pub struct ParamStore {
 pub struct Loaded {
     /// The parameters (defaults when there was no file or it was refused).
     pub params: Params,
-    /// A warning for the operator, when the file was refused.
+    /// A warning for the operator, when the file was refused or had no check line.
     pub warning: Option<String>,
+    /// True when the file was refused (moved aside) and the defaults are in use.
+    pub refused: bool,
 }
 
 impl ParamStore {
@@ -550,89 +555,41 @@ impl ParamStore {
         &self.path
     }
 
-    /// Reads the file. A missing file gives the defaults; a file that does not parse is moved
-    /// aside (never deleted) and the defaults are used, with a warning that names the file, the
-    /// line and where the file went.
+    /// Reads the file (see [`crate::persist`]). A missing file gives the defaults; a file
+    /// without a check line (edited by hand) is used, with a warning; a file whose check
+    /// does not match or that does not parse is moved aside to `params.parm.bad-N` (never
+    /// deleted) and the defaults are used, with a warning that names the file, the line or the
+    /// reason, and where the file went.
     ///
     /// # Errors
     ///
     /// An I/O error reading the file or moving it aside.
     pub fn load(&self, base: &AutopilotConfig) -> std::io::Result<Loaded> {
-        let text = match std::fs::read_to_string(&self.path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Ok(Loaded {
-                    params: Params::default(),
-                    warning: None,
-                });
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
-                let aside = self.move_aside()?;
-                return Ok(Loaded {
-                    params: Params::default(),
-                    warning: Some(format!(
-                        "{}: not UTF-8 text; refused, moved to {}, using defaults",
-                        self.path.display(),
-                        aside.display()
-                    )),
-                });
-            }
-            Err(e) => return Err(e),
-        };
-        match Params::from_text(&text, base) {
-            Ok(params) => Ok(Loaded {
-                params,
-                warning: None,
-            }),
-            Err((line, msg)) => {
-                let aside = self.move_aside()?;
-                let at = if line == 0 {
-                    String::new()
+        let outcome = persist::load(&self.path, persist::Format::Lines, |text| {
+            Params::from_text(text, base).map_err(|(line, msg)| {
+                if line == 0 {
+                    msg
                 } else {
-                    format!(":{line}")
-                };
-                Ok(Loaded {
-                    params: Params::default(),
-                    warning: Some(format!(
-                        "{}{at}: {msg}; file refused, moved to {}, using defaults",
-                        self.path.display(),
-                        aside.display()
-                    )),
-                })
-            }
-        }
+                    format!("line {line}: {msg}")
+                }
+            })
+        })?;
+        let warning = outcome.warning().map(str::to_string);
+        let refused = matches!(outcome, persist::Outcome::Refused(_));
+        Ok(Loaded {
+            params: outcome.value().unwrap_or_default(),
+            warning,
+            refused,
+        })
     }
 
-    fn move_aside(&self) -> std::io::Result<PathBuf> {
-        for n in 1..10_000 {
-            let aside = self.path.with_extension(format!("parm.bad-{n}"));
-            if !aside.exists() {
-                std::fs::rename(&self.path, &aside)?;
-                return Ok(aside);
-            }
-        }
-        Err(std::io::Error::other("too many refused parameter files"))
-    }
-
-    /// Writes `params` atomically: temporary file, fsync, rename, fsync of the directory.
+    /// Writes `params` atomically with a check line (see [`crate::persist`]).
     ///
     /// # Errors
     ///
     /// The I/O error; the old file is intact on error.
     pub fn save(&self, params: &Params) -> std::io::Result<()> {
-        let dir = self.path.parent().unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir)?;
-        let tmp = self.path.with_extension("parm.tmp");
-        {
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(params.to_text().as_bytes())?;
-            f.sync_all()?;
-        }
-        std::fs::rename(&tmp, &self.path)?;
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
+        persist::save(&self.path, persist::Format::Lines, &params.to_text())
     }
 }
 
@@ -712,7 +669,7 @@ mod tests {
         std::fs::write(store.path(), "WP_SPEED fast\n").unwrap();
         let l = store.load(&AutopilotConfig::default()).unwrap();
         let w = l.warning.unwrap();
-        assert!(w.contains("params.parm:1"), "{w}");
+        assert!(w.contains("params.parm: line 1"), "{w}");
         assert!(!store.path().exists());
         let aside = dir.path().join("params.parm.bad-1");
         assert_eq!(std::fs::read_to_string(aside).unwrap(), "WP_SPEED fast\n");

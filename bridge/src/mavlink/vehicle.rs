@@ -154,6 +154,13 @@ pub struct Vehicle {
     pub comm_errors: u64,
     /// Where the stored mission is kept across restarts (written on every change).
     pub mission_file: Option<std::path::PathBuf>,
+    /// Where the mission's current item and a ground station's home are kept across restarts
+    /// (written when they change; see [`Vehicle::restore_state`]).
+    pub state_file: Option<std::path::PathBuf>,
+    /// What [`Vehicle::state_file`] was last written with (current item, done, home).
+    saved_state: Option<StateKey>,
+    /// Home as configured (`--home`, robot.toml), before a ground station or a mission moved it.
+    cfg_home: LatLon,
     /// The compass swing in progress (`MAV_CMD_DO_START_MAG_CAL`).
     swing: Option<super::swing::SwingRun>,
     /// Held for lost sensors: the mode to resume when they are back (see [`Vehicle::control`]).
@@ -239,6 +246,9 @@ impl Vehicle {
             now: Now::default(),
             comm_errors: 0,
             mission_file: None,
+            state_file: None,
+            saved_state: None,
+            cfg_home: cfg.home,
             swing: None,
             sensor_hold: None,
             motor_status: None,
@@ -508,8 +518,111 @@ impl Vehicle {
             }
         } else {
             let text = super::plan::to_plan(self.mission.items());
-            crate::tracks::write_atomic(path, text.as_bytes())
+            Ok(crate::persist::save(
+                path,
+                crate::persist::Format::Json,
+                &text,
+            )?)
         }
+    }
+
+    /// Reads a mission stored by [`Vehicle::save_mission`] (see [`crate::persist`]): missing,
+    /// loaded, loaded without a check (a plan copied in by hand), or refused and moved aside
+    /// to `mission.plan.bad-N`.
+    ///
+    /// # Errors
+    ///
+    /// An I/O error reading the file or moving it aside.
+    pub fn read_mission_file(
+        path: &std::path::Path,
+    ) -> std::io::Result<crate::persist::Outcome<Vec<Item>>> {
+        crate::persist::load(path, crate::persist::Format::Json, super::plan::parse_plan)
+    }
+
+    /// The stored mission's identity in the state file: the CRC-32 of its `.plan` text.
+    fn mission_id(&self) -> String {
+        format!(
+            "{:08x}",
+            crc32fast::hash(super::plan::to_plan(self.mission.items()).as_bytes())
+        )
+    }
+
+    fn state_key(&self) -> StateKey {
+        StateKey {
+            current: self.exec.current(),
+            done: self.exec.complete(),
+            home: (self.home != self.cfg_home).then_some(self.home),
+        }
+    }
+
+    /// The state file's body: `NAME VALUE` lines.
+    fn state_text(&self, k: &StateKey) -> String {
+        let mut s = String::from(
+            "# tramline vehicle state: the mission's current item, and home when moved from the configured one\n",
+        );
+        s.push_str(&format!("MISSION_ID {}\n", self.mission_id()));
+        s.push_str(&format!("MISSION_CURRENT {}\n", k.current));
+        s.push_str(&format!("MISSION_DONE {}\n", u8::from(k.done)));
+        if let Some(h) = k.home {
+            s.push_str(&format!("HOME {:.9} {:.9}\n", h.lat_deg, h.lon_deg));
+        }
+        s
+    }
+
+    /// Writes [`Vehicle::state_file`] when the current item, completion or home changed. A
+    /// failure is logged and reported once per change, and tried again on the next change.
+    fn save_state_if_changed(&mut self, out: &mut Vec<Out>) {
+        let Some(path) = &self.state_file else {
+            return;
+        };
+        let k = self.state_key();
+        if self.saved_state.as_ref() == Some(&k) {
+            return;
+        }
+        let text = self.state_text(&k);
+        if let Err(e) = crate::persist::save(path, crate::persist::Format::Lines, &text) {
+            tracing::error!("saving the vehicle state: {e}");
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_ERROR,
+                "vehicle state not saved",
+            ));
+        }
+        self.saved_state = Some(k);
+    }
+
+    /// Reads [`Vehicle::state_file`] after the mission is loaded: the current item comes back
+    /// when the state was saved for this same mission (its CRC matches) and it was not done,
+    /// so AUTO resumes there; a home moved by a ground station or a mission comes back too.
+    /// Returns a warning for the operator when the file was refused (then moved aside to
+    /// `vehicle.state.bad-N`; the flag is true) or had no check line (false).
+    ///
+    /// # Errors
+    ///
+    /// An I/O error reading the file or moving it aside.
+    pub fn restore_state(&mut self) -> std::io::Result<Option<(String, bool)>> {
+        let Some(path) = self.state_file.clone() else {
+            return Ok(None);
+        };
+        let outcome = crate::persist::load(&path, crate::persist::Format::Lines, parse_state)?;
+        let refused = matches!(outcome, crate::persist::Outcome::Refused(_));
+        let warning = outcome.warning().map(|w| (w.to_string(), refused));
+        if let Some(st) = outcome.value() {
+            if let Some(h) = st.home {
+                self.home = h;
+            }
+            let n = self.mission.items().len();
+            if st.mission_id.as_deref() == Some(self.mission_id().as_str())
+                && !st.done
+                && let Some(c) = st.current
+                && c >= 1
+                && usize::from(c) < n
+            {
+                self.exec.set_current(c);
+                tracing::info!("resuming the stored mission at item {c}");
+            }
+        }
+        self.saved_state = Some(self.state_key());
+        Ok(warning)
     }
 
     fn set_current(&mut self, seq: u16) -> bool {
@@ -1188,6 +1301,7 @@ impl Vehicle {
     /// Streams that are due, mission re-requests, and the GCS failsafe.
     pub fn tick(&mut self, now: Now, out: &mut Vec<Out>) {
         self.now = now;
+        self.save_state_if_changed(out);
         self.mission.tick(now.wall_s, out);
         if self.params.get("FS_GCS_ENABLE") >= 1.0
             && self.armed
@@ -1507,4 +1621,58 @@ pub fn waypoints_mission(items: &[Item]) -> Option<Mission> {
         .filter_map(|(a, b)| LatLon::new(a, b).ok())
         .collect();
     Mission::from_waypoints(&pts).ok()
+}
+
+/// What the state file holds, to compare before writing.
+#[derive(Debug, Clone, PartialEq)]
+struct StateKey {
+    current: u16,
+    done: bool,
+    home: Option<LatLon>,
+}
+
+/// The state file, parsed.
+#[derive(Debug, Default)]
+struct StoredState {
+    mission_id: Option<String>,
+    current: Option<u16>,
+    done: bool,
+    home: Option<LatLon>,
+}
+
+/// Parses the state file's `NAME VALUE` lines (`#` starts a comment).
+fn parse_state(text: &str) -> Result<StoredState, String> {
+    let mut st = StoredState::default();
+    for (n, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let bad = |what: &str| format!("line {}: {what} in '{line}'", n + 1);
+        let mut it = line.split_whitespace();
+        let name = it.next().unwrap_or("");
+        let rest: Vec<&str> = it.collect();
+        match (name, rest.as_slice()) {
+            ("MISSION_ID", [id]) if id.len() == 8 && id.chars().all(|c| c.is_ascii_hexdigit()) => {
+                st.mission_id = Some(id.to_ascii_lowercase());
+            }
+            ("MISSION_CURRENT", [c]) => {
+                st.current = Some(c.parse().map_err(|_| bad("not an item number"))?);
+            }
+            ("MISSION_DONE", [d]) => {
+                st.done = match *d {
+                    "0" => false,
+                    "1" => true,
+                    _ => return Err(bad("not 0 or 1")),
+                };
+            }
+            ("HOME", [lat, lon]) => {
+                let lat: f64 = lat.parse().map_err(|_| bad("latitude not a number"))?;
+                let lon: f64 = lon.parse().map_err(|_| bad("longitude not a number"))?;
+                st.home = Some(LatLon::new(lat, lon).map_err(|e| bad(&e.to_string()))?);
+            }
+            _ => return Err(bad("unknown or malformed entry")),
+        }
+    }
+    Ok(st)
 }
