@@ -134,7 +134,7 @@ def test_a_broken_parameter_file_is_refused_and_kept(tramline_bin, tmp_path):
         assert m is not None and m.param_value == pytest.approx(1.08)
     finally:
         b.stop()
-    assert "params.parm:2" in b.log.read_text()
+    assert "params.parm: line 2" in b.log.read_text()
     assert (state / "params.parm.bad-1").read_text() == "TL_DEADBAND 3\nWP_SPEED fast\n"
 
 
