@@ -15,6 +15,7 @@
 //! | [`clock`] | real time or `--speedup N` |
 //! | [`report`] | `report.json` and the table beside the paper's Table 2 |
 //! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
+//! | [`persist`] | the state files of `tramline run`: atomic writes, CRC-32 and version checks, refused files kept aside |
 //! | [`plot`] | `tracks.png` |
 //! | [`input`] | users' CSV files, with errors naming file, line and column |
 //! | [`error`] | the user-input error (exit status 2) |
