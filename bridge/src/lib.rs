@@ -16,6 +16,7 @@
 //! | [`flightlog`] | the MCAP flight log: writer thread, schemas, raw-byte taps, reading, recovery, lines from a log |
 //! | [`report`] | `report.json` and the table beside the paper's Table 2 |
 //! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
+//! | [`persist`] | the state files of `tramline run`: atomic writes, CRC-32 and version checks, refused files kept aside |
 //! | [`plot`] | `tracks.png` |
 //! | [`input`] | users' CSV files, with errors naming file, line and column |
 //! | [`error`] | the user-input error (exit status 2) |
@@ -30,6 +31,7 @@ pub mod flightlog;
 pub mod full_stack;
 pub mod input;
 pub mod mavlink;
+pub mod persist;
 pub mod plot;
 pub mod report;
 pub mod sitl;
