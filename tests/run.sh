@@ -73,4 +73,32 @@ export TRAMLINE_FMU_DIR="$PWD/target/fmu"
 say "python end-to-end suites"
 "$PYENV/bin/python" -m pytest -q tests/python
 
+say "fuzzing (tests/fuzz, docs/fuzzing.md)"
+# cargo-fuzz builds with nightly compiler flags (-Zsanitizer=address, sanitizer coverage);
+# RUSTC_BOOTSTRAP=1 lets the stable toolchain accept them. Only the fuzz commands get it.
+CARGO_FUZZ_VERSION=0.13.2
+FUZZ_SECONDS="${TRAMLINE_FUZZ_SECONDS:-15}"
+if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $CARGO_FUZZ_VERSION" ]; then
+  cargo install cargo-fuzz --locked --version "$CARGO_FUZZ_VERSION"
+fi
+# cargo fuzz has no --locked: check tests/fuzz/Cargo.lock is current before it builds.
+cargo metadata --locked --format-version 1 --manifest-path tests/fuzz/Cargo.toml >/dev/null
+FUZZ=(cargo fuzz run --fuzz-dir tests/fuzz --target-dir target/fuzz)
+RUSTC_BOOTSTRAP=1 cargo fuzz build --fuzz-dir tests/fuzz --target-dir target/fuzz
+mkdir -p target/fuzz-runs
+for t in $(cargo fuzz list --fuzz-dir tests/fuzz); do
+  # New inputs go to target/fuzz-runs/<t>/corpus; the committed seeds stay as they are.
+  mkdir -p "target/fuzz-runs/$t/corpus" "target/fuzz-runs/$t/artifacts"
+  log="target/fuzz-runs/$t/log"
+  if ! RUSTC_BOOTSTRAP=1 "${FUZZ[@]}" "$t" "target/fuzz-runs/$t/corpus" "tests/fuzz/corpus/$t" -- \
+      -max_total_time="$FUZZ_SECONDS" -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 \
+      -artifact_prefix="target/fuzz-runs/$t/artifacts/" >"$log" 2>&1; then
+    tail -n 60 "$log"
+    echo "fuzz target $t failed: the input is in target/fuzz-runs/$t/artifacts/ (docs/fuzzing.md: reproducing)" >&2
+    exit 1
+  fi
+  runs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
+  echo "fuzz target $t: ${runs:-?} executions in ${FUZZ_SECONDS} s, no crash"
+done
+
 say "all checks passed"

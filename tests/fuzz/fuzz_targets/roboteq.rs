@@ -1,0 +1,48 @@
+//! Bytes from a RoboteQ motor controller into `RoboteqDecoder::feed`, cut into chunks at places the input
+//! chooses, and each line into `parse_reply`. The decoder must not panic, and the chunking must not change what it decodes.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use tramline_bridge::devices::roboteq::{Reply, RoboteqDecoder, parse_reply};
+
+fuzz_target!(|data: &[u8]| {
+    // The first byte seeds the chunk sizes; the rest is the stream.
+    let Some((&seed, stream)) = data.split_first() else {
+        return;
+    };
+    let mut whole = RoboteqDecoder::new();
+    let all = whole.feed(stream);
+    let mut split = RoboteqDecoder::new();
+    let mut got = Vec::new();
+    for chunk in chunks(stream, seed) {
+        got.extend(split.feed(chunk));
+    }
+    assert_eq!(format!("{all:?}"), format!("{got:?}"), "chunking changed the result");
+    assert_eq!(format!("{:?}", whole.stats()), format!("{:?}", split.stats()));
+    // Each line of the input straight into `parse_reply` too (the decoder only passes it
+    // printable lines; the parser is public and takes any text).
+    for line in String::from_utf8_lossy(stream).split('\r') {
+        if let Ok(r @ Reply::Value { .. }) = parse_reply(line) {
+            // What the simulator would send for it parses back to the same reply.
+            let text = r.encode();
+            let back = parse_reply(text.trim_end_matches('\r'));
+            assert_eq!(back.as_ref(), Ok(&r), "{line:?} -> {text:?}");
+        }
+    }
+});
+
+/// `stream` cut into chunks of 1..=16 bytes, sizes from a small generator seeded by `seed`.
+fn chunks(stream: &[u8], seed: u8) -> impl Iterator<Item = &[u8]> {
+    let mut state = u32::from(seed) | 1;
+    let mut rest = stream;
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+        let n = (((state >> 16) % 16) as usize + 1).min(rest.len());
+        let (a, b) = rest.split_at(n);
+        rest = b;
+        Some(a)
+    })
+}
