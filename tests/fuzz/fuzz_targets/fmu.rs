@@ -77,7 +77,12 @@ impl Input<'_> {
 }
 
 /// The FMI 3 logger: reads the strings it is given (ASan checks they are valid).
-unsafe extern "C" fn log3(env: *mut c_void, _status: c_int, cat: *const c_char, msg: *const c_char) {
+unsafe extern "C" fn log3(
+    env: *mut c_void,
+    _status: c_int,
+    cat: *const c_char,
+    msg: *const c_char,
+) {
     // SAFETY: the FMU passes NUL-terminated strings living across the call.
     let n = unsafe { CStr::from_ptr(cat).to_bytes().len() + CStr::from_ptr(msg).to_bytes().len() };
     // SAFETY: `env` is the `usize` counter given at instantiation.
@@ -135,18 +140,40 @@ fuzz_target!(|data: &[u8]| {
                     if two {
                         let kind = c_int::from(i.u8() % 3);
                         let log = c_int::from(i.bool());
-                        fmi2::fmi2Instantiate(name.as_ptr(), kind, tok.as_ptr(), null(), &callbacks, 0, log)
+                        fmi2::fmi2Instantiate(
+                            name.as_ptr(),
+                            kind,
+                            tok.as_ptr(),
+                            null(),
+                            &callbacks,
+                            0,
+                            log,
+                        )
                     } else {
                         let (log, events) = (i.bool(), i.u8() % 8 == 0);
                         fmi3::fmi3InstantiateCoSimulation(
-                            name.as_ptr(), tok.as_ptr(), null(), false, log, events, false,
-                            null(), 0, env, Some(log3), None,
+                            name.as_ptr(),
+                            tok.as_ptr(),
+                            null(),
+                            false,
+                            log,
+                            events,
+                            false,
+                            null(),
+                            0,
+                            env,
+                            Some(log3),
+                            None,
                         )
                     }
                 };
                 if !ptr.is_null() {
                     let version = if two { Version::Two } else { Version::Three };
-                    live.push(Live { version, ptr, states: Vec::new() });
+                    live.push(Live {
+                        version,
+                        ptr,
+                        states: Vec::new(),
+                    });
                 }
             }
             continue;
@@ -214,7 +241,14 @@ unsafe fn call2(l: &mut Live, op: u8, i: &mut Input) {
     unsafe {
         match op % 16 {
             2 => {
-                fmi2::fmi2SetupExperiment(c, i.bool().into(), i.f64(), i.f64(), i.bool().into(), i.f64());
+                fmi2::fmi2SetupExperiment(
+                    c,
+                    i.bool().into(),
+                    i.f64(),
+                    i.f64(),
+                    i.bool().into(),
+                    i.f64(),
+                );
             }
             3 => {
                 fmi2::fmi2EnterInitializationMode(c);
@@ -269,7 +303,11 @@ unsafe fn call2(l: &mut Live, op: u8, i: &mut Input) {
             }
             11 => {
                 if l.states.len() < MAX_STATES || i.bool() {
-                    let mut s = if i.bool() { pick_state(l, i) } else { null_mut() };
+                    let mut s = if i.bool() {
+                        pick_state(l, i)
+                    } else {
+                        null_mut()
+                    };
                     let fresh = s.is_null();
                     if fmi2::fmi2GetFMUstate(c, &mut s) == 0 && fresh && !s.is_null() {
                         l.states.push(s);
@@ -288,7 +326,10 @@ unsafe fn call2(l: &mut Live, op: u8, i: &mut Input) {
                     assert_eq!(fmi2::fmi2SerializeFMUstate(c, s, buf.as_mut_ptr(), size), 0);
                     if l.states.len() < MAX_STATES {
                         let mut copy = null_mut();
-                        assert_eq!(fmi2::fmi2DeSerializeFMUstate(c, buf.as_ptr(), size, &mut copy), 0);
+                        assert_eq!(
+                            fmi2::fmi2DeSerializeFMUstate(c, buf.as_ptr(), size, &mut copy),
+                            0
+                        );
                         l.states.push(copy);
                     }
                 }
@@ -373,7 +414,16 @@ unsafe fn call3(l: &mut Live, op: u8, i: &mut Input) {
             }
             7 | 8 => {
                 let (mut ev, mut term, mut early, mut last) = (false, false, false, 0.0);
-                fmi3::fmi3DoStep(c, i.f64(), i.f64(), i.bool(), &mut ev, &mut term, &mut early, &mut last);
+                fmi3::fmi3DoStep(
+                    c,
+                    i.f64(),
+                    i.f64(),
+                    i.bool(),
+                    &mut ev,
+                    &mut term,
+                    &mut early,
+                    &mut last,
+                );
             }
             9 => {
                 fmi3::fmi3Reset(c);
@@ -383,7 +433,11 @@ unsafe fn call3(l: &mut Live, op: u8, i: &mut Input) {
             }
             11 => {
                 if l.states.len() < MAX_STATES || i.bool() {
-                    let mut s = if i.bool() { pick_state(l, i) } else { null_mut() };
+                    let mut s = if i.bool() {
+                        pick_state(l, i)
+                    } else {
+                        null_mut()
+                    };
                     let fresh = s.is_null();
                     if fmi3::fmi3GetFMUState(c, &mut s) == 0 && fresh && !s.is_null() {
                         l.states.push(s);
@@ -401,7 +455,10 @@ unsafe fn call3(l: &mut Live, op: u8, i: &mut Input) {
                     assert_eq!(fmi3::fmi3SerializeFMUState(c, s, buf.as_mut_ptr(), size), 0);
                     if l.states.len() < MAX_STATES {
                         let mut copy = null_mut();
-                        assert_eq!(fmi3::fmi3DeserializeFMUState(c, buf.as_ptr(), size, &mut copy), 0);
+                        assert_eq!(
+                            fmi3::fmi3DeserializeFMUState(c, buf.as_ptr(), size, &mut copy),
+                            0
+                        );
                         l.states.push(copy);
                     }
                 }

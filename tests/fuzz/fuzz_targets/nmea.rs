@@ -17,8 +17,15 @@ fuzz_target!(|data: &[u8]| {
     for chunk in chunks(stream, seed) {
         got.extend(split.feed(chunk));
     }
-    assert_eq!(format!("{all:?}"), format!("{got:?}"), "chunking changed the result");
-    assert_eq!(format!("{:?}", whole.stats()), format!("{:?}", split.stats()));
+    assert_eq!(
+        format!("{all:?}"),
+        format!("{got:?}"),
+        "chunking changed the result"
+    );
+    assert_eq!(
+        format!("{:?}", whole.stats()),
+        format!("{:?}", split.stats())
+    );
 });
 
 /// `stream` cut into chunks of 1..=16 bytes, sizes from a small generator seeded by `seed`.

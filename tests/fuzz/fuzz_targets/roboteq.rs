@@ -17,8 +17,15 @@ fuzz_target!(|data: &[u8]| {
     for chunk in chunks(stream, seed) {
         got.extend(split.feed(chunk));
     }
-    assert_eq!(format!("{all:?}"), format!("{got:?}"), "chunking changed the result");
-    assert_eq!(format!("{:?}", whole.stats()), format!("{:?}", split.stats()));
+    assert_eq!(
+        format!("{all:?}"),
+        format!("{got:?}"),
+        "chunking changed the result"
+    );
+    assert_eq!(
+        format!("{:?}", whole.stats()),
+        format!("{:?}", split.stats())
+    );
     // Each line of the input straight into `parse_reply` too (the decoder only passes it
     // printable lines; the parser is public and takes any text).
     for line in String::from_utf8_lossy(stream).split('\r') {
