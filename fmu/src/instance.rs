@@ -12,6 +12,9 @@ use crate::plant::{self, PlantState, StepRecord};
 use crate::values::Values;
 use crate::vars::{Causality, Value, Var, Variability};
 
+/// The longest communication step, seconds: the plant integrates in substeps of at most
+/// `plant_dt_s`, so a step of 1e13 s would hang the host (found by the `fmu` fuzz target).
+pub const MAX_STEP_S: f64 = 3_600.0;
 /// Where the instance is in the standard's state machine (co-simulation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Phase {
@@ -305,9 +308,9 @@ impl Instance {
     pub fn do_step(&mut self, t: f64, h: f64) -> Res<()> {
         self.require("doStep", &[Phase::StepComplete])?;
         let now = self.clock.now();
-        if !(h > 0.0 && h.is_finite()) {
+        if !(h > 0.0 && h <= MAX_STEP_S) {
             return Err(format!(
-                "the step size must be positive and finite, got {h}"
+                "the step size must be positive and at most {MAX_STEP_S} s, got {h}"
             ));
         }
         if !t.is_finite() || (t - now).abs() > 1e-9 * now.abs().max(1.0) {
@@ -428,5 +431,25 @@ fn check(var: &Var, value: Value) -> Res<()> {
             }
         }
         _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// The `fmu` fuzz target's hang: a plant step of ~1.7e13 s integrated for minutes.
+    #[test]
+    fn a_huge_step_is_refused_at_once() {
+        let mut p = Instance::new(Model::Plant);
+        p.setup(0.0, None).unwrap();
+        p.enter_initialization().unwrap();
+        p.exit_initialization().unwrap();
+        let e = p.do_step(0.0, 1.7e13).unwrap_err();
+        assert!(e.contains("at most 3600 s, got 17000000000000"), "{e}");
+        // The instance still steps normally afterwards.
+        p.do_step(0.0, 0.1).unwrap();
+        assert!((p.clock.now() - 0.1).abs() < 1e-12);
     }
 }
