@@ -83,8 +83,11 @@ if [ "$(cargo fuzz --version 2>/dev/null)" != "cargo-fuzz $CARGO_FUZZ_VERSION" ]
 fi
 # cargo fuzz has no --locked: check tests/fuzz/Cargo.lock is current before it builds.
 cargo metadata --locked --format-version 1 --manifest-path tests/fuzz/Cargo.toml >/dev/null
-FUZZ=(cargo fuzz run --fuzz-dir tests/fuzz --target-dir target/fuzz)
-RUSTC_BOOTSTRAP=1 cargo fuzz build --fuzz-dir tests/fuzz --target-dir target/fuzz
+# No sanitizer in CI: AddressSanitizer on the mavlink crate's generated code made the cold build
+# take about half an hour on 2 cores; panics, aborts, hangs and leaks of memory limits are still
+# caught. docs/fuzzing.md gives the longer run with AddressSanitizer.
+FUZZ=(cargo fuzz run --sanitizer none --fuzz-dir tests/fuzz --target-dir target/fuzz)
+RUSTC_BOOTSTRAP=1 cargo fuzz build --sanitizer none --fuzz-dir tests/fuzz --target-dir target/fuzz
 mkdir -p target/fuzz-runs
 for t in $(cargo fuzz list --fuzz-dir tests/fuzz); do
   # New inputs go to target/fuzz-runs/<t>/corpus; the committed seeds stay as they are.
