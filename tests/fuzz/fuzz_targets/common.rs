@@ -1,4 +1,5 @@
-//! What the mission and MAVLink targets share: a vehicle as the bridge builds one.
+//! What the targets share: a vehicle as the bridge builds one (mission and MAVLink targets) and
+//! the chunking of a byte stream (the decoder targets).
 #![allow(dead_code)]
 
 use tramline_bridge::mavlink::mission::Item;
@@ -24,4 +25,20 @@ pub fn load_into_vehicle(v: &mut Vehicle, items: Vec<Item>) {
     if v.load_mission(items.clone()).is_ok() {
         assert_eq!(v.items().len(), items.len());
     }
+}
+
+/// `stream` cut into chunks of 1..=16 bytes, sizes from a small generator seeded by `seed`.
+pub fn chunks(stream: &[u8], seed: u8) -> impl Iterator<Item = &[u8]> {
+    let mut state = u32::from(seed) | 1;
+    let mut rest = stream;
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
+        let n = (((state >> 16) % 16) as usize + 1).min(rest.len());
+        let (a, b) = rest.split_at(n);
+        rest = b;
+        Some(a)
+    })
 }

@@ -4,6 +4,10 @@
 
 use libfuzzer_sys::fuzz_target;
 use tramline_bridge::devices::roboteq::{Reply, RoboteqDecoder, parse_reply};
+use tramline_fuzz_common::chunks;
+
+#[path = "common.rs"]
+mod tramline_fuzz_common;
 
 fuzz_target!(|data: &[u8]| {
     // The first byte seeds the chunk sizes; the rest is the stream.
@@ -37,19 +41,3 @@ fuzz_target!(|data: &[u8]| {
         }
     }
 });
-
-/// `stream` cut into chunks of 1..=16 bytes, sizes from a small generator seeded by `seed`.
-fn chunks(stream: &[u8], seed: u8) -> impl Iterator<Item = &[u8]> {
-    let mut state = u32::from(seed) | 1;
-    let mut rest = stream;
-    std::iter::from_fn(move || {
-        if rest.is_empty() {
-            return None;
-        }
-        state = state.wrapping_mul(1_103_515_245).wrapping_add(12_345);
-        let n = (((state >> 16) % 16) as usize + 1).min(rest.len());
-        let (a, b) = rest.split_at(n);
-        rest = b;
-        Some(a)
-    })
-}
