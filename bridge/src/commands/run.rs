@@ -297,6 +297,11 @@ async fn run(
         })?;
         tracing::info!("mission of {n} items loaded");
     }
+    // The geofence of the mission's .plan (given, else stored); docs/run.md "Failsafes".
+    let fence_file = a.mission.clone().unwrap_or_else(|| mission_file.clone());
+    if fence_file.exists() {
+        vehicle.set_fence(plan::load_fence(&fence_file)?);
+    }
     vehicle.mission_file = Some(mission_file);
     if !from_state && a.mission.is_some() {
         vehicle.save_mission()?;

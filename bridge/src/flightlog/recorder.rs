@@ -22,6 +22,8 @@ pub struct RunRecorder {
     items: usize,
     params: Option<crate::mavlink::params::Params>,
     step: u64,
+    /// The number of the next failsafe event to record.
+    failsafe_seq: u64,
     /// `/autopilot/state` messages written (patches, the first state included).
     pub patches: u64,
 }
@@ -49,6 +51,7 @@ impl RunRecorder {
             items: 0,
             params: None,
             step: 0,
+            failsafe_seq: 0,
             patches: 0,
         }
     }
@@ -111,11 +114,26 @@ impl RunRecorder {
         self.events(vehicle, input.time_s);
     }
 
-    /// Records mode, arming, mission and parameter changes since the last call.
+    /// Records mode, arming, mission and parameter changes, and failsafes triggered or
+    /// cleared (kind `failsafe`: `from` the failsafe, `to` the action or `cleared`, with
+    /// `which`, `action`, `value` and `text`), since the last call.
     pub fn events(&mut self, vehicle: &Vehicle, t_s: f64) {
         if !self.log.enabled() {
             return;
         }
+        let fs = vehicle.failsafes();
+        for (_, e) in fs.events_since(self.failsafe_seq) {
+            self.log.log(
+                Topic::VehicleEvent,
+                e.time_s,
+                &serde_json::json!({
+                    "time_s": e.time_s, "kind": "failsafe", "from": e.which.name(),
+                    "to": e.action, "which": e.which.name(), "action": e.action,
+                    "value": e.value, "text": e.text,
+                }),
+            );
+        }
+        self.failsafe_seq = fs.next_seq();
         let mode = vehicle.mode().name().to_string();
         if mode != self.mode {
             self.event(t_s, "mode", &self.mode.clone(), &mode);

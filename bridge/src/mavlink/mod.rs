@@ -9,6 +9,7 @@
 //! | [`vehicle`] | the vehicle state machine: a message and the time in, messages out (sans-IO) |
 //! | [`mission`] | the mission protocol (upload with re-requests, download, clear, set current) |
 //! | [`exec`] | executing the stored mission: waypoints, holds, speed changes, RTL, delays |
+//! | [`failsafe`] | the failsafes' state, event record and the geofence's geometry |
 //! | [`params`] | the parameters and their file |
 //! | [`telemetry`] | the streamed messages and their rates (`SET_MESSAGE_INTERVAL`) |
 //! | [`plan`] | QGroundControl `.plan` and `QGC WPL 110` mission files |
@@ -19,6 +20,7 @@
 
 pub mod codec;
 pub mod exec;
+pub mod failsafe;
 pub mod link;
 pub mod mission;
 pub mod params;

@@ -87,10 +87,16 @@ pub const PARAMS: &[ParamDef] = &[
         "FS_GCS_ENABLE",
         Int8,
         0.0,
-        1.0,
-        "1: HOLD when no ground station heartbeat for FS_TIMEOUT",
+        2.0,
+        "ground station failsafe: 0 off, 1 FS_ACTION when no heartbeat for FS_TIMEOUT, 2 the same but AUTO continues its mission",
     ),
-    def("FS_TIMEOUT", Real32, 0.5, 120.0, "failsafe timeout, s"),
+    def(
+        "FS_TIMEOUT",
+        Real32,
+        0.5,
+        120.0,
+        "ground station failsafe timeout, s",
+    ),
     def(
         "ARMING_CHECK",
         Int32,
@@ -231,6 +237,90 @@ pub const PARAMS: &[ParamDef] = &[
         20.0,
         "slow down over this distance before a waypoint where the robot stops, m (0: off)",
     ),
+    def(
+        "FS_ACTION",
+        Int8,
+        0.0,
+        2.0,
+        "ground station failsafe action: 0 report only, 1 RTL, 2 HOLD",
+    ),
+    def(
+        "TL_FS_GPS_S",
+        Real32,
+        0.0,
+        60.0,
+        "HOLD when the fix is below TL_ARM_FIX quality for this long, s (0: off)",
+    ),
+    def(
+        "TL_FS_CMP_S",
+        Real32,
+        0.0,
+        60.0,
+        "HOLD when the compass alarms or the filter rejects it for this long, s (0: off)",
+    ),
+    def(
+        "BATT_LOW_VOLT",
+        Real32,
+        0.0,
+        100.0,
+        "low battery failsafe below this, V (0: below robot.toml motors.low_battery_v)",
+    ),
+    def(
+        "BATT_LOW_TIMER",
+        Real32,
+        0.0,
+        120.0,
+        "the battery must stay low this long to trigger, s",
+    ),
+    def(
+        "BATT_FS_LOW_ACT",
+        Int8,
+        0.0,
+        2.0,
+        "low battery action: 0 report only, 1 RTL, 2 HOLD",
+    ),
+    def(
+        "BATT_CRT_VOLT",
+        Real32,
+        0.0,
+        100.0,
+        "critical battery failsafe below this, V (0: off)",
+    ),
+    def(
+        "BATT_FS_CRT_ACT",
+        Int8,
+        0.0,
+        2.0,
+        "critical battery action: 0 report only, 1 RTL, 2 HOLD",
+    ),
+    def(
+        "FENCE_ENABLE",
+        Int8,
+        0.0,
+        1.0,
+        "1: the geofence (the mission's .plan geoFence, FENCE_RADIUS) is enforced",
+    ),
+    def(
+        "FENCE_ACTION",
+        Int8,
+        0.0,
+        2.0,
+        "fence action: 0 report only, 1 RTL, 2 HOLD",
+    ),
+    def(
+        "FENCE_MARGIN",
+        Real32,
+        0.0,
+        100.0,
+        "act when the robot, 1 s ahead, would be closer than this to the fence, m",
+    ),
+    def(
+        "FENCE_RADIUS",
+        Real32,
+        0.0,
+        10000.0,
+        "a circle fence of this radius around home, m (0: none)",
+    ),
 ];
 
 /// The index of the parameter called `name`.
@@ -310,6 +400,12 @@ impl Default for Params {
         p.put("TL_ARM_FIX", 5.0);
         p.put("TL_MAN_SPEED", 1.0);
         p.put("TL_APPROACH", 1.5);
+        p.put("FS_ACTION", 2.0);
+        p.put("TL_FS_GPS_S", 5.0);
+        p.put("TL_FS_CMP_S", 3.0);
+        p.put("BATT_LOW_TIMER", 10.0);
+        p.put("FENCE_ACTION", 2.0);
+        p.put("FENCE_MARGIN", 2.0);
         let five = paper_five();
         p.put("TL_DEV_A", five.a_deg as f32);
         p.put("TL_DEV_B", five.b_deg as f32);

@@ -7,14 +7,20 @@
 //! * `.waypoints`: `QGC WPL 110`, then one tab-separated row per item
 //!   `INDEX CURRENT FRAME COMMAND P1 P2 P3 P4 LAT LON ALT AUTOCONTINUE`, row 0 home.
 //!
+//! * `.plan` `geoFence`: `polygons[]` (`inclusion`, `polygon` of `[lat, lon]`) and `circles[]`
+//!   (`inclusion`, `circle.center` `[lat, lon]`, `circle.radius` metres) become a
+//!   [`Fence`] ([`parse_fence`], [`load_fence`]); [`to_plan_with_fence`] writes them back.
+//!
 //! Errors name the file and, for text, the line; JSON errors the item.
 
 use std::path::Path;
 
 use serde_json::{Value, json};
 
+use super::failsafe::{Fence, Zone};
 use super::mission::{GLOBAL_FRAMES, Item};
 use crate::error::InputError;
+use tramline_core::geo::LatLon;
 
 fn e7(deg: f64) -> Option<i32> {
     let v = (deg * 1e7).round();
@@ -230,8 +236,119 @@ fn params_json(it: &Item) -> Value {
     ])
 }
 
+fn lat_lon_of(v: &Value, at: &str) -> Result<LatLon, String> {
+    let a = v
+        .as_array()
+        .filter(|a| a.len() >= 2)
+        .ok_or_else(|| format!("{at}: expected [lat, lon]"))?;
+    let (lat, lon) = (
+        a[0].as_f64()
+            .ok_or_else(|| format!("{at}: latitude not a number"))?,
+        a[1].as_f64()
+            .ok_or_else(|| format!("{at}: longitude not a number"))?,
+    );
+    LatLon::new(lat, lon).map_err(|e| format!("{at}: {e}"))
+}
+
+/// The geofence of a `.plan` file's text: its `geoFence` polygons and circles (none when the
+/// plan has no `geoFence`).
+///
+/// # Errors
+///
+/// What is wrong, naming the zone (`geoFence.polygons[1].polygon[3]: latitude not a number`).
+pub fn parse_fence(text: &str) -> Result<Fence, String> {
+    let v: Value = serde_json::from_str(text).map_err(|e| format!("line {}: {e}", e.line()))?;
+    let Some(g) = v.get("geoFence") else {
+        return Ok(Fence::default());
+    };
+    let mut zones = Vec::new();
+    let list = |key: &str| g.get(key).and_then(Value::as_array).cloned();
+    for (i, p) in list("polygons").unwrap_or_default().iter().enumerate() {
+        let at = format!("geoFence.polygons[{i}]");
+        let inclusion = p.get("inclusion").and_then(Value::as_bool).unwrap_or(true);
+        let pts = p
+            .get("polygon")
+            .and_then(Value::as_array)
+            .ok_or_else(|| format!("{at}: 'polygon' must be an array of [lat, lon]"))?;
+        let points = pts
+            .iter()
+            .enumerate()
+            .map(|(j, q)| lat_lon_of(q, &format!("{at}.polygon[{j}]")))
+            .collect::<Result<Vec<_>, _>>()?;
+        if points.len() < 3 {
+            return Err(format!(
+                "{at}: a polygon needs at least 3 vertices, got {}",
+                points.len()
+            ));
+        }
+        zones.push(Zone::Polygon { inclusion, points });
+    }
+    for (i, c) in list("circles").unwrap_or_default().iter().enumerate() {
+        let at = format!("geoFence.circles[{i}]");
+        let inclusion = c.get("inclusion").and_then(Value::as_bool).unwrap_or(true);
+        let centre = lat_lon_of(
+            c.pointer("/circle/center").unwrap_or(&Value::Null),
+            &format!("{at}.circle.center"),
+        )?;
+        let radius_m = c
+            .pointer("/circle/radius")
+            .and_then(Value::as_f64)
+            .filter(|r| r.is_finite() && *r > 0.0)
+            .ok_or_else(|| format!("{at}: circle.radius must be a positive number of metres"))?;
+        zones.push(Zone::Circle {
+            inclusion,
+            centre,
+            radius_m,
+        });
+    }
+    Ok(Fence { zones })
+}
+
+/// The geofence of a mission file: a `.plan`'s `geoFence`; none for a `.waypoints` file.
+///
+/// # Errors
+///
+/// [`InputError`] naming the file and the zone.
+pub fn load_fence(path: &Path) -> Result<Fence, InputError> {
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::file(path, e.to_string()))?;
+    if !text.trim_start().starts_with('{') {
+        return Ok(Fence::default());
+    }
+    parse_fence(&text).map_err(|m| InputError::file(path, m))
+}
+
+fn fence_json(fence: &Fence) -> Value {
+    let ll = |p: &LatLon| json!([p.lat_deg, p.lon_deg]);
+    let mut polygons = Vec::new();
+    let mut circles = Vec::new();
+    for z in &fence.zones {
+        match z {
+            Zone::Polygon { inclusion, points } => polygons.push(json!({
+                "inclusion": inclusion,
+                "polygon": points.iter().map(ll).collect::<Vec<_>>(),
+                "version": 1,
+            })),
+            Zone::Circle {
+                inclusion,
+                centre,
+                radius_m,
+            } => circles.push(json!({
+                "circle": { "center": ll(centre), "radius": radius_m },
+                "inclusion": inclusion,
+                "version": 1,
+            })),
+        }
+    }
+    json!({ "circles": circles, "polygons": polygons, "version": 2 })
+}
+
 /// A `.plan` of `items` (item 0 home), as QGroundControl writes one.
 pub fn to_plan(items: &[Item]) -> String {
+    to_plan_with_fence(items, &Fence::default())
+}
+
+/// A `.plan` of `items` (item 0 home) and the geofence `fence`.
+pub fn to_plan_with_fence(items: &[Item], fence: &Fence) -> String {
     let home = items.first().and_then(Item::lat_lon).unwrap_or((0.0, 0.0));
     let home_alt = items.first().map_or(0.0, |h| f64::from(h.z));
     let list: Vec<Value> = items
@@ -253,7 +370,7 @@ pub fn to_plan(items: &[Item]) -> String {
         "fileType": "Plan",
         "groundStation": "Tramline",
         "version": 1,
-        "geoFence": { "circles": [], "polygons": [], "version": 2 },
+        "geoFence": fence_json(fence),
         "rallyPoints": { "points": [], "version": 2 },
         "mission": {
             "cruiseSpeed": 1.08,
@@ -305,6 +422,29 @@ mod tests {
         let s = parse_plan(survey).unwrap();
         assert_eq!(s.len(), 3);
         assert!(s[1].params[3].is_nan());
+    }
+
+    #[test]
+    fn geofence_round_trip_and_errors() {
+        let plan = r#"{"fileType":"Plan","geoFence":{"version":2,
+          "polygons":[{"inclusion":true,"version":1,"polygon":[[36.94,30.84],[36.941,30.84],[36.941,30.841]]}],
+          "circles":[{"inclusion":false,"version":1,"circle":{"center":[36.9405,30.8405],"radius":3.5}}]},
+          "mission":{"plannedHomePosition":[36.94,30.84,0],"items":[]}}"#;
+        let f = parse_fence(plan).unwrap();
+        assert_eq!(f.zones.len(), 2);
+        let items = parse_plan(plan).unwrap();
+        let back = parse_fence(&to_plan_with_fence(&items, &f)).unwrap();
+        assert_eq!(back, f);
+        assert!(parse_fence(&to_plan(&items)).unwrap().is_empty());
+        let bad = plan.replace("[36.941,30.84]", "[\"x\",30.84]");
+        let e = parse_fence(&bad).unwrap_err();
+        assert_eq!(e, "geoFence.polygons[0].polygon[1]: latitude not a number");
+        let two = plan.replace(",[36.941,30.841]", "");
+        assert!(
+            parse_fence(&two)
+                .unwrap_err()
+                .contains("at least 3 vertices, got 2")
+        );
     }
 
     #[test]

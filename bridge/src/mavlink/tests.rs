@@ -1054,3 +1054,550 @@ fn a_lost_gps_holds_then_the_mission_resumes_when_the_fix_is_back() {
     );
     assert!(said.iter().any(|t| t == "Mission complete"), "{said:?}");
 }
+
+// ----- failsafes --------------------------------------------------------------------------------
+
+fn set_param(v: &mut Vehicle, name: &str, value: f32) {
+    let mut out = Vec::new();
+    v.handle(
+        at(0.0),
+        GCS,
+        &MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: value,
+            target_system: 1,
+            target_component: 1,
+            param_id: super::chars(name),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }),
+        &mut out,
+    );
+    assert_eq!(v.params().get(name), value, "{name}: {:?}", texts(&out));
+}
+
+/// The CRITICAL STATUSTEXTs in `out`.
+fn critical(out: &[Out]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::STATUSTEXT(s) if s.severity == MavSeverity::MAV_SEVERITY_CRITICAL => {
+                Some(super::text(&s.text))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn status(v: &Vehicle) -> MavState {
+    match v.heartbeat() {
+        MavMessage::HEARTBEAT(h) => h.system_status,
+        _ => unreachable!(),
+    }
+}
+
+fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        ..Default::default()
+    })
+}
+
+/// The failsafe events recorded, as (which, action).
+fn fs_events(v: &Vehicle) -> Vec<(&'static str, &'static str)> {
+    v.failsafes()
+        .events_since(0)
+        .map(|(_, e)| (e.which.name(), e.action))
+        .collect()
+}
+
+/// A vehicle in AUTO on `items` from step 20, driven to step 100 (10 s).
+fn auto_running(items: Vec<Item>, seed: u64, setup: impl FnOnce(&mut Vehicle)) -> (Vehicle, Sitl) {
+    let mut v = vehicle();
+    setup(&mut v);
+    v.load_mission(items).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, seed).unwrap();
+    let out = drive(&mut v, &mut sitl, 0, 100, |k, v, out| {
+        if k == 20 {
+            v.handle(at(2.0), GCS, &arm(), out);
+            v.handle(at(2.0), GCS, &set_mode(10.0), out);
+        }
+    });
+    assert_eq!(v.mode(), Mode::Auto, "{:?}", texts(&out));
+    assert!(critical(&out).is_empty(), "{:?}", critical(&out));
+    (v, sitl)
+}
+
+/// Drives one step at a time until `stop` holds (at most `steps`); the step it held at.
+fn drive_until(
+    v: &mut Vehicle,
+    sitl: &mut Sitl,
+    from: u64,
+    steps: u64,
+    all: &mut Vec<Out>,
+    mut each: impl FnMut(u64, &mut Vehicle, &mut Vec<Out>),
+    stop: impl Fn(&Vehicle) -> bool,
+) -> Option<u64> {
+    for k in from..from + steps {
+        all.extend(drive(v, sitl, k, 1, |k, v, out| each(k, v, out)));
+        if stop(v) {
+            return Some(k);
+        }
+    }
+    None
+}
+
+#[test]
+fn gcs_failsafe_rtl_after_fs_timeout_and_critical_clears_when_heartbeats_return() {
+    let hb = gcs_heartbeat();
+    let (mut v, mut sitl) = auto_running(square_items(), 11, |v| {
+        set_param(v, "FS_GCS_ENABLE", 1.0);
+        set_param(v, "FS_ACTION", 1.0);
+    });
+    // Heartbeats until 12.0 s, then silence.
+    let mut all = Vec::new();
+    drive_until(
+        &mut v,
+        &mut sitl,
+        100,
+        21,
+        &mut all,
+        |k, v, out| v.handle(at(k as f64 * 0.1), GCS, &hb, out),
+        |_| false,
+    );
+    assert_eq!(v.mode(), Mode::Auto);
+    let k = drive_until(
+        &mut v,
+        &mut sitl,
+        121,
+        100,
+        &mut all,
+        |_, _, _| {},
+        |v| v.mode() == Mode::Rtl,
+    )
+    .expect("RTL after the heartbeats stop");
+    let waited = k as f64 * 0.1 - 12.0;
+    assert!(
+        waited > 5.0 && waited <= 5.2,
+        "RTL {waited:.1} s after the last heartbeat (FS_TIMEOUT 5)"
+    );
+    assert_eq!(critical(&all), ["Failsafe: GCS lost: RTL"]);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    // The ground station is back: CRITICAL clears, the robot stays in RTL.
+    let mut out = Vec::new();
+    v.handle(at(k as f64 * 0.1 + 1.0), GCS, &hb, &mut out);
+    assert!(texts(&out).contains(&"GCS heartbeat back".to_string()));
+    assert_eq!(status(&v), MavState::MAV_STATE_ACTIVE);
+    assert_eq!(v.mode(), Mode::Rtl);
+    assert_eq!(fs_events(&v), [("gcs", "RTL"), ("gcs", "cleared")]);
+}
+
+#[test]
+fn gps_below_rtk_float_holds_after_tl_fs_gps_s_then_the_mission_resumes() {
+    let (mut v, mut sitl) = auto_running(square_items(), 12, |_| {});
+    // The receiver falls back to an autonomous fix (quality 1) at 10 s.
+    let mut all = Vec::new();
+    let mut k_hold = None;
+    for k in 100..200u64 {
+        let t = at(k as f64 * 0.1);
+        let g = sitl.take_fix(t.sim_s).map(|mut f| {
+            f.quality = tramline_core::sensors::FixQuality::Gps;
+            f
+        });
+        let c = sitl.take_heading(t.sim_s);
+        let w = v.control(t, g, c, true, &mut all);
+        sitl.send(t.sim_s, w).unwrap();
+        v.tick(t, &mut all);
+        if v.mode() == Mode::Hold {
+            assert_eq!(w, tramline_core::autopilot::WheelCommand::STOP);
+            k_hold.get_or_insert(k);
+        }
+    }
+    let held = k_hold.expect("HOLD on a poor fix") as f64 * 0.1 - 10.0;
+    assert!(
+        (4.9..=5.3).contains(&held),
+        "HOLD {held:.1} s after the fix fell to GPS (TL_FS_GPS_S 5)"
+    );
+    assert_eq!(critical(&all), ["Failsafe: GPS below RTK float: HOLD"]);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    // RTK is back: the mission resumes and ends.
+    let rest = drive(&mut v, &mut sitl, 200, 3000, |_, _, _| {});
+    let said = texts(&rest);
+    assert!(
+        said.contains(&"Sensors back: resuming AUTO".to_string()),
+        "{said:?}"
+    );
+    assert!(said.contains(&"Mission complete".to_string()), "{said:?}");
+    // (The simulated receiver may lose its fix later on its own: only the first two count.)
+    assert_eq!(fs_events(&v)[..2], [("gps", "HOLD"), ("gps", "cleared")]);
+}
+
+#[test]
+fn compass_alarm_and_gate_rejections_hold_after_tl_fs_cmp_s() {
+    // The core's own compass timeout set long, so the alarm is what trips.
+    let (mut v, mut sitl) = auto_running(square_items(), 13, |v| set_param(v, "TL_CMP_TMO", 30.0));
+    let mut all = Vec::new();
+    let run = |v: &mut Vehicle,
+               sitl: &mut Sitl,
+               from: u64,
+               bad: &dyn Fn(u64, CompassReading) -> CompassReading,
+               all: &mut Vec<Out>| {
+        for k in from..from + 60 {
+            let t = at(k as f64 * 0.1);
+            let g = sitl.take_fix(t.sim_s);
+            let c = sitl.take_heading(t.sim_s).map(|c| bad(k, c));
+            let w = v.control(t, g, c, true, all);
+            sitl.send(t.sim_s, w).unwrap();
+            v.tick(t, all);
+            if v.mode() == Mode::Hold {
+                return Some(k);
+            }
+        }
+        None
+    };
+    use tramline_core::sensors::CompassReading;
+    // HMR3000 alarm: readings without a valid heading from 10 s.
+    let k = run(
+        &mut v,
+        &mut sitl,
+        100,
+        &|_, c| CompassReading { valid: false, ..c },
+        &mut all,
+    )
+    .expect("HOLD on a compass alarm");
+    let held = k as f64 * 0.1 - 10.0;
+    assert!(
+        (2.9..=3.3).contains(&held),
+        "HOLD {held:.1} s into the alarm (TL_FS_CMP_S 3)"
+    );
+    assert_eq!(critical(&all), ["Failsafe: compass alarm: HOLD"]);
+    let back = drive(&mut v, &mut sitl, k + 1, 30, |_, _, _| {});
+    assert!(
+        texts(&back).contains(&"Sensors back: resuming AUTO".to_string()),
+        "{:?}",
+        texts(&back)
+    );
+    // A spinning compass (37° more each reading): the gate rejects every one.
+    all.clear();
+    let from = k + 31;
+    let k2 = run(
+        &mut v,
+        &mut sitl,
+        from,
+        &|k, c| CompassReading {
+            heading_deg: (c.heading_deg + 37.0 * k as f64).rem_euclid(360.0),
+            ..c
+        },
+        &mut all,
+    )
+    .expect("HOLD on rejected readings");
+    let held = (k2 - from) as f64 * 0.1;
+    assert!(
+        (2.9..=3.3).contains(&held),
+        "HOLD {held:.1} s into the rejections"
+    );
+    assert_eq!(critical(&all), ["Failsafe: compass rejected: HOLD"]);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+}
+
+#[test]
+fn estimator_divergence_holds_critical_and_is_logged() {
+    let (mut v, _sitl) = auto_running(square_items(), 14, |_| {});
+    let mut o = *v.last_output().unwrap();
+    o.fault = Some(tramline_core::autopilot::Fault::Diverged);
+    let mut out = Vec::new();
+    v.sensor_policy_on(at(10.0), &o, &mut out);
+    assert_eq!(v.mode(), Mode::Hold);
+    assert_eq!(critical(&out), ["Failsafe: estimator diverged: HOLD"]);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    o.fault = None;
+    out.clear();
+    v.sensor_policy_on(at(10.1), &o, &mut out);
+    assert_eq!(v.mode(), Mode::Auto);
+    assert_eq!(status(&v), MavState::MAV_STATE_ACTIVE);
+    assert_eq!(
+        fs_events(&v),
+        [("estimator", "HOLD"), ("estimator", "cleared")]
+    );
+}
+
+fn roboteq(
+    faults: u16,
+    failures: u64,
+    volts: f64,
+) -> crate::devices::driver::roboteq::RoboteqStatus {
+    crate::devices::driver::roboteq::RoboteqStatus {
+        connected: true,
+        watchdog_set: true,
+        faults: Some(crate::devices::roboteq::FaultFlags(faults)),
+        battery_v: Some(volts),
+        failures,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn motor_faults_and_unacknowledged_commands_stop_then_resume() {
+    let (mut v, mut sitl) = auto_running(square_items(), 15, |_| {});
+    v.set_motor_status(&roboteq(0, 0, 24.5));
+    let mut all = drive(&mut v, &mut sitl, 100, 5, |_, _, _| {});
+    assert_eq!(v.mode(), Mode::Auto);
+    // ?FF reports an overheat: HOLD, wheels stopped, for as long as the flag stays.
+    v.set_motor_status(&roboteq(1, 0, 24.5));
+    all.extend(drive(&mut v, &mut sitl, 105, 20, |_, _, _| {}));
+    assert_eq!(v.mode(), Mode::Hold);
+    assert_eq!(v.wheels(), tramline_core::autopilot::WheelCommand::STOP);
+    assert_eq!(critical(&all), ["Failsafe: RoboteQ overheat: HOLD"]);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    // The flag clears: the mission resumes.
+    v.set_motor_status(&roboteq(0, 0, 24.5));
+    let out = drive(&mut v, &mut sitl, 125, 2, |_, _, _| {});
+    let said = texts(&out);
+    assert!(
+        said.contains(&"Motor controller OK".to_string()),
+        "{said:?}"
+    );
+    assert!(
+        said.contains(&"Motors back: resuming AUTO".to_string()),
+        "{said:?}"
+    );
+    assert_eq!(v.mode(), Mode::Auto);
+    // A command not acknowledged after its retries (the driver's failure count goes up):
+    // HOLD, and AUTO again MOTOR_RECOVERY_S after the last failure.
+    v.set_motor_status(&roboteq(0, 1, 24.5));
+    let mut all = Vec::new();
+    let k0 = 127;
+    let k = drive_until(
+        &mut v,
+        &mut sitl,
+        k0,
+        60,
+        &mut all,
+        |_, _, _| {},
+        |v| v.mode() == Mode::Auto && v.failsafes().active().is_empty(),
+    )
+    .expect("AUTO again");
+    assert_eq!(
+        critical(&all),
+        ["Failsafe: RoboteQ not acknowledging: HOLD"]
+    );
+    let recovered = (k - k0) as f64 * 0.1;
+    assert!(
+        (1.9..=2.2).contains(&recovered),
+        "recovered after {recovered:.1} s (MOTOR_RECOVERY_S 2)"
+    );
+    assert_eq!(
+        fs_events(&v),
+        [
+            ("motors", "HOLD"),
+            ("motors", "cleared"),
+            ("motors", "HOLD"),
+            ("motors", "cleared")
+        ]
+    );
+}
+
+#[test]
+fn battery_low_then_critical_after_the_timer_latched_until_disarmed() {
+    let (mut v, mut sitl) = auto_running(square_items(), 16, |v| {
+        set_param(v, "BATT_LOW_VOLT", 22.0);
+        set_param(v, "BATT_LOW_TIMER", 2.0);
+        set_param(v, "BATT_FS_LOW_ACT", 1.0);
+        set_param(v, "BATT_CRT_VOLT", 21.0);
+        set_param(v, "BATT_FS_CRT_ACT", 2.0);
+    });
+    let mut all = Vec::new();
+    // A 1 s sag to 21.8 V under load: shorter than BATT_LOW_TIMER, nothing.
+    v.set_motor_status(&roboteq(0, 0, 21.8));
+    all.extend(drive(&mut v, &mut sitl, 100, 10, |_, _, _| {}));
+    v.set_motor_status(&roboteq(0, 0, 24.0));
+    all.extend(drive(&mut v, &mut sitl, 110, 10, |_, _, _| {}));
+    assert!(critical(&all).is_empty(), "{:?}", critical(&all));
+    assert_eq!(v.mode(), Mode::Auto);
+    // 21.8 V to stay: RTL after 2 s.
+    v.set_motor_status(&roboteq(0, 0, 21.8));
+    let k = drive_until(
+        &mut v,
+        &mut sitl,
+        120,
+        40,
+        &mut all,
+        |_, _, _| {},
+        |v| v.mode() == Mode::Rtl,
+    )
+    .expect("RTL on a low battery");
+    let after = (k - 120) as f64 * 0.1;
+    assert!(
+        (1.9..=2.1).contains(&after),
+        "RTL {after:.1} s below 22 V (BATT_LOW_TIMER 2)"
+    );
+    assert_eq!(critical(&all), ["Failsafe: battery low 21.8 V: RTL"]);
+    // 20.9 V: critical, HOLD.
+    all.clear();
+    v.set_motor_status(&roboteq(0, 0, 20.9));
+    let k = drive_until(
+        &mut v,
+        &mut sitl,
+        k + 1,
+        40,
+        &mut all,
+        |_, _, _| {},
+        |v| v.mode() == Mode::Hold,
+    )
+    .expect("HOLD on a critical battery");
+    assert_eq!(critical(&all), ["Failsafe: battery critical 20.9 V: HOLD"]);
+    // Resting, the voltage recovers: still latched (CRITICAL) until disarmed.
+    v.set_motor_status(&roboteq(0, 0, 23.0));
+    drive(&mut v, &mut sitl, k + 1, 30, |_, _, _| {});
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    assert_eq!(v.mode(), Mode::Hold);
+    let t_now = (k + 30) as f64 * 0.1;
+    let mut out = Vec::new();
+    v.handle(
+        at(t_now),
+        GCS,
+        &cmd(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]),
+        &mut out,
+    );
+    assert_eq!(status(&v), MavState::MAV_STATE_STANDBY);
+    // Below BATT_CRT_VOLT, arming is refused.
+    v.set_motor_status(&roboteq(0, 0, 20.9));
+    out.clear();
+    v.handle(at(t_now), GCS, &arm(), &mut out);
+    assert!(!v.armed());
+    assert_eq!(critical(&out), ["PreArm: battery critical 20.9 V"]);
+    assert_eq!(
+        fs_events(&v),
+        [
+            ("battery_low", "RTL"),
+            ("battery_critical", "HOLD"),
+            ("battery_low", "cleared"),
+            ("battery_critical", "cleared")
+        ]
+    );
+}
+
+/// A U-shaped inclusion fence around home (local metres): arms x ∈ [−5, 5] and [15, 25], the
+/// notch between them from y = 5 up to y = 20.
+fn u_fence() -> super::failsafe::Fence {
+    let f = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap()).unwrap();
+    let pts = [
+        (-5.0, -5.0),
+        (25.0, -5.0),
+        (25.0, 20.0),
+        (15.0, 20.0),
+        (15.0, 5.0),
+        (5.0, 5.0),
+        (5.0, 20.0),
+        (-5.0, 20.0),
+    ];
+    super::failsafe::Fence {
+        zones: vec![super::failsafe::Zone::Polygon {
+            inclusion: true,
+            points: pts
+                .iter()
+                .map(|&(e, n)| {
+                    f.to_geodetic(tramline_core::geo::En {
+                        east_m: e,
+                        north_m: n,
+                    })
+                })
+                .collect(),
+        }],
+    }
+}
+
+fn local_items(pts: &[(f64, f64)]) -> Vec<Item> {
+    let f = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap()).unwrap();
+    let p: Vec<(f64, f64)> = pts
+        .iter()
+        .map(|&(e, n)| {
+            let g = f.to_geodetic(tramline_core::geo::En {
+                east_m: e,
+                north_m: n,
+            });
+            (g.lat_deg, g.lon_deg)
+        })
+        .collect();
+    waypoint_items(HOME, &p)
+}
+
+#[test]
+fn fence_refuses_a_mission_outside_and_holds_before_the_robot_crosses() {
+    let mut v = vehicle();
+    v.set_fence(u_fence());
+    set_param(&mut v, "FENCE_ENABLE", 1.0);
+    // Item 2 is in the notch, outside: arming and AUTO are refused, naming it.
+    v.load_mission(local_items(&[(0.0, 15.0), (10.0, 15.0)]))
+        .unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 17).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    assert!(!v.armed());
+    assert_eq!(critical(&out), ["PreArm: item 2 outside the fence"]);
+    set_param(&mut v, "FENCE_ENABLE", 0.0);
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    assert!(v.armed());
+    set_param(&mut v, "FENCE_ENABLE", 1.0);
+    out.clear();
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    assert_eq!(
+        acks(&out),
+        [(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_FAILED)]
+    );
+    assert_eq!(critical(&out), ["AUTO: item 2 outside the fence"]);
+    // Both waypoints inside, the leg between them across the notch: HOLD before the edge.
+    v.load_mission(local_items(&[(0.0, 15.0), (20.0, 15.0)]))
+        .unwrap();
+    out.clear();
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    assert_eq!(v.mode(), Mode::Auto, "{:?}", texts(&out));
+    let mut all = Vec::new();
+    let mut least = f64::INFINITY;
+    let k = drive_until(
+        &mut v,
+        &mut sitl,
+        20,
+        900,
+        &mut all,
+        |_, _, _| {},
+        |v| v.mode() == Mode::Hold,
+    )
+    .expect("HOLD at the fence");
+    assert_eq!(critical(&all), ["Failsafe: fence: HOLD"]);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    // It stops: the true position stays inside by at least 0 m (the margin is 2 m).
+    for j in k + 1..k + 40 {
+        drive(&mut v, &mut sitl, j, 1, |_, _, _| {});
+        least = least.min(v.fence_clearance(sitl.truth()).unwrap());
+    }
+    let east = EnuFrame::new(v.home())
+        .unwrap()
+        .to_local(sitl.truth())
+        .east_m;
+    eprintln!("stopped at east {east:.2} m, {least:.2} m inside the fence (FENCE_MARGIN 2)");
+    assert!(least >= 0.0, "{least:.2} m inside");
+    assert!(east > 0.5 && east < 5.0, "stopped at east {east:.2} m");
+    assert_eq!(v.wheels(), tramline_core::autopilot::WheelCommand::STOP);
+    // AUTO again: cleared by the operator, and held again as it drives on, still inside.
+    out.clear();
+    v.handle(at(k as f64 * 0.1 + 4.0), GCS, &set_mode(10.0), &mut out);
+    assert_eq!(v.mode(), Mode::Auto);
+    assert!(texts(&out).contains(&"Fence: mode changed by the operator".to_string()));
+    let k2 = k + 40;
+    for j in k2..k2 + 100 {
+        drive(&mut v, &mut sitl, j, 1, |_, _, _| {});
+        least = least.min(v.fence_clearance(sitl.truth()).unwrap());
+    }
+    assert_eq!(v.mode(), Mode::Hold);
+    assert!(least >= 0.0, "{least:.2} m inside");
+    assert_eq!(
+        fs_events(&v),
+        [("fence", "HOLD"), ("fence", "cleared"), ("fence", "HOLD")]
+    );
+    // The fence is saved with the mission.
+    let dir = tempfile::tempdir().unwrap();
+    v.mission_file = Some(dir.path().join("mission.plan"));
+    v.save_mission().unwrap();
+    let text = std::fs::read_to_string(dir.path().join("mission.plan")).unwrap();
+    assert_eq!(super::plan::parse_fence(&text).unwrap(), u_fence());
+}
