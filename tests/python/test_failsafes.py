@@ -65,14 +65,16 @@ def test_gcs_heartbeat_loss_rtl_within_fs_timeout_then_critical_clears(tramline_
             elif m.custom_mode == 11:
                 rtl = m
         waited = time.monotonic() - stopped
+        print(f"RTL {waited:.1f} s after the last heartbeat (FS_TIMEOUT 2 s)")
         assert rtl is not None, f"no RTL {waited:.1f} s after the heartbeats stopped: {texts}"
         assert rtl.system_status == mavlink.MAV_STATE_CRITICAL
-        late = b.recv("STATUSTEXT", 2.0, lambda m: "GCS lost" in m.text)
-        said = texts + ([(late.severity, late.text)] if late is not None else [])
-        assert (mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: GCS lost: RTL") in said, said
         # recv() sends heartbeats again: CRITICAL clears, RTL goes on.
-        back = b.recv("STATUSTEXT", 5.0, lambda m: m.text == "GCS heartbeat back")
-        assert back is not None
+        def note(m):
+            texts.append((m.severity, m.text))
+            return m.text == "GCS heartbeat back"
+        back = b.recv("STATUSTEXT", 5.0, note)
+        assert back is not None, texts
+        assert (mavlink.MAV_SEVERITY_CRITICAL, "Failsafe: GCS lost: RTL") in texts, texts
         hb = b.recv("HEARTBEAT", 5.0, lambda h: h.system_status != mavlink.MAV_STATE_CRITICAL)
         assert hb is not None and hb.custom_mode == 11, hb
         assert hb.system_status == mavlink.MAV_STATE_ACTIVE
@@ -138,6 +140,7 @@ def test_a_plan_geofence_across_the_mission_holds_inside_the_fence(tramline_bin,
         pos = b.recv("GLOBAL_POSITION_INT", 5.0)
         e, n = local(pos.lat * 1e-7, pos.lon * 1e-7)
         c = clearance(e, n)
+        print(f"stopped at east {e:.2f} m, north {n:.2f} m: {c:.2f} m inside the fence")
         assert c >= 0.0 and 0.0 < e < 5.0, f"stopped at east {e:.2f} m, north {n:.2f} m, {c:.2f} m inside"
         # The fence was stored with the mission.
         stored = json.loads((tmp_path / "state" / "mission.plan").read_text())

@@ -1601,3 +1601,38 @@ fn fence_refuses_a_mission_outside_and_holds_before_the_robot_crosses() {
     let text = std::fs::read_to_string(dir.path().join("mission.plan")).unwrap();
     assert_eq!(super::plan::parse_fence(&text).unwrap(), u_fence());
 }
+
+#[test]
+fn gcs_failsafe_enable_2_lets_auto_continue_its_mission() {
+    let hb = gcs_heartbeat();
+    let (mut v, mut sitl) =
+        auto_running(square_items(), 18, |v| set_param(v, "FS_GCS_ENABLE", 2.0));
+    let mut all = Vec::new();
+    drive_until(
+        &mut v,
+        &mut sitl,
+        100,
+        10,
+        &mut all,
+        |k, v, out| v.handle(at(k as f64 * 0.1), GCS, &hb, out),
+        |_| false,
+    );
+    // Silent from 10.9 s: reported at about 16 s, and the mission goes on in AUTO.
+    let k = drive_until(
+        &mut v,
+        &mut sitl,
+        110,
+        80,
+        &mut all,
+        |_, _, _| {},
+        |v| v.failsafes().is_active(super::failsafe::Which::Gcs),
+    )
+    .expect("the ground station failsafe");
+    let waited = k as f64 * 0.1 - 10.9;
+    assert!(waited > 5.0 && waited <= 5.2, "{waited:.1} s");
+    assert_eq!(critical(&all), ["Failsafe: GCS lost: AUTO continues"]);
+    assert_eq!(v.mode(), Mode::Auto);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
+    let rest = drive(&mut v, &mut sitl, k + 1, 3000, |_, _, _| {});
+    assert!(texts(&rest).contains(&"Mission complete".to_string()));
+}
