@@ -128,6 +128,8 @@ const KEPT: usize = 64;
 #[derive(Debug, Clone, Default)]
 pub struct Failsafes {
     active: [bool; ALL.len()],
+    /// Whether the active failsafe changed the mode (not report-only).
+    acted: [bool; ALL.len()],
     since: [Option<f64>; ALL.len()],
     events: VecDeque<(u64, FailsafeEvent)>,
     next_seq: u64,
@@ -161,6 +163,9 @@ impl Failsafes {
 
     pub(super) fn set(&mut self, w: Which, on: bool) {
         self.active[w.index()] = on;
+        if !on {
+            self.acted[w.index()] = false;
+        }
     }
 
     /// How long the condition of `w` has lasted at `t` (`None` when it is not present now);
@@ -478,7 +483,7 @@ impl Vehicle {
             Which::Fence,
         ]
         .iter()
-        .any(|w| self.fs.is_active(*w))
+        .any(|w| self.fs.is_active(*w) && self.fs.acted[w.index()])
     }
 
     /// A failsafe triggers: active, logged, one CRITICAL STATUSTEXT (chunked past 50
@@ -492,6 +497,7 @@ impl Vehicle {
         out: &mut Vec<Out>,
     ) {
         self.fs.set(w, true);
+        self.fs.acted[w.index()] |= action != Action::Report;
         self.fs.record(FailsafeEvent {
             time_s: self.now.sim_s,
             which: w,
@@ -679,7 +685,8 @@ impl Vehicle {
     /// `FENCE_MARGIN` inside; when it would not while getting closer to the boundary,
     /// `FENCE_ACTION` (HOLD by default) this very step. The failsafe stays active until the
     /// operator selects a mode (or disarms); with action 0 (report) it clears once the robot
-    /// is back `FENCE_MARGIN` inside.
+    /// is back `FENCE_MARGIN` inside. In the RTL it started (action 1) the check goes on, and
+    /// holds if the way home would cross the fence.
     pub(super) fn fence_failsafe(&mut self, o: &AutopilotOutput, out: &mut Vec<Out>) {
         if !self.fence_enabled() || !self.armed {
             return;
@@ -691,12 +698,19 @@ impl Vehicle {
             return;
         };
         let margin = wide(self.params.get("FENCE_MARGIN"));
-        let action = Action::from_param(self.params.get("FENCE_ACTION"));
+        let mut action = Action::from_param(self.params.get("FENCE_ACTION"));
         if self.fs.is_active(Which::Fence) {
-            if action == Action::Report && now_c >= margin {
-                self.clear_failsafe(Which::Fence, "Fence: back inside", out);
+            if action == Action::Report {
+                if now_c >= margin {
+                    self.clear_failsafe(Which::Fence, "Fence: back inside", out);
+                }
+                return;
             }
-            return;
+            // Going home from the fence (FENCE_ACTION 1): never across it either.
+            if self.mode != Mode::Rtl {
+                return;
+            }
+            action = Action::Hold;
         }
         if self.mode == Mode::Hold {
             return;

@@ -1300,22 +1300,35 @@ fn compass_alarm_and_gate_rejections_hold_after_tl_fs_cmp_s() {
 
 #[test]
 fn estimator_divergence_holds_critical_and_is_logged() {
-    let (mut v, _sitl) = auto_running(square_items(), 14, |_| {});
+    let (mut v, mut sitl) = auto_running(square_items(), 14, |v| {
+        set_param(v, "BATT_LOW_VOLT", 22.0);
+        set_param(v, "BATT_LOW_TIMER", 0.0);
+    });
+    // A report-only low battery (BATT_FS_LOW_ACT 0) is active: CRITICAL, still in AUTO.
+    v.set_motor_status(&roboteq(0, 0, 21.9));
+    let out = drive(&mut v, &mut sitl, 100, 1, |_, _, _| {});
+    assert_eq!(critical(&out), ["Failsafe: battery low 21.9 V: report"]);
+    assert_eq!(v.mode(), Mode::Auto);
     let mut o = *v.last_output().unwrap();
     o.fault = Some(tramline_core::autopilot::Fault::Diverged);
     let mut out = Vec::new();
-    v.sensor_policy_on(at(10.0), &o, &mut out);
+    v.sensor_policy_on(at(10.1), &o, &mut out);
     assert_eq!(v.mode(), Mode::Hold);
     assert_eq!(critical(&out), ["Failsafe: estimator diverged: HOLD"]);
     assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
     o.fault = None;
     out.clear();
-    v.sensor_policy_on(at(10.1), &o, &mut out);
+    // The report-only battery failsafe does not keep the sensor policy from resuming.
+    v.sensor_policy_on(at(10.2), &o, &mut out);
     assert_eq!(v.mode(), Mode::Auto);
-    assert_eq!(status(&v), MavState::MAV_STATE_ACTIVE);
+    assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
     assert_eq!(
         fs_events(&v),
-        [("estimator", "HOLD"), ("estimator", "cleared")]
+        [
+            ("battery_low", "report"),
+            ("estimator", "HOLD"),
+            ("estimator", "cleared")
+        ]
     );
 }
 
@@ -1635,4 +1648,44 @@ fn gcs_failsafe_enable_2_lets_auto_continue_its_mission() {
     assert_eq!(status(&v), MavState::MAV_STATE_CRITICAL);
     let rest = drive(&mut v, &mut sitl, k + 1, 3000, |_, _, _| {});
     assert!(texts(&rest).contains(&"Mission complete".to_string()));
+}
+
+#[test]
+fn fence_rtl_goes_home_without_crossing() {
+    let mut v = vehicle();
+    v.set_fence(u_fence());
+    set_param(&mut v, "FENCE_ENABLE", 1.0);
+    set_param(&mut v, "FENCE_ACTION", 1.0);
+    v.load_mission(local_items(&[(0.0, 15.0), (20.0, 15.0)]))
+        .unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 19).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |k, v, out| {
+        if k == 19 {
+            v.handle(at(1.9), GCS, &arm(), out);
+            v.handle(at(1.9), GCS, &set_mode(10.0), out);
+        }
+    });
+    assert_eq!(v.mode(), Mode::Auto);
+    let mut least = f64::INFINITY;
+    let mut all = Vec::new();
+    for k in 20..1500 {
+        all.extend(drive(&mut v, &mut sitl, k, 1, |_, _, _| {}));
+        least = least.min(v.fence_clearance(sitl.truth()).unwrap());
+        if texts(&all).iter().any(|t| t == "Reached home") {
+            break;
+        }
+    }
+    let said = texts(&all);
+    assert!(
+        said.contains(&"Failsafe: fence: RTL".to_string()),
+        "{said:?}"
+    );
+    assert!(said.contains(&"Reached home".to_string()), "{said:?}");
+    assert_eq!(v.mode(), Mode::Hold);
+    let home = EnuFrame::new(v.home()).unwrap().to_local(sitl.truth());
+    eprintln!(
+        "home again at ({:.2}, {:.2}) m, at least {least:.2} m inside all the way",
+        home.east_m, home.north_m
+    );
+    assert!(least >= 0.0, "{least:.2} m inside");
 }
