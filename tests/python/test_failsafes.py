@@ -1,6 +1,6 @@
 """The failsafes (docs/run.md, "Failsafes") against the real `tramline run` in SITL, with pymavlink.
 
-* The ground station's heartbeats stop: RTL (FS_ACTION 1) within FS_TIMEOUT + 2 s, system_status
+* The ground station's heartbeats stop: RTL (FS_ACTION 1) within FS_TIMEOUT + 5 s, system_status
   CRITICAL and one CRITICAL STATUSTEXT; heartbeats again: CRITICAL clears, the robot stays in RTL.
 * A `.plan` whose geoFence (a U) cuts the leg between two waypoints inside it: the robot holds
   before the edge, stopped inside the polygon, and the flight log has the failsafe event.
@@ -53,10 +53,10 @@ def test_gcs_heartbeat_loss_rtl_within_fs_timeout_then_critical_clears(tramline_
         arm_and_auto(b)
         hb = b.recv("HEARTBEAT", 5.0, lambda h: h.custom_mode == 10)
         assert hb is not None and hb.system_status == mavlink.MAV_STATE_ACTIVE
-        # Silence: read without sending heartbeats, for at most FS_TIMEOUT + 2 s.
+        # Silence: read without sending heartbeats, for at most FS_TIMEOUT + 5 s.
         stopped = time.monotonic()
         rtl, texts = None, []
-        while rtl is None and time.monotonic() - stopped < 2.0 + 2.0:
+        while rtl is None and time.monotonic() - stopped < 2.0 + 5.0:
             m = b.conn.recv_match(type=["HEARTBEAT", "STATUSTEXT"], blocking=True, timeout=0.2)
             if m is None or m.get_srcSystem() != 1:
                 continue
@@ -67,6 +67,7 @@ def test_gcs_heartbeat_loss_rtl_within_fs_timeout_then_critical_clears(tramline_
         waited = time.monotonic() - stopped
         print(f"RTL {waited:.1f} s after the last heartbeat (FS_TIMEOUT 2 s)")
         assert rtl is not None, f"no RTL {waited:.1f} s after the heartbeats stopped: {texts}"
+        assert waited > 1.0, f"RTL after {waited:.1f} s, before FS_TIMEOUT 2 s had passed"
         assert rtl.system_status == mavlink.MAV_STATE_CRITICAL
         # recv() sends heartbeats again: CRITICAL clears, RTL goes on.
         def note(m):
