@@ -1,5 +1,5 @@
 //! The command line: `tramline sim | calibrate | xte | bench | run | mission | devices | log |
-//! replay | report`.
+//! replay | report | keygen`.
 
 use std::path::PathBuf;
 
@@ -47,6 +47,39 @@ pub enum Command {
     Replay(ReplayArgs),
     /// The report of `tramline sim` (table, report.json, tracks, picture) from a flight log.
     Report(ReportArgs),
+    /// Make a MAVLink 2 signing key file (32 bytes, mode 0600) for `tramline run
+    /// --signing-key`: random, or from a passphrase the way MAVProxy and QGroundControl do.
+    #[command(long_about = KEYGEN_ABOUT)]
+    Keygen(KeygenArgs),
+}
+
+const KEYGEN_ABOUT: &str = "\
+Make a MAVLink 2 signing key file for `tramline run --signing-key FILE`: 32 raw bytes, mode
+0600, written atomically; an existing file is not replaced without --force. Prints the file and
+the key's fingerprint (the first 8 bytes of SHA-256 of the key, in hex), never the key.
+
+The key is random (the operating system's generator) unless --passphrase is given: then it is
+SHA-256 of the passphrase, the key MAVProxy's `signing setup PASSPHRASE` and QGroundControl's
+signing key setting make from the same text, so the ground station and the robot agree.
+
+Without --out the file is STATE_DIR/signing.key (the default state directory of `tramline
+run`), which `tramline run` loads by itself. See docs/signing.md.";
+
+/// `tramline keygen`.
+#[derive(Debug, Args)]
+pub struct KeygenArgs {
+    /// The key file to write (default: $XDG_STATE_HOME/tramline/signing.key, else
+    /// ~/.local/state/tramline/signing.key).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// Replace an existing key file.
+    #[arg(long)]
+    pub force: bool,
+    /// Derive the key as SHA-256 of this passphrase (as MAVProxy and QGroundControl do)
+    /// instead of drawing a random one. `-` reads it from the first line of standard input
+    /// (keeps it out of the shell history and the process list).
+    #[arg(long, value_name = "TEXT", allow_hyphen_values = true)]
+    pub passphrase: Option<String>,
 }
 
 /// `tramline log …`.
@@ -210,6 +243,15 @@ TL_DEV_A..E, ...) persist in STATE_DIR/params.parm. A file that does not parse i
 its line named, moved aside to params.parm.bad-N, and the defaults are used. The mission
 persists in STATE_DIR/mission.plan.
 
+Signing (docs/signing.md): --signing-key FILE (made by `tramline keygen`; mode 0600 or it is
+refused), else STATE_DIR/signing.key if it exists, signs every frame sent and rejects badly
+signed or replayed frames received. --require-signing also rejects unsigned messages that change
+state (commands other than requests, modes, mission and parameter writes, manual control,
+position targets); reads stay open so a ground station without the key still sees the vehicle.
+Rejections are counted, reported by STATUSTEXT and in the exit summary. SETUP_SIGNING installs
+a key only on a trusted link: serial links (unless --untrusted-link), and those named by
+--trusted-link.
+
 Every run is recorded to an MCAP flight log in --log-dir (default STATE_DIR/logs): see
 docs/flightlog.md, `tramline log`, `tramline replay` and `tramline report`.
 
@@ -315,6 +357,22 @@ pub struct RunArgs {
     /// Do not write a flight log.
     #[arg(long)]
     pub no_log: bool,
+    /// The MAVLink 2 signing key (32 bytes or 64 hex digits, mode 0600; `tramline keygen`
+    /// makes one). Default: STATE_DIR/signing.key if it exists. With a key every frame sent is
+    /// signed and badly signed or replayed frames received are rejected.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
+    /// Reject unsigned messages that would change state (commands, SET_MODE, mission and
+    /// parameter writes, manual control, position targets); reads stay allowed.
+    #[arg(long)]
+    pub require_signing: bool,
+    /// Accept SETUP_SIGNING on this link (one of the --mavlink URLs; repeatable). Serial links
+    /// are trusted without it.
+    #[arg(long, value_name = "URL")]
+    pub trusted_link: Vec<String>,
+    /// Refuse SETUP_SIGNING on this serial link (e.g. a telemetry radio; repeatable).
+    #[arg(long, value_name = "URL")]
+    pub untrusted_link: Vec<String>,
 }
 
 /// `tramline run --sitl`.

@@ -32,6 +32,7 @@ fn main() -> ExitCode {
         Command::Log(c) => commands::log::main(c),
         Command::Replay(a) => commands::replay::main(a),
         Command::Report(a) => commands::report::main(a),
+        Command::Keygen(a) => commands::keygen::main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod calibrate;
 pub mod devices;
+pub mod keygen;
 pub mod log;
 pub mod mission;
 pub mod replay;

@@ -34,6 +34,7 @@ use crate::input::parse_numbers;
 use crate::mavlink::link::{self, INBOUND_QUEUE, Inbound, LinkCtx, LinkSpec, Router};
 use crate::mavlink::params::ParamStore;
 use crate::mavlink::plan;
+use crate::mavlink::signing::Signing;
 use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use crate::mavlink::{Dest, Out, dialect};
 use crate::sitl::{SimFeeder, Sitl};
@@ -95,12 +96,25 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         .map(RobotToml::load)
         .transpose()
         .map_err(|e| InputError::Arg(e.to_string()))?;
+    // Signing (docs/signing.md): a bad key file stops the run here, before any device starts.
+    let signing = Signing::from_args(a.signing_key.as_deref(), a.require_signing, &state_dir)
+        .map_err(|e| InputError::Arg(e.to_string()))?;
+    let trusted =
+        link::trusted_links(&specs, &a.trusted_link, &a.untrusted_link).map_err(InputError::Arg)?;
 
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("starting the runtime")?;
-    rt.block_on(run(a, robot, specs, clock, home, items, state_dir))
+    rt.block_on(run(
+        a,
+        robot,
+        (specs, trusted, signing),
+        clock,
+        home,
+        items,
+        state_dir,
+    ))
 }
 
 /// How long a SITL tick waits for the drivers to hand over the samples just fed to the
@@ -221,7 +235,7 @@ fn start_log(
 async fn run(
     a: &RunArgs,
     robot: Option<RobotToml>,
-    specs: Vec<LinkSpec>,
+    (specs, trusted, signing): (Vec<LinkSpec>, Vec<bool>, Signing),
     clock: Clock,
     home: LatLon,
     items: Option<Vec<crate::mavlink::mission::Item>>,
@@ -381,15 +395,31 @@ async fn run(
         ),
     };
 
-    let router = Arc::new(Router::default());
+    match signing.fingerprint() {
+        Some(fp) => eprintln!(
+            "tramline run: signing with key {fp}{}",
+            if signing.require {
+                "; unsigned state-changing messages rejected"
+            } else {
+                ""
+            }
+        ),
+        None if signing.require => eprintln!(
+            "tramline run: warning: --require-signing without a key: state-changing messages \
+             are rejected until SETUP_SIGNING on a trusted link installs one"
+        ),
+        None => {}
+    }
+    let router = Arc::new(Router::with_signing(signing));
     let (in_tx, mut in_rx) = mpsc::channel::<Inbound>(INBOUND_QUEUE);
     let (sd_tx, sd_rx) = watch::channel(false);
     let mut tasks = Vec::new();
-    for s in &specs {
+    for (s, trusted) in specs.iter().zip(trusted) {
         let ctx = LinkCtx {
             router: router.clone(),
             inbound: in_tx.clone(),
             shutdown: sd_rx.clone(),
+            trusted,
         };
         tasks.push(link::spawn(s, ctx).await?);
     }
@@ -572,6 +602,9 @@ async fn run(
         s.dropped_in.load(Ordering::Relaxed),
         s.dropped_out.load(Ordering::Relaxed)
     );
+    if let Some(sum) = router.signing.summary() {
+        eprintln!("tramline run: {sum}");
+    }
     Ok(())
 }
 

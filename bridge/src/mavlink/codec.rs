@@ -9,6 +9,9 @@
 //! does not know still deserves its COMMAND_ACK (`MAV_RESULT_UNSUPPORTED`). Such a frame is
 //! decoded as [`Decoded::UnknownCommand`], and [`encode_unsupported_ack`] answers it with the
 //! command number echoed, which the typed dialect cannot represent.
+//!
+//! Frames are encoded unsigned; [`super::signing::Signing::sign`] signs a copy per link when a
+//! key is set, and [`raw_frames`] keeps incoming frames raw so their signature can be checked.
 
 use std::io::Cursor;
 
@@ -146,12 +149,21 @@ pub fn encode(seq: u8, msg: &MavMessage) -> Vec<u8> {
 
 /// Every frame in one datagram (a UDP packet may carry several), skipping bad ones.
 pub fn decode_datagram(bytes: &[u8], stats: &mut DecodeStats) -> Vec<Decoded> {
+    raw_frames(bytes, stats)
+        .iter()
+        .filter_map(|r| decode_raw(r, stats))
+        .collect()
+}
+
+/// Every CRC-valid frame in one datagram, undecoded (the signature check needs the raw frame);
+/// frames that fail to parse are counted in `stats` and skipped.
+pub fn raw_frames(bytes: &[u8], stats: &mut DecodeStats) -> Vec<MAVLinkMessageRaw> {
     let mut reader = MavlinkReader::new(Cursor::new(bytes));
     let mut out = Vec::new();
     // Each successful or failed read consumes at least one byte, so this ends.
     for _ in 0..=bytes.len() {
         match reader.read_any_raw_message::<MavMessage>() {
-            Ok(raw) => out.extend(decode_raw(&raw, stats)),
+            Ok(raw) => out.push(raw),
             Err(MessageReadError::Parse(e)) => stats.skip(&e),
             Err(MessageReadError::Io(_)) => break,
         }

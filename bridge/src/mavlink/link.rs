@@ -9,6 +9,13 @@
 //! | `tcpout:HOST:PORT` | connect, and reconnect with backoff when the connection drops |
 //! | `serial:/dev/X:BAUD` | a telemetry radio |
 //!
+//! With a signing key ([`super::signing`], docs/signing.md) every frame sent is signed with the
+//! link's own link id, and every frame received is checked before it reaches the vehicle:
+//! badly signed or replayed frames are rejected, unsigned ones too under `--require-signing`
+//! unless they only read, each rejection counted and reported by a rate-limited STATUSTEXT.
+//! SETUP_SIGNING is handled here, never by the vehicle: accepted on a trusted link only
+//! (serial links by default, others with `--trusted-link`).
+//!
 //! Bad frames are skipped and counted; a burst the vehicle cannot keep up with is dropped at
 //! the bounded inbound queue rather than queued without limit. I/O errors end a TCP client or
 //! a serial port (tcpout reconnects); a UDP send to a peer that is not there is not an error.
@@ -21,14 +28,15 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use ::mavlink::error::MessageReadError;
-use ::mavlink::{AsyncMavlinkReader, MavHeader};
+use ::mavlink::{AsyncMavlinkReader, MAVLinkMessageRaw, MavHeader, Message as _};
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinHandle;
 
 use super::codec::{self, DecodeStats, Decoded};
-use super::dialect::MavMessage;
+use super::dialect::{MavMessage, MavSeverity, STATUSTEXT_DATA};
+use super::signing::{Admission, Signing};
 use super::{Dest, LinkId, Out, Peer};
 
 /// A link as given on the command line.
@@ -149,9 +157,19 @@ pub struct Router {
     seq: AtomicU32,
     /// The counters.
     pub stats: LinkStats,
+    /// The signing key and what the signature checks counted (no key: nothing signed).
+    pub signing: Signing,
 }
 
 impl Router {
+    /// A router that signs with `signing`'s key, if it has one.
+    pub fn with_signing(signing: Signing) -> Self {
+        Self {
+            signing,
+            ..Self::default()
+        }
+    }
+
     /// A new link's id and the queue it writes from.
     pub fn register(&self) -> (LinkId, mpsc::Receiver<Frame>) {
         let id = LinkId(self.next.fetch_add(1, Ordering::Relaxed));
@@ -172,32 +190,36 @@ impl Router {
     /// Queues a frame built by `build` (given the sequence number) for `link`.
     pub fn send_raw(&self, link: LinkId, build: impl FnOnce(u8) -> Vec<u8>) {
         let seq = self.seq.fetch_add(1, Ordering::Relaxed) as u8;
-        let frame: Frame = Arc::new(build(seq));
-        if let Ok(m) = self.links.lock()
-            && let Some(tx) = m.get(&link)
-            && tx.try_send(frame).is_err()
-        {
-            self.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
-        }
+        self.queue(Dest::Link(link), build(seq));
     }
 
     /// Encodes `out` once and queues it for its link or for all.
     pub fn send(&self, out: &Out) {
         let seq = self.seq.fetch_add(1, Ordering::Relaxed) as u8;
-        let frame: Frame = Arc::new(codec::encode(seq, &out.msg));
+        self.queue(out.to, codec::encode(seq, &out.msg));
+    }
+
+    /// Queues an unsigned frame; with a key, each link gets its own copy signed with its link
+    /// id (the low byte of its [`LinkId`]).
+    fn queue(&self, to: Dest, plain: Vec<u8>) {
+        let plain: Frame = Arc::new(plain);
         let Ok(m) = self.links.lock() else {
             return;
         };
-        let mut push = |tx: &mpsc::Sender<Frame>| {
-            if tx.try_send(frame.clone()).is_err() {
+        let push = |id: LinkId, tx: &mpsc::Sender<Frame>| {
+            let f = self
+                .signing
+                .sign(&plain, id.0 as u8)
+                .map_or_else(|| plain.clone(), Arc::new);
+            if tx.try_send(f).is_err() {
                 self.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
             }
         };
-        match out.to {
-            Dest::All => m.values().for_each(&mut push),
+        match to {
+            Dest::All => m.iter().for_each(|(id, tx)| push(*id, tx)),
             Dest::Link(id) => {
                 if let Some(tx) = m.get(&id) {
-                    push(tx);
+                    push(id, tx);
                 }
             }
         }
@@ -221,21 +243,58 @@ pub struct LinkCtx {
     pub inbound: mpsc::Sender<Inbound>,
     /// Becomes true at shutdown.
     pub shutdown: watch::Receiver<bool>,
+    /// SETUP_SIGNING is accepted on this link (see [`trusted_links`]).
+    pub trusted: bool,
 }
 
 impl LinkCtx {
-    fn deliver(&self, link: LinkId, d: Decoded) {
+    /// Decodes `raw`, checks its signature and hands it on (or answers or rejects it); false
+    /// when it did not decode.
+    fn deliver(&self, link: LinkId, raw: &MAVLinkMessageRaw, stats: &mut DecodeStats) -> bool {
+        let Some(d) = codec::decode_raw(raw, stats) else {
+            return false;
+        };
         self.router.stats.frames.fetch_add(1, Ordering::Relaxed);
+        let signing = &self.router.signing;
+        let verdict = signing.verify(raw);
         match d {
-            Decoded::Msg(h, msg) => {
-                if let Some(peer) = peer(link, &h)
-                    && self.inbound.try_send(Inbound { peer, msg }).is_err()
-                {
-                    self.router.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
+            Decoded::Msg(h, MavMessage::SETUP_SIGNING(s)) => {
+                if s.target_system == 0 || s.target_system == super::SYSTEM_ID {
+                    let r = signing.setup(self.trusted, &s);
+                    let (sev, text) = match r {
+                        Ok(t) => (MavSeverity::MAV_SEVERITY_INFO, t),
+                        Err(t) => (MavSeverity::MAV_SEVERITY_WARNING, t),
+                    };
+                    tracing::warn!(
+                        "link {}: SETUP_SIGNING from {}/{}: {text}",
+                        link.0,
+                        h.system_id,
+                        h.component_id
+                    );
+                    self.statustext(sev, &text);
                 }
             }
+            Decoded::Msg(h, msg) => match signing.admit(verdict, Some(&msg), msg.message_name()) {
+                Admission::Deliver => {
+                    if let Some(peer) = peer(link, &h)
+                        && self.inbound.try_send(Inbound { peer, msg }).is_err()
+                    {
+                        self.router.stats.dropped_in.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Admission::Reject(text) => self.rejected(link, &h, text),
+            },
             // Answered here: the vehicle's typed messages cannot carry the command number.
             Decoded::UnknownCommand(u) => {
+                let name = if raw.message_id() == 75 {
+                    "COMMAND_INT"
+                } else {
+                    "COMMAND_LONG"
+                };
+                if let Admission::Reject(text) = signing.admit(verdict, None, name) {
+                    self.rejected(link, &u.header, text);
+                    return true;
+                }
                 let ours = |t: u8, me: u8| t == 0 || t == me;
                 if ours(u.target_system, super::SYSTEM_ID)
                     && ours(u.target_component, super::COMPONENT_ID)
@@ -245,7 +304,76 @@ impl LinkCtx {
                 }
             }
         }
+        true
     }
+
+    fn rejected(&self, link: LinkId, h: &MavHeader, text: Option<String>) {
+        if let Some(t) = text {
+            tracing::warn!(
+                "link {}: {t} (from {}/{})",
+                link.0,
+                h.system_id,
+                h.component_id
+            );
+            self.statustext(MavSeverity::MAV_SEVERITY_WARNING, &t);
+        }
+    }
+
+    fn statustext(&self, severity: MavSeverity, text: &str) {
+        self.router.send(&Out {
+            to: Dest::All,
+            msg: MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity,
+                text: super::chars(text),
+                id: 0,
+                chunk_seq: 0,
+            }),
+        });
+    }
+}
+
+/// Which of `specs` are trusted (SETUP_SIGNING accepted): serial links unless listed in
+/// `untrusted`, the others only if listed in `trusted`. A listed URL must be one of `specs`
+/// (compared after parsing, so `udp:` and `udpin:` name the same link).
+///
+/// # Errors
+///
+/// A listed URL that does not parse or is not one of the links, naming the option.
+pub fn trusted_links(
+    specs: &[LinkSpec],
+    trusted: &[String],
+    untrusted: &[String],
+) -> Result<Vec<bool>, String> {
+    let parse = |opt: &str, list: &[String]| -> Result<Vec<LinkSpec>, String> {
+        list.iter()
+            .map(|u| {
+                let s: LinkSpec = u.parse().map_err(|e| format!("{opt} {e}"))?;
+                if specs.contains(&s) {
+                    Ok(s)
+                } else {
+                    Err(format!(
+                        "{opt} '{u}' is not one of the links ({})",
+                        specs
+                            .iter()
+                            .map(ToString::to_string)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ))
+                }
+            })
+            .collect()
+    };
+    let yes = parse("--trusted-link", trusted)?;
+    let no = parse("--untrusted-link", untrusted)?;
+    if let Some(both) = yes.iter().find(|s| no.contains(s)) {
+        return Err(format!(
+            "{both} is given both as --trusted-link and --untrusted-link"
+        ));
+    }
+    Ok(specs
+        .iter()
+        .map(|s| yes.contains(s) || (matches!(s, LinkSpec::Serial { .. }) && !no.contains(s)))
+        .collect())
 }
 
 async fn resolve(addr: &str) -> std::io::Result<SocketAddr> {
@@ -345,8 +473,8 @@ async fn udp_task(sock: UdpSocket, target: Option<SocketAddr>, ctx: LinkCtx, nam
                         }
                     }
                     let before = stats.skipped();
-                    for d in codec::decode_datagram(&buf[..n], &mut stats) {
-                        ctx.deliver(id, d);
+                    for raw in codec::raw_frames(&buf[..n], &mut stats) {
+                        ctx.deliver(id, &raw, &mut stats);
                     }
                     ctx.router.stats.skipped.fetch_add(stats.skipped() - before, Ordering::Relaxed);
                 }
@@ -462,9 +590,7 @@ where
         tokio::select! {
             m = reader.read_any_raw_message::<MavMessage>() => match m {
                 Ok(raw) => {
-                    if let Some(d) = codec::decode_raw(&raw, &mut stats) {
-                        ctx.deliver(id, d);
-                    } else {
+                    if !ctx.deliver(id, &raw, &mut stats) {
                         ctx.router.stats.skipped.fetch_add(1, Ordering::Relaxed);
                     }
                 }
@@ -506,5 +632,30 @@ mod tests {
         assert!("serial:/dev/x:fast".parse::<LinkSpec>().is_err());
         let s = "tcpin:0.0.0.0:5760";
         assert_eq!(s.parse::<LinkSpec>().unwrap().to_string(), s);
+    }
+
+    #[test]
+    fn serial_links_are_trusted_by_default_and_others_when_listed() {
+        let specs: Vec<LinkSpec> = [
+            "udpin:127.0.0.1:14550",
+            "serial:/dev/ttyACM0:115200",
+            "tcpin:0.0.0.0:5760",
+        ]
+        .iter()
+        .map(|s| s.parse().unwrap())
+        .collect();
+        assert_eq!(
+            trusted_links(&specs, &[], &[]).unwrap(),
+            [false, true, false]
+        );
+        let t = vec!["udp:127.0.0.1:14550".to_string()];
+        let u = vec!["serial:/dev/ttyACM0:115200".to_string()];
+        assert_eq!(trusted_links(&specs, &t, &u).unwrap(), [true, false, false]);
+        let e = trusted_links(&specs, &["udpin:127.0.0.1:1".into()], &[]).unwrap_err();
+        assert!(
+            e.contains("--trusted-link 'udpin:127.0.0.1:1' is not one of the links"),
+            "{e}"
+        );
+        assert!(trusted_links(&specs, &t, &t).is_err());
     }
 }

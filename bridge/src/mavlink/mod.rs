@@ -12,6 +12,7 @@
 //! | [`params`] | the parameters and their file |
 //! | [`telemetry`] | the streamed messages and their rates (`SET_MESSAGE_INTERVAL`) |
 //! | [`plan`] | QGroundControl `.plan` and `QGC WPL 110` mission files |
+//! | [`signing`] | MAVLink 2 message signing: the key file, signing out, checking in, SETUP_SIGNING |
 //!
 //! The vehicle never touches a socket: [`link`] tasks decode frames and pass them, tagged with
 //! the link they came on, to the one task that owns the [`vehicle::Vehicle`]; its answers go
@@ -23,6 +24,7 @@ pub mod link;
 pub mod mission;
 pub mod params;
 pub mod plan;
+pub mod signing;
 pub mod swing;
 pub mod telemetry;
 pub mod vehicle;
