@@ -14,6 +14,8 @@ import time
 
 import pytest
 
+import mavlink_helpers
+from conftest import free_port
 from mavlink_helpers import Bridge, mavlink
 
 GUIDED = 15
@@ -149,6 +151,44 @@ def test_setup_signing_over_udp_is_refused(signed):
     assert hashlib.sha256(signed.key + buf[:-6]).digest()[:6] == buf[-6:]
     signed.stop()
     assert "SETUP_SIGNING accepted 0, refused 1" in signed.log.read_text()
+
+
+def now_ts():
+    return int((time.time() - 1420070400) * 100_000)
+
+
+def flagged(m):
+    """The frame carries a signature (whether or not pymavlink could check it)."""
+    return bool(bytes(m.get_msgbuf())[2] & 0x01)
+
+
+def test_setup_signing_on_a_trusted_link_installs_the_key_and_zero_disables(
+        tramline_bin, tmp_path, monkeypatch):
+    port = free_port()
+    monkeypatch.setattr(mavlink_helpers, "free_port", lambda: port)
+    state = tmp_path / "state"
+    b = Bridge(tramline_bin, state, extra=["--trusted-link", f"udpin:127.0.0.1:{port}"])
+    try:
+        b.start()
+        assert not flagged(heartbeat(b)), "no key yet: unsigned"
+        key = os.urandom(32)
+        b.conn.mav.setup_signing_send(1, 1, list(key), now_ts())
+        fp = hashlib.sha256(key).hexdigest()[:16]
+        assert texts_until(b, f"Signing key {fp} installed")
+        key_file = state / "signing.key"
+        assert key_file.read_bytes() == key
+        assert stat.S_IMODE(key_file.stat().st_mode) == 0o600
+        hb = heartbeat(b, flagged)
+        buf = bytes(hb.get_msgbuf())
+        assert hashlib.sha256(key + buf[:-6]).digest()[:6] == buf[-6:]
+        # The all-zero key disables signing and removes the file.
+        b.conn.mav.setup_signing_send(1, 1, [0] * 32, 0)
+        assert texts_until(b, "Signing disabled")
+        assert not key_file.exists()
+        assert not flagged(heartbeat(b, lambda h: not flagged(h)))
+    finally:
+        b.stop()
+    assert "SETUP_SIGNING accepted 2, refused 0" in b.log.read_text()
 
 
 def test_keygen_file_and_a_too_open_key_is_refused(tramline_bin, tmp_path):
