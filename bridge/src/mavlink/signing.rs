@@ -46,8 +46,11 @@ pub const KEY_FILE: &str = "signing.key";
 const EPOCH_2015_S: u64 = 1_420_070_400;
 /// A new stream may start this far (10 µs units: one minute) behind the bridge's timestamp.
 const NEW_STREAM_SLACK: u64 = 60 * 100_000;
-/// STATUSTEXT about one kind of rejection at most this often.
+/// STATUSTEXT about one kind of rejection at most this often...
 const WARN_EVERY: Duration = Duration::from_secs(1);
+/// ...and about all of them at most this many times per [`WARN_EVERY`] (a sender cycling
+/// through message names cannot flood the links with warnings).
+const WARN_BURST: u32 = 5;
 
 const IFLAG_SIGNED: u8 = ::mavlink::consts::v2::IFLAG_SIGNED;
 const SIGNATURE_SIZE: usize = ::mavlink::consts::v2::SIGNATURE_SIZE;
@@ -374,6 +377,8 @@ struct State {
     streams: HashMap<(u8, u32, u8), u64>,
     counts: Counts,
     warned: HashMap<(Verdict, &'static str), Instant>,
+    /// The current warning window's start and the warnings sent in it.
+    window: Option<(Instant, u32)>,
 }
 
 /// The signing state of one `tramline run`, shared by the links and the router.
@@ -531,11 +536,17 @@ impl Signing {
             *c
         };
         let now = Instant::now();
-        let warn = match st.warned.get(&(v, name)) {
+        let kind_quiet = match st.warned.get(&(v, name)) {
             Some(t) => now.duration_since(*t) >= WARN_EVERY,
             None => true,
         };
-        if warn {
+        let window = match st.window {
+            Some((start, n)) if now.duration_since(start) < WARN_EVERY => (start, n),
+            _ => (now, 0),
+        };
+        st.window = Some(window);
+        if kind_quiet && window.1 < WARN_BURST {
+            st.window = Some((window.0, window.1 + 1));
             st.warned.insert((v, name), now);
             Admission::Reject(Some(format!("Rejected {} {name} ({n} so far)", v.word())))
         } else {
@@ -817,6 +828,28 @@ mod tests {
             (c.by_reason(Verdict::Unsigned), c.unsigned_heartbeats),
             (2, 1)
         );
+        // A burst of different message names: at most WARN_BURST warnings a second in all.
+        let flood = Signing::new(Some(key(3)), true, None);
+        let warned = [
+            "SET_MODE",
+            "PARAM_SET",
+            "MISSION_COUNT",
+            "MANUAL_CONTROL",
+            "MISSION_ITEM",
+            "COMMAND_INT",
+            "MISSION_CLEAR_ALL",
+            "SET_HOME_POSITION",
+        ]
+        .iter()
+        .filter(|n| {
+            matches!(
+                flood.admit(Verdict::Unsigned, Some(&set_mode), n),
+                Admission::Reject(Some(_))
+            )
+        })
+        .count();
+        assert_eq!(warned, WARN_BURST as usize);
+        assert_eq!(flood.counts().by_reason(Verdict::Unsigned), 8);
         // Without --require-signing unsigned messages are accepted.
         let lax = Signing::new(Some(key(3)), false, None);
         assert_eq!(
