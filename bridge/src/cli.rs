@@ -48,7 +48,7 @@ pub enum Command {
     /// The report of `tramline sim` (table, report.json, tracks, picture) from a flight log.
     Report(ReportArgs),
     /// Make a MAVLink 2 signing key file (32 bytes, mode 0600) for `tramline run
-    /// --signing-key`: random, or from a passphrase the way MAVProxy and QGroundControl do.
+    /// --signing-key`: random, or from a passphrase the way MAVProxy does.
     #[command(long_about = KEYGEN_ABOUT)]
     Keygen(KeygenArgs),
 }
@@ -59,8 +59,9 @@ Make a MAVLink 2 signing key file for `tramline run --signing-key FILE`: 32 raw 
 the key's fingerprint (the first 8 bytes of SHA-256 of the key, in hex), never the key.
 
 The key is random (the operating system's generator) unless --passphrase is given: then it is
-SHA-256 of the passphrase, the key MAVProxy's `signing setup PASSPHRASE` and QGroundControl's
-signing key setting make from the same text, so the ground station and the robot agree.
+SHA-256 of the passphrase, the key MAVProxy's `signing setup PASSPHRASE` and `signing key
+PASSPHRASE` make from the same text, so the ground station and the robot agree. (For
+QGroundControl, install the key over a trusted link and compare fingerprints: docs/signing.md.)
 
 Without --out the file is STATE_DIR/signing.key (the default state directory of `tramline
 run`), which `tramline run` loads by itself. See docs/signing.md.";
@@ -75,7 +76,7 @@ pub struct KeygenArgs {
     /// Replace an existing key file.
     #[arg(long)]
     pub force: bool,
-    /// Derive the key as SHA-256 of this passphrase (as MAVProxy and QGroundControl do)
+    /// Derive the key as SHA-256 of this passphrase (as MAVProxy does)
     /// instead of drawing a random one. `-` reads it from the first line of standard input
     /// (keeps it out of the shell history and the process list).
     #[arg(long, value_name = "TEXT", allow_hyphen_values = true)]

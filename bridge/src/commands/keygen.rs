@@ -36,6 +36,13 @@ pub fn main(a: &KeygenArgs) -> anyhow::Result<()> {
             if text.is_empty() {
                 return Err(InputError::Arg("--passphrase: the passphrase is empty".into()).into());
             }
+            if !text.is_ascii() {
+                // MAVProxy encodes the passphrase as ASCII and fails on anything else.
+                eprintln!(
+                    "tramline keygen: warning: the passphrase is not ASCII: MAVProxy cannot \
+                     derive the same key from it (the key is SHA-256 of its UTF-8 bytes)"
+                );
+            }
             Key::from_passphrase(&text)
         }
     };

@@ -6,9 +6,9 @@
 //! 32 bytes, raw (what `tramline keygen` writes), or the same 32 bytes as 64 hexadecimal
 //! digits (a trailing newline allowed), so a key can be pasted from another tool. The file must
 //! be readable and writable by its owner only (mode 0600 or narrower): a wider mode is refused
-//! with the file and its mode in the error. MAVProxy (`signing setup PASSPHRASE`) and
-//! QGroundControl derive the key as SHA-256 of a passphrase: [`Key::from_passphrase`] does the
-//! same, so `tramline keygen --passphrase` gives the key those tools use.
+//! with the file and its mode in the error. MAVProxy (`signing setup PASSPHRASE`) derives the
+//! key as SHA-256 of a passphrase: [`Key::from_passphrase`] does the same, so `tramline keygen
+//! --passphrase` gives the key MAVProxy uses for the same text.
 //!
 //! # What the `mavlink` crate does and what is done here
 //!
@@ -83,7 +83,7 @@ impl Key {
     }
 
     /// SHA-256 of the passphrase's UTF-8 bytes: the key MAVProxy's `signing setup PASSPHRASE`
-    /// and QGroundControl derive.
+    /// derives.
     pub fn from_passphrase(p: &str) -> Self {
         let mut b = [0u8; KEY_LEN];
         b.copy_from_slice(&Sha256::digest(p.as_bytes()));
