@@ -10,6 +10,7 @@ import hashlib
 import os
 import stat
 import subprocess
+import threading
 import time
 
 import pytest
@@ -189,6 +190,40 @@ def test_setup_signing_on_a_trusted_link_installs_the_key_and_zero_disables(
     finally:
         b.stop()
     assert "SETUP_SIGNING accepted 2, refused 0" in b.log.read_text()
+
+
+def test_a_serial_link_is_trusted_by_default(tramline_bin, tmp_path):
+    # A pty stands for the USB serial port; a thread drains what the bridge writes to it.
+    master, slave = os.openpty()
+    path = os.ttyname(slave)
+    stop = threading.Event()
+
+    def drain():
+        while not stop.is_set():
+            try:
+                if not os.read(master, 4096):
+                    return
+            except OSError:
+                return
+
+    t = threading.Thread(target=drain, daemon=True)
+    t.start()
+    state = tmp_path / "state"
+    b = Bridge(tramline_bin, state, extra=["--mavlink", f"serial:{path}:115200"])
+    try:
+        b.start()
+        key = os.urandom(32)
+        enc = encoder(None, 0)
+        os.write(master, enc.setup_signing_encode(1, 1, list(key), now_ts()).pack(enc))
+        fp = hashlib.sha256(key).hexdigest()[:16]
+        assert texts_until(b, f"Signing key {fp} installed")
+        assert (state / "signing.key").read_bytes() == key
+    finally:
+        b.stop()
+        stop.set()
+        os.close(slave)
+        os.close(master)
+        t.join(timeout=5)
 
 
 def test_keygen_file_and_a_too_open_key_is_refused(tramline_bin, tmp_path):
