@@ -21,7 +21,8 @@
 //! (SETUP_SIGNING) and it takes no initial timestamp. [`Signing`] keeps that state instead,
 //! with the rules of the MAVLink signing guide: the bridge's timestamp is the larger of the
 //! wall clock and every timestamp seen, in 10 µs units since 2015-01-01 00:00 UTC, and goes
-//! up by one per signed frame; an incoming stream (link id, system, component) is accepted only
+//! up by one per signed frame, and a run starts no earlier than the timestamp the last run
+//! reserved ([`TIMESTAMP_FILE`]); an incoming stream (link id, system, component) is accepted only
 //! with a timestamp above its last one, and a new stream only if its timestamp is at most one
 //! minute behind the bridge's.
 
@@ -41,6 +42,12 @@ use super::dialect::{MavCmd, MavMessage, SETUP_SIGNING_DATA};
 pub const KEY_LEN: usize = 32;
 /// The key file's name in the state directory.
 pub const KEY_FILE: &str = "signing.key";
+/// The file, in the state directory, holding a timestamp the bridge has not yet reached.
+pub const TIMESTAMP_FILE: &str = "signing.timestamp";
+/// How far ahead of the current timestamp the reserved one is written (10 minutes): a restart
+/// starts there, so it never reuses a timestamp even with a clock that went back, and the file
+/// is written once every 10 minutes of timestamps, not per frame.
+const RESERVE: u64 = 10 * 60 * 100_000;
 
 /// Unix time of 2015-01-01 00:00:00 UTC, the origin of MAVLink signing timestamps.
 const EPOCH_2015_S: u64 = 1_420_070_400;
@@ -345,7 +352,7 @@ pub enum Admission {
 pub struct Counts {
     /// (reason, message name) → count.
     pub rejected: HashMap<(Verdict, &'static str), u64>,
-    /// Unsigned GCS heartbeats not delivered under `--require-signing` (not warned about: a
+    /// Unsigned heartbeats not delivered under `--require-signing` (not warned about: a
     /// ground station sends one a second).
     pub unsigned_heartbeats: u64,
     /// SETUP_SIGNING refused on an untrusted link.
@@ -379,6 +386,28 @@ struct State {
     warned: HashMap<(Verdict, &'static str), Instant>,
     /// The current warning window's start and the warnings sent in it.
     window: Option<(Instant, u32)>,
+    /// Where the reserved timestamp is kept, and the value last written there.
+    reserve: Option<(PathBuf, u64)>,
+}
+
+impl State {
+    /// Writes a new reserved timestamp when the current one has reached the last.
+    fn keep_reserve(&mut self) {
+        let ts = self.timestamp;
+        if let Some((path, reserved)) = &mut self.reserve
+            && ts >= *reserved
+        {
+            let next = ts.saturating_add(RESERVE);
+            match crate::persist::write_atomic(path, format!("{next}\n").as_bytes()) {
+                Ok(()) => *reserved = next,
+                Err(e) => {
+                    tracing::error!("signing timestamp not saved: {e}");
+                    // Not again for every frame: try at the next reserve step.
+                    *reserved = next;
+                }
+            }
+        }
+    }
 }
 
 /// The signing state of one `tramline run`, shared by the links and the router.
@@ -435,6 +464,9 @@ impl Signing {
 
     /// `tramline run`'s signing: the key from `--signing-key FILE`, else from
     /// `STATE_DIR/signing.key` if that exists, else none. SETUP_SIGNING writes to the same file.
+    /// The first timestamp is the later of the wall clock and `STATE_DIR/signing.timestamp` (a
+    /// timestamp reserved by the last run, see [`TIMESTAMP_FILE`]); a file that does not parse
+    /// is ignored with a warning (the wall clock is used).
     ///
     /// # Errors
     ///
@@ -450,7 +482,27 @@ impl Signing {
         } else {
             None
         };
-        Ok(Self::new(key, require, Some(path)))
+        let s = Self::new(key, require, Some(path));
+        let ts_path = state_dir.join(TIMESTAMP_FILE);
+        let saved = match std::fs::read_to_string(&ts_path) {
+            Ok(t) => t.trim().parse::<u64>().ok().or_else(|| {
+                tracing::warn!("{}: not a timestamp, ignored", ts_path.display());
+                None
+            }),
+            Err(_) => None,
+        };
+        {
+            let mut st = s.lock();
+            st.timestamp = st.timestamp.max(saved.unwrap_or(0) & 0xffff_ffff_ffff);
+            if st.key.is_some() {
+                st.reserve = Some((ts_path, 0));
+                st.keep_reserve();
+            } else {
+                // Written once a key is installed and a frame signed.
+                st.reserve = Some((ts_path, st.timestamp));
+            }
+        }
+        Ok(s)
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
@@ -629,6 +681,7 @@ impl Signing {
         m.calculate_signature(key.bytes(), &mut sig);
         m.signature_value_mut().copy_from_slice(&sig);
         st.timestamp += 1;
+        st.keep_reserve();
         st.counts.signed_out += 1;
         Some(m.raw_bytes().to_vec())
     }
@@ -658,7 +711,7 @@ impl Signing {
         Some(format!(
             "signing: key {key}{}; {} frames signed out, {} signed frames in verified; \
              rejected: {} unsigned, {} badly signed, {} replayed, {} unverifiable ({}); \
-             unsigned GCS heartbeats ignored {}; SETUP_SIGNING accepted {}, refused {}",
+             unsigned heartbeats ignored {}; SETUP_SIGNING accepted {}, refused {}",
             if self.require {
                 ", --require-signing"
             } else {
@@ -907,6 +960,42 @@ mod tests {
         std::fs::write(&h, b"short").unwrap();
         let e = load_key(&h).unwrap_err().to_string();
         assert!(e.contains("5 bytes"), "{e}");
+    }
+
+    #[test]
+    fn the_timestamp_starts_after_the_reserved_one_and_the_reserve_moves_ahead() {
+        let d = tempfile::tempdir().unwrap();
+        let kp = d.path().join(KEY_FILE);
+        write_key(&kp, &key(4), false).unwrap();
+        let ahead = timestamp_now() + 5 * RESERVE;
+        std::fs::write(d.path().join(TIMESTAMP_FILE), format!("{ahead}\n")).unwrap();
+        let s = Signing::from_args(None, false, d.path()).unwrap();
+        let read = || -> u64 {
+            std::fs::read_to_string(d.path().join(TIMESTAMP_FILE))
+                .unwrap()
+                .trim()
+                .parse()
+                .unwrap()
+        };
+        // Reserved again at once, RESERVE past the start.
+        assert_eq!(read(), ahead + RESERVE);
+        let f = s.sign(&codec::encode(0, &arm()), 0).unwrap();
+        let n = f.len();
+        let mut ts = [0u8; 8];
+        ts[..6].copy_from_slice(&f[n - 12..n - 6]);
+        assert_eq!(u64::from_le_bytes(ts), ahead);
+        // A later run with the clock behind starts at the reserve, after everything sent.
+        drop(s);
+        let s2 = Signing::from_args(None, false, d.path()).unwrap();
+        let f2 = s2.sign(&codec::encode(0, &arm()), 0).unwrap();
+        ts[..6].copy_from_slice(&f2[n - 12..n - 6]);
+        assert_eq!(u64::from_le_bytes(ts), ahead + RESERVE);
+        // A damaged file is ignored: the wall clock.
+        std::fs::write(d.path().join(TIMESTAMP_FILE), "garbage").unwrap();
+        let s3 = Signing::from_args(None, false, d.path()).unwrap();
+        let f3 = s3.sign(&codec::encode(0, &arm()), 0).unwrap();
+        ts[..6].copy_from_slice(&f3[n - 12..n - 6]);
+        assert!(u64::from_le_bytes(ts).abs_diff(timestamp_now()) < 100_000);
     }
 
     #[test]
