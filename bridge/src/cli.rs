@@ -120,6 +120,11 @@ pub struct DevicesArgs {
     /// if missing; links left by an earlier run are replaced).
     #[arg(long, value_name = "DIR")]
     pub link_dir: Option<PathBuf>,
+    /// Run the simulated robot's clock this many times faster than the wall clock (sentences
+    /// at N times their rate, the RoboteQ watchdog N times shorter); drive it with `tramline
+    /// run --config robot.toml --speedup N` and `[robot] simulated = true`.
+    #[arg(long, default_value_t = 1.0)]
+    pub speedup: f64,
 }
 
 /// `tramline bench …`.
@@ -202,7 +207,9 @@ to all):
   serial:/dev/X:BAUD   a telemetry radio
 
 Time: the robot's clock runs --speedup times faster than the wall clock (default 1, real
-time); telemetry rates and protocol timeouts stay on the wall clock.
+time); telemetry rates and protocol timeouts stay on the wall clock. With --config, a speedup
+other than 1 needs `[robot] simulated = true` in robot.toml (the ports are `tramline devices
+--pty --speedup N` run with the same N): real hardware runs in real time.
 
 Parameters (ArduPilot names where they exist: WP_SPEED, WP_RADIUS, FS_GCS_ENABLE, FS_TIMEOUT,
 ARMING_CHECK; TL_* for Tramline's: TL_DEADBAND, TL_CORR_RATIO, TL_CAL_MODE, TL_COMPASS_OFS,
@@ -272,7 +279,8 @@ pub struct RunArgs {
     /// udpout:127.0.0.1:14540.
     #[arg(long = "mavlink", value_name = "URL")]
     pub mavlink: Vec<String>,
-    /// Run the robot's clock this many times faster than real time (SITL).
+    /// Run the robot's clock this many times faster than real time (SITL; with --config only
+    /// for simulated devices: `[robot] simulated = true`, e.g. `tramline devices --speedup N`).
     #[arg(long, default_value_t = 1.0)]
     pub speedup: f64,
     /// Where parameters (params.parm) and the mission (mission.plan) are kept across restarts.

@@ -1,6 +1,7 @@
 //! `tramline devices --pty`: the GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed
-//! by the simulated robot in real time, so the real-port code path (and any other program) can
-//! be tried without hardware.
+//! by the simulated robot in real time (or `--speedup N` times faster), so the real-port code
+//! path (and any other program) can be tried without hardware; faults injected on standard
+//! input (GPS dropouts, compass spikes, RoboteQ rejections, unplugs) for soak tests.
 
 use std::io::{BufRead as _, Write as _};
 use std::path::Path;
@@ -12,6 +13,7 @@ use tramline_core::kinematics::{Pose, WheelSpeeds};
 use tramline_core::sim::{Plant, SimConfig};
 
 use crate::cli::DevicesArgs;
+use crate::clock::{CONTROL_DT_S, Clock};
 use crate::devices::simulators::bench::{BenchDevice, PtyBench, SimOptions};
 use crate::devices::simulators::compass::CompassSample;
 use crate::devices::simulators::gps::GpsEpoch;
@@ -32,6 +34,7 @@ pub fn main(a: &DevicesArgs) -> Result<()> {
     if !a.heading.is_finite() {
         return Err(InputError::Arg("--heading must be a finite number".into()).into());
     }
+    let clock = Clock::new(a.speedup).map_err(InputError::Arg)?;
     let frame = EnuFrame::new(home)?;
     let pose = Pose {
         position: frame.to_local(home),
@@ -42,14 +45,15 @@ pub fn main(a: &DevicesArgs) -> Result<()> {
         .enable_all()
         .build()
         .context("starting the runtime")?;
-    rt.block_on(serve(plant, a.link_dir.as_deref()))
+    rt.block_on(serve(plant, a.link_dir.as_deref(), clock))
 }
 
 /// The `--help` text of `tramline devices`.
 pub const ABOUT: &str = "\
-The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot in real
-time (10 Hz): prints `gps /dev/pts/N`, `compass /dev/pts/N`, `roboteq /dev/pts/N`, then serves
-until Ctrl-C or SIGTERM.
+The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot (10 Hz
+of robot time; --speedup N runs the robot's clock N times faster than the wall, for `tramline run
+--config robot.toml --speedup N` with `[robot] simulated = true`): prints `gps /dev/pts/N`,
+`compass /dev/pts/N`, `roboteq /dev/pts/N`, then serves until Ctrl-C or SIGTERM.
 
 With --link-dir DIR, DIR/gps, DIR/compass and DIR/roboteq are symbolic links to the current
 ptys (like udev's /dev/serial/by-id links): name them in robot.toml, and they survive an unplug.
@@ -61,15 +65,34 @@ Commands on standard input, one per line, each answered with one line on standar
                   it -> `replugged DEVICE /dev/pts/M`
   where           the simulated robot's true position and heading
                   -> `robot LAT LON HEADING_DEG` (8 and 2 decimals)
+Faults (T is the world's robot time, seconds, when the fault was taken):
+  gps dropout SECONDS      no fix for SECONDS of robot time: GGA with quality 0, no position
+                           -> `injected gps dropout SECONDS at T`
+  compass spike DEG COUNT  the next COUNT HMR3000 readings off by DEG degrees
+                           -> `injected compass spike DEG COUNT at T`
+  roboteq reject COUNT     the next COUNT motor commands (!G, !M) answered `-`, not applied
+                           -> `injected roboteq reject COUNT at T`
+  faults                   what the faults did so far -> `faults gps_epochs_without_fix N
+                           compass_readings_spiked N roboteq_rejected N roboteq_pending N at T`
 DEVICE is gps, compass or roboteq. A refused command is answered `error: ...`.";
 
+/// The longest GPS dropout taken, robot seconds (a day).
+const MAX_DROPOUT_S: f64 = 86_400.0;
+
 /// One line of standard input, parsed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 enum Request {
     Unplug(BenchDevice),
     Replug(BenchDevice),
     Where,
+    GpsDropout(f64),
+    CompassSpike { deg: f64, count: u32 },
+    RoboteqReject(u32),
+    Faults,
 }
+
+const SAY: &str = "say unplug DEVICE, replug DEVICE, where, gps dropout SECONDS, \
+                   compass spike DEG COUNT, roboteq reject COUNT or faults";
 
 fn parse_request(line: &str) -> Result<Request, String> {
     let words: Vec<&str> = line.split_whitespace().collect();
@@ -80,15 +103,50 @@ fn parse_request(line: &str) -> Result<Request, String> {
         BenchDevice::from_name(w)
             .ok_or_else(|| format!("no device {w:?}: say gps, compass or roboteq"))
     };
+    let number = |what: &str, w: &str, lo: f64, hi: f64| -> Result<f64, String> {
+        match w.parse::<f64>() {
+            Ok(v) if v.is_finite() && (lo..=hi).contains(&v) => Ok(v),
+            _ => Err(format!("{what} {w:?}: give a number from {lo} to {hi}")),
+        }
+    };
+    let count = |w: &str| -> Result<u32, String> {
+        match w.parse::<u32>() {
+            Ok(n) if (1..=1_000_000).contains(&n) => Ok(n),
+            _ => Err(format!(
+                "COUNT {w:?}: give a whole number from 1 to 1000000"
+            )),
+        }
+    };
     match words.as_slice() {
         ["unplug", rest @ ..] if rest.len() <= 1 => device(rest.first()).map(Request::Unplug),
         ["replug", rest @ ..] if rest.len() <= 1 => device(rest.first()).map(Request::Replug),
         ["where"] => Ok(Request::Where),
-        _ => Err(format!(
-            "unknown command {:?}: say unplug DEVICE, replug DEVICE or where",
-            line.trim()
-        )),
+        ["faults"] => Ok(Request::Faults),
+        ["gps", "dropout", s] => number("SECONDS", s, 0.0, MAX_DROPOUT_S).map(Request::GpsDropout),
+        ["compass", "spike", d, n] => Ok(Request::CompassSpike {
+            deg: number("DEG", d, -360.0, 360.0)?,
+            count: count(n)?,
+        }),
+        ["roboteq", "reject", n] => count(n).map(Request::RoboteqReject),
+        ["gps", ..] => Err("say gps dropout SECONDS".into()),
+        ["compass", ..] => Err("say compass spike DEG COUNT".into()),
+        ["roboteq", ..] => Err("say roboteq reject COUNT".into()),
+        _ => Err(format!("unknown command {:?}: {SAY}", line.trim())),
     }
+}
+
+/// The faults injected into the GPS and compass feeds (the RoboteQ's are in the bench), and
+/// what they did.
+#[derive(Debug, Default)]
+struct Faults {
+    /// No fix until this robot time.
+    gps_dropout_until_s: f64,
+    /// Degrees added to the next readings, and how many readings are left.
+    compass_spike: (f64, u32),
+    /// Epochs sent without a fix because of a dropout.
+    gps_epochs_without_fix: u64,
+    /// Readings sent off by the spike.
+    compass_readings_spiked: u64,
 }
 
 /// Reads standard input on a thread of its own (a blocking read cannot be cancelled, so it
@@ -113,9 +171,15 @@ fn say(line: &str) -> Result<()> {
     Ok(())
 }
 
-async fn answer(line: &str, bench: &mut PtyBench, plant: &Plant) -> String {
+async fn answer(
+    line: &str,
+    bench: &mut PtyBench,
+    plant: &Plant,
+    faults: &mut Faults,
+    now_s: f64,
+) -> String {
     if line.trim().is_empty() {
-        return "error: empty command: say unplug DEVICE, replug DEVICE or where".into();
+        return format!("error: empty command: {SAY}");
     }
     match parse_request(line) {
         Err(e) => format!("error: {e}"),
@@ -141,11 +205,37 @@ async fn answer(line: &str, bench: &mut PtyBench, plant: &Plant) -> String {
                 p.lat_deg, p.lon_deg, truth.heading_deg
             )
         }
+        Ok(Request::GpsDropout(s)) => {
+            faults.gps_dropout_until_s = faults.gps_dropout_until_s.max(now_s + s);
+            eprintln!("GPS dropout of {s} s from robot time {now_s:.2} s");
+            format!("injected gps dropout {s} at {now_s:.2}")
+        }
+        Ok(Request::CompassSpike { deg, count }) => {
+            faults.compass_spike = (deg, count);
+            eprintln!("compass spike of {deg} degrees on the next {count} readings");
+            format!("injected compass spike {deg} {count} at {now_s:.2}")
+        }
+        Ok(Request::RoboteqReject(n)) => {
+            bench.motor_faults().reject(n);
+            eprintln!("RoboteQ rejects the next {n} motor commands");
+            format!("injected roboteq reject {n} at {now_s:.2}")
+        }
+        Ok(Request::Faults) => {
+            let m = bench.motor_faults();
+            format!(
+                "faults gps_epochs_without_fix {} compass_readings_spiked {} roboteq_rejected {} \
+                 roboteq_pending {} at {now_s:.2}",
+                faults.gps_epochs_without_fix,
+                faults.compass_readings_spiked,
+                m.rejected(),
+                m.pending()
+            )
+        }
     }
 }
 
-async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
-    let mut bench = match PtyBench::open(SimOptions::default(), link_dir) {
+async fn serve(mut plant: Plant, link_dir: Option<&Path>, clock: Clock) -> Result<()> {
+    let mut bench = match PtyBench::open_scaled(SimOptions::default(), link_dir, clock.speedup()) {
         Ok(b) => b,
         // A file of ours in the way: the user's input, refused with exit status 2.
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
@@ -170,7 +260,9 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
     eprintln!(
         "the simulated robot's GPS (NMEA, 10 Hz), HMR3000 (silent until configured) and RoboteQ \
          are on those ports{links}; name them in robot.toml's [gps], [compass] and [motors] port \
-         fields. Standard input takes `unplug DEVICE`, `replug DEVICE`, `where`. Ctrl-C stops."
+         fields. Speedup {}. Standard input takes `unplug DEVICE`, `replug DEVICE`, `where`, and \
+         faults (see --help). Ctrl-C stops.",
+        clock.speedup()
     );
     let max_mps = plant.config().robot.max_wheel_speed_mps();
     use tokio::signal::unix::{SignalKind, signal};
@@ -178,7 +270,9 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
     let mut sigint = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
     let mut requests = stdin_lines();
     let mut requests_open = true;
-    let mut interval = tokio::time::interval(std::time::Duration::from_millis(100));
+    // 10 Hz of robot time: every 100 ms / speedup of wall time.
+    let mut interval = tokio::time::interval(clock.control_period());
+    let mut faults = Faults::default();
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut step: u64 = 0;
     let result = loop {
@@ -187,7 +281,8 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
             _ = sigterm.recv() => break Ok(()),
             line = requests.recv(), if requests_open => match line {
                 Some(line) => {
-                    let reply = answer(&line, &mut bench, &plant).await;
+                    let now_s = step as f64 * CONTROL_DT_S;
+                    let reply = answer(&line, &mut bench, &plant, &mut faults, now_s).await;
                     if let Err(e) = say(&reply) {
                         break Err(e);
                     }
@@ -195,7 +290,7 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
                 None => requests_open = false,
             },
             _ = interval.tick() => {
-                let now_s = step as f64 * 0.1;
+                let now_s = step as f64 * CONTROL_DT_S;
                 step += 1;
                 if now_s > plant.time_s() {
                     let m = bench.motor_output();
@@ -207,8 +302,20 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
                     let _ = plant.advance(now_s, applied);
                 }
                 let utc_s = (UTC0_S + now_s).rem_euclid(86_400.0);
-                bench.send_gps(GpsEpoch::new(utc_s, plant.gps()));
-                bench.send_compass(CompassSample::new(plant.compass(), plant.compass_status()));
+                let mut epoch = GpsEpoch::new(utc_s, plant.gps());
+                if now_s < faults.gps_dropout_until_s && bench.is_plugged(BenchDevice::Gps) {
+                    epoch.fix = None;
+                    faults.gps_epochs_without_fix += 1;
+                }
+                bench.send_gps(epoch);
+                let mut reading = plant.compass();
+                let (deg, left) = faults.compass_spike;
+                if left > 0 && bench.is_plugged(BenchDevice::Compass) {
+                    reading.heading_deg = (reading.heading_deg + deg).rem_euclid(360.0);
+                    faults.compass_spike.1 = left - 1;
+                    faults.compass_readings_spiked += 1;
+                }
+                bench.send_compass(CompassSample::new(reading, plant.compass_status()));
             }
         }
     };
@@ -218,3 +325,57 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>) -> Result<()> {
 
 /// UTC time of day at robot time 0, for the NMEA sentences (as in SITL).
 const UTC0_S: f64 = 40_000.0;
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn fault_commands_parse() {
+        assert_eq!(
+            parse_request("gps dropout 2.5"),
+            Ok(Request::GpsDropout(2.5))
+        );
+        assert_eq!(
+            parse_request("  compass spike -40 3 "),
+            Ok(Request::CompassSpike {
+                deg: -40.0,
+                count: 3
+            })
+        );
+        assert_eq!(
+            parse_request("roboteq reject 2"),
+            Ok(Request::RoboteqReject(2))
+        );
+        assert_eq!(parse_request("faults"), Ok(Request::Faults));
+        assert_eq!(
+            parse_request("unplug compass"),
+            Ok(Request::Unplug(BenchDevice::Compass))
+        );
+    }
+
+    #[test]
+    fn bad_fault_commands_name_the_bad_input() {
+        let e = parse_request("gps dropout soon").unwrap_err();
+        assert!(e.contains("SECONDS \"soon\""), "{e}");
+        let e = parse_request("gps dropout -1").unwrap_err();
+        assert!(e.contains("from 0 to 86400"), "{e}");
+        let e = parse_request("gps dropout NaN").unwrap_err();
+        assert!(e.contains("SECONDS \"NaN\""), "{e}");
+        let e = parse_request("compass spike 30 0").unwrap_err();
+        assert!(e.contains("COUNT \"0\""), "{e}");
+        let e = parse_request("compass spike 400 1").unwrap_err();
+        assert!(e.contains("DEG \"400\""), "{e}");
+        let e = parse_request("roboteq reject").unwrap_err();
+        assert_eq!(e, "say roboteq reject COUNT");
+        let e = parse_request("roboteq reject -3").unwrap_err();
+        assert!(e.contains("COUNT \"-3\""), "{e}");
+        let e = parse_request("jump").unwrap_err();
+        assert!(
+            e.contains("unknown command \"jump\"") && e.contains("gps dropout"),
+            "{e}"
+        );
+    }
+}

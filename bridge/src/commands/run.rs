@@ -95,6 +95,19 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         .map(RobotToml::load)
         .transpose()
         .map_err(|e| InputError::Arg(e.to_string()))?;
+    if let (Some(r), Some(path)) = (&robot, &a.config)
+        && clock.speedup() != 1.0
+        && !r.robot.simulated
+    {
+        return Err(InputError::Arg(format!(
+            "--speedup {} with --config {}: real devices run in real time; a speedup needs \
+             simulated ports (`tramline devices --pty --speedup N`) and `simulated = true` in \
+             its [robot] section",
+            a.speedup,
+            path.display()
+        ))
+        .into());
+    }
 
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

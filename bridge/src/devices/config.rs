@@ -69,6 +69,10 @@ pub struct RobotSection {
     pub track_width_m: f64,
     /// Wheel speed at full command (RoboteQ 1000), m/s.
     pub max_speed_mps: f64,
+    /// The ports are simulators (`tramline devices --pty`), not hardware: only then does
+    /// `tramline run --speedup` other than 1 go with this file.
+    #[serde(default)]
+    pub simulated: bool,
 }
 
 /// `[gps]`.

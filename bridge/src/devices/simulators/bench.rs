@@ -21,7 +21,7 @@ use tokio::task::JoinSet;
 
 use super::compass::{self, CompassSample};
 use super::gps::{self, GpsEpoch, GpsSimConfig};
-use super::roboteq::{self, MotorOutput, RoboteqSimConfig};
+use super::roboteq::{self, MotorOutput, RoboteqFaults, RoboteqSimConfig, RoboteqSimExtras};
 use crate::devices::driver::Once;
 use crate::devices::port::Pty;
 
@@ -216,6 +216,10 @@ pub struct PtyBench {
     motors: Option<Plugged<watch::Receiver<MotorOutput>>>,
     /// Epochs and samples dropped because a simulator was behind (nobody reading its port).
     dropped: u64,
+    /// Robot seconds per wall second, for the RoboteQ's watchdog.
+    speedup: f64,
+    /// Rejections injected into the RoboteQ (kept across replugs).
+    motor_faults: RoboteqFaults,
 }
 
 impl PtyBench {
@@ -228,6 +232,21 @@ impl PtyBench {
     /// Creating the directory, opening a pty, or making a link failed (the error names the
     /// path).
     pub fn open(opts: SimOptions, link_dir: Option<&std::path::Path>) -> io::Result<Self> {
+        Self::open_scaled(opts, link_dir, 1.0)
+    }
+
+    /// [`PtyBench::open`] for a world whose clock runs `speedup` times faster than the wall
+    /// (`tramline devices --speedup N`): the RoboteQ's watchdog (`^RWD`, robot milliseconds)
+    /// then fires after `ms / speedup` of wall time. A speedup that is not positive and finite
+    /// counts as 1.
+    ///
+    /// # Errors
+    /// As [`PtyBench::open`].
+    pub fn open_scaled(
+        opts: SimOptions,
+        link_dir: Option<&std::path::Path>,
+        speedup: f64,
+    ) -> io::Result<Self> {
         if let Some(dir) = link_dir {
             std::fs::create_dir_all(dir).map_err(|e| named(dir, e))?;
             for d in BenchDevice::ALL {
@@ -253,6 +272,12 @@ impl PtyBench {
             compass: None,
             motors: None,
             dropped: 0,
+            speedup: if speedup.is_finite() && speedup > 0.0 {
+                speedup
+            } else {
+                1.0
+            },
+            motor_faults: RoboteqFaults::default(),
         };
         for d in BenchDevice::ALL {
             bench.replug(d).map_err(|e| match e {
@@ -340,7 +365,11 @@ impl PtyBench {
             }
             BenchDevice::Roboteq => {
                 let (tx, rx) = watch::channel(MotorOutput::default());
-                let task = tokio::spawn(roboteq::run(pty, self.opts.motors, tx));
+                let extras = RoboteqSimExtras {
+                    speedup: self.speedup,
+                    faults: self.motor_faults.clone(),
+                };
+                let task = tokio::spawn(roboteq::run_with(pty, self.opts.motors, tx, extras));
                 self.motors = Some(Plugged {
                     path: path.clone(),
                     feed: rx,
@@ -375,6 +404,12 @@ impl PtyBench {
         self.motors
             .as_ref()
             .map_or_else(MotorOutput::default, |p| *p.feed.borrow())
+    }
+
+    /// The RoboteQ's injected rejections: [`RoboteqFaults::reject`] makes the next motor
+    /// commands answered `-` (also after a replug).
+    pub fn motor_faults(&self) -> &RoboteqFaults {
+        &self.motor_faults
     }
 
     /// Epochs and samples dropped so far (a simulator behind, nobody reading its port).

@@ -1,8 +1,15 @@
 //! The RoboteQ simulator: reads commands like the controller (echoing every byte while echo
 //! is on), answers `+`, `-` or `X=…`, applies `!G` / `!M`, `!EX` / `!MG`, and runs the serial
 //! watchdog: when no `!` command came for `^RWD` ms the outputs drop to 0 until the next one.
+//!
+//! [`run_with`] adds what `tramline devices --pty` needs: a time scale (at `--speedup N` the
+//! `^RWD` milliseconds are the robot's, so the watchdog fires after `ms / N` of wall time) and
+//! injected rejections ([`RoboteqFaults::reject`]: the next motor commands answered `-` and not
+//! applied).
 
 use std::io;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::time::Duration;
 
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
@@ -48,11 +55,81 @@ impl Default for RoboteqSimConfig {
     }
 }
 
+/// Injected rejections, shared between the controller task and whoever injects them (it
+/// survives a replug: the faults belong to the bench, not to one connection).
+#[derive(Debug, Clone, Default)]
+pub struct RoboteqFaults {
+    inner: Arc<FaultCounts>,
+}
+
+#[derive(Debug, Default)]
+struct FaultCounts {
+    pending: AtomicU32,
+    rejected: AtomicU64,
+}
+
+impl RoboteqFaults {
+    /// The next `count` motor commands (`!G`, `!M`) are answered `-` and not applied (nor do
+    /// they refresh the watchdog), as a controller refusing them would.
+    pub fn reject(&self, count: u32) {
+        let _ = self
+            .inner
+            .pending
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |p| {
+                Some(p.saturating_add(count))
+            });
+    }
+
+    /// Rejections asked for and not yet made.
+    pub fn pending(&self) -> u32 {
+        self.inner.pending.load(Ordering::Relaxed)
+    }
+
+    /// Motor commands rejected so far.
+    pub fn rejected(&self) -> u64 {
+        self.inner.rejected.load(Ordering::Relaxed)
+    }
+
+    /// True (and one fewer pending) when this command is to be rejected.
+    fn take(&self) -> bool {
+        let took = self
+            .inner
+            .pending
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |p| p.checked_sub(1))
+            .is_ok();
+        if took {
+            self.inner.rejected.fetch_add(1, Ordering::Relaxed);
+        }
+        took
+    }
+}
+
+/// The time scale and faults of [`run_with`].
+#[derive(Debug, Clone)]
+pub struct RoboteqSimExtras {
+    /// Robot seconds per wall second (`--speedup`): the watchdog's `^RWD` ms are robot time.
+    /// Must be positive and finite (1 if not).
+    pub speedup: f64,
+    /// Injected rejections.
+    pub faults: RoboteqFaults,
+}
+
+impl Default for RoboteqSimExtras {
+    fn default() -> Self {
+        Self {
+            speedup: 1.0,
+            faults: RoboteqFaults::default(),
+        }
+    }
+}
+
 struct Controller {
     cfg: RoboteqSimConfig,
     commanded: (i32, i32),
     out: MotorOutput,
     last_refresh: Instant,
+    speedup: f64,
+    faults: RoboteqFaults,
 }
 
 impl Controller {
@@ -65,6 +142,9 @@ impl Controller {
     }
 
     fn handle(&mut self, cmd: Command) -> Reply {
+        if matches!(cmd, Command::Go { .. } | Command::Motors { .. }) && self.faults.take() {
+            return Reply::Nack;
+        }
         if cmd.refreshes_watchdog() {
             self.last_refresh = Instant::now();
             self.out.watchdog_tripped = false;
@@ -105,8 +185,10 @@ impl Controller {
 
     fn watchdog_deadline(&self) -> Option<Instant> {
         let moving = self.commanded != (0, 0) && !self.out.watchdog_tripped;
-        (moving && self.cfg.watchdog_ms > 0)
-            .then(|| self.last_refresh + Duration::from_millis(u64::from(self.cfg.watchdog_ms)))
+        (moving && self.cfg.watchdog_ms > 0).then(|| {
+            self.last_refresh
+                + Duration::from_secs_f64(f64::from(self.cfg.watchdog_ms) / 1000.0 / self.speedup)
+        })
     }
 }
 
@@ -116,15 +198,35 @@ impl Controller {
 /// # Errors
 /// A read or write error on the stream.
 pub async fn run<S: AsyncRead + AsyncWrite + Unpin>(
-    mut stream: S,
+    stream: S,
     cfg: RoboteqSimConfig,
     out: watch::Sender<MotorOutput>,
 ) -> io::Result<()> {
+    run_with(stream, cfg, out, RoboteqSimExtras::default()).await
+}
+
+/// [`run`] with a time scale and injected faults (see the [module docs](self)).
+///
+/// # Errors
+/// A read or write error on the stream.
+pub async fn run_with<S: AsyncRead + AsyncWrite + Unpin>(
+    mut stream: S,
+    cfg: RoboteqSimConfig,
+    out: watch::Sender<MotorOutput>,
+    extras: RoboteqSimExtras,
+) -> io::Result<()> {
+    let speedup = if extras.speedup.is_finite() && extras.speedup > 0.0 {
+        extras.speedup
+    } else {
+        1.0
+    };
     let mut c = Controller {
         cfg,
         commanded: (0, 0),
         out: MotorOutput::default(),
         last_refresh: Instant::now(),
+        speedup,
+        faults: extras.faults,
     };
     out.send_replace(c.apply());
     let mut framer = CrFramer::default();
@@ -175,5 +277,91 @@ async fn sleep_until(deadline: Option<Instant>) {
     match deadline {
         Some(d) => tokio::time::sleep_until(d).await,
         None => std::future::pending().await,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+
+    use super::*;
+    use tokio::io::{AsyncBufReadExt as _, BufReader};
+
+    /// Sends `line` and returns the controller's reply line after the echo (echo off here).
+    async fn ask<S: AsyncRead + AsyncWrite + Unpin>(s: &mut BufReader<S>, line: &str) -> String {
+        s.get_mut().write_all(line.as_bytes()).await.unwrap();
+        s.get_mut().flush().await.unwrap();
+        let mut buf = Vec::new();
+        tokio::time::timeout(Duration::from_secs(5), s.read_until(b'\r', &mut buf))
+            .await
+            .expect("a reply within 5 s")
+            .unwrap();
+        String::from_utf8(buf).unwrap()
+    }
+
+    fn quiet() -> RoboteqSimConfig {
+        RoboteqSimConfig {
+            echo: false,
+            ..RoboteqSimConfig::default()
+        }
+    }
+
+    #[tokio::test]
+    async fn injected_rejections_answer_minus_and_leave_the_motors_alone() {
+        let (drv, sim) = tokio::io::duplex(1024);
+        let (tx, mut out) = watch::channel(MotorOutput::default());
+        let faults = RoboteqFaults::default();
+        let extras = RoboteqSimExtras {
+            speedup: 1.0,
+            faults: faults.clone(),
+        };
+        let task = tokio::spawn(run_with(sim, quiet(), tx, extras));
+        let mut s = BufReader::new(drv);
+        assert_eq!(ask(&mut s, "!M 100 200\r").await, "+\r");
+        assert_eq!((out.borrow().ch1, out.borrow().ch2), (100, 200));
+        faults.reject(2);
+        assert_eq!(faults.pending(), 2);
+        assert_eq!(ask(&mut s, "!M 300 300\r").await, "-\r");
+        // A query is not a motor command: answered, and no rejection spent on it.
+        assert_eq!(ask(&mut s, "?V\r").await, "V=135:245:4980\r");
+        assert_eq!(ask(&mut s, "!G 1 500\r").await, "-\r");
+        assert_eq!((out.borrow().ch1, out.borrow().ch2), (100, 200));
+        assert_eq!((faults.pending(), faults.rejected()), (0, 2));
+        assert_eq!(ask(&mut s, "!M -50 50\r").await, "+\r");
+        let now = *out.wait_for(|o| o.ch1 == -50).await.unwrap();
+        assert_eq!(now.ch2, 50);
+        drop(s);
+        task.await.unwrap().unwrap();
+    }
+
+    // Paused time: the clock jumps to each timer, so the figures are exact, not measured.
+    #[tokio::test(start_paused = true)]
+    async fn at_a_speedup_the_watchdog_fires_that_much_sooner() {
+        let (drv, sim) = tokio::io::duplex(1024);
+        let (tx, mut out) = watch::channel(MotorOutput::default());
+        let extras = RoboteqSimExtras {
+            speedup: 50.0,
+            faults: RoboteqFaults::default(),
+        };
+        // ^RWD 1000 ms of robot time at 50x: 20 ms of wall time.
+        let task = tokio::spawn(run_with(sim, quiet(), tx, extras));
+        let mut s = BufReader::new(drv);
+        let t0 = Instant::now();
+        assert_eq!(ask(&mut s, "!M 400 400\r").await, "+\r");
+        let tripped =
+            tokio::time::timeout(Duration::from_secs(5), out.wait_for(|o| o.watchdog_tripped))
+                .await
+                .expect("the watchdog fires")
+                .map(|o| *o)
+                .unwrap();
+        let waited = t0.elapsed();
+        assert_eq!((tripped.ch1, tripped.ch2), (0, 0));
+        // 20 ms of (paused) time, not the 1000 ms it takes at speedup 1.
+        assert!(
+            waited >= Duration::from_millis(20) && waited < Duration::from_millis(21),
+            "{waited:?}"
+        );
+        drop(s);
+        task.await.unwrap().unwrap();
     }
 }
