@@ -42,7 +42,7 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.reader import make_reader
 
 from conftest import free_port
 from lossy_proxy import LossyProxy
@@ -333,19 +333,6 @@ def read_log(path):
                 for _, c, m in make_reader(f).iter_messages(log_time_order=True)]
 
 
-def texts_on_disk(path):
-    """The /log texts of a log being written, up to its last complete chunk."""
-    out = []
-    with open(path, "rb") as f:
-        try:
-            for _, c, m in NonSeekingReader(f).iter_messages(log_time_order=False):
-                if c.topic == "/log":
-                    out.append(json.loads(m.data)["message"])
-        except Exception:  # noqa: BLE001 - the end of what was flushed
-            pass
-    return out
-
-
 def texts(msgs):
     return [d["message"] for t, _, d in msgs if t == "/log"]
 
@@ -370,17 +357,20 @@ def wrap(deg):
 
 
 def spiked_outcomes(outputs):
-    """The filter's outcome for each spiked reading the autopilot took: a reading 25 degrees
-    or more off the last unspiked one (the robot turns at most 1.5 degrees a step)."""
+    """The filter's outcome for each spiked reading the autopilot took, in one log: a reading
+    25 degrees or more off the last unspiked one, taken at most 1 s of robot time before (the
+    robot turns a few degrees a step; after a longer gap, such as the compass unplugged while
+    the robot turned, the next reading starts afresh)."""
     base, out = None, []
     for d in outputs:
         h = d.get("calibrated_heading_deg")
         if h is None:
             continue
-        if base is not None and abs(wrap(h - base)) >= 25.0:
+        if (base is not None and d["time_s"] - base[1] <= 1.0
+                and abs(wrap(h - base[0])) >= 25.0):
             out.append(kind(d["compass"]))
         else:
-            base = h
+            base = (h, d["time_s"])
     return out
 
 
@@ -464,14 +454,9 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
 
     # Line 3 (item 5): kill -9 the bridge; the world keeps running.
     link.until(lambda: "Reached waypoint #4" in bridge.log.read_text(), 60.0, "item 4")
-    # The log is flushed every 500 ms of wall time: kill once item 4 is on disk too (so every
-    # item reached is in one log or the other; what a kill loses is the last flush's worth).
-    logs = state / "logs"
-    running = list(logs.glob("*.mcap"))
-    assert len(running) == 1, running
+    # The flight log is flushed every 500 ms of wall time: 0.6 s after item 4 it is on disk,
+    # and the robot is turning onto line 3 (about 6 s of robot time) or just on it.
     link.pump(0.6)
-    link.until(lambda: "Reached waypoint #4" in texts_on_disk(running[0]), 20.0,
-               "item 4 in the log on disk")
     last_gps_s = link.last_gps_usec / 1e6
     bridge.kill()
     injected["kill -9"] += 1
@@ -482,6 +467,8 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     assert uploaded(items) == plan_items(state)
     # What the old bridge sent before it died, still on its way, is read and forgotten.
     link.pump(0.5)
+    logs = state / "logs"
+    stderr_before_kill = bridge.log.read_text()
     killed = [p for p in logs.glob("*.mcap")]
     assert len(killed) == 1, killed
     killed = killed[0]
@@ -525,17 +512,20 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     both = t1 + t2
 
     def reached(ts):
-        return [int(m.group(1)) for t in ts if (m := re.match(r"Reached waypoint #(\d+)", t))]
+        return [int(m.group(1)) for t in ts if (m := re.search(r"Reached waypoint #(\d+)", t))]
 
     raw_rx = "".join(d["text"] for t, _, d in log1 + log2
                      if t == "/raw/motors" and d["direction"] == "rx")
     minus = sum(1 for line in re.split(r"[\r\n]", raw_rx) if line == "-")
-    outputs = [d for t, _, d in log1 + log2 if t == "/autopilot/output"]
+    outputs1 = [d for t, _, d in log1 if t == "/autopilot/output"]
+    outputs2 = [d for t, _, d in log2 if t == "/autopilot/output"]
+    outputs = outputs1 + outputs2
     gated = Counter(kind(d["compass"]) for d in outputs)
-    spiked = spiked_outcomes(outputs)
+    spiked = spiked_outcomes(outputs1) + spiked_outcomes(outputs2)
     holds1, holds2 = holds(log1), holds(log2)
+    lost_in_flush = sorted(set(range(1, persisted)) - set(reached(t1)))
     gps_holds = [h for what, h in holds1 + holds2 if what == "GPS lost"]
-    long_gps_holds = [h for h in gps_holds if h >= 3.0]
+    long_gps_holds = [h for h in gps_holds if h >= 2.0]
 
     summary = {
         "speedup": SPEEDUP,
@@ -556,7 +546,8 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
             "compass_port_back": both.count("Compass port back"),
             "restart_resumed_at_item": resumed_at,
         },
-        "reached": {"before_kill": reached(t1), "after_restart": reached(t2)},
+        "reached": {"before_kill": reached(t1), "after_restart": reached(t2),
+                    "before_kill_not_in_log": lost_in_flush},
         "log": {"recovered_messages": n_recovered, "last_robot_s": last_robot_s,
                 "last_telemetry_robot_s": last_gps_s, "finished_messages": len(log2)},
         "filter": {"compass": dict(gated),
@@ -572,17 +563,25 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     # restart at the persisted item (not item 1).
     assert d_true <= radius + 0.2, f"the robot ended {d_true:.3f} m from the last waypoint"
     assert persisted >= 2 and resumed_at == persisted, (persisted, resumed_at)
-    assert sorted(set(reached(t1) + reached(t2))) == list(range(1, len(items))), summary["reached"]
+    # Every item reached is in a flight log, but for one the killed run may have reached in
+    # its last 500 ms (its last flush): that one is in vehicle.state (the current item after
+    # it) and in the bridge's standard error.
+    assert set(lost_in_flush) <= set(reached(stderr_before_kill.splitlines())), lost_in_flush
+    assert len(lost_in_flush) <= 1, lost_in_flush
+    assert sorted(set(reached(t1) + reached(t2) + lost_in_flush)) == list(range(1, len(items))), \
+        summary["reached"]
     assert reached(t2) and min(reached(t2)) >= persisted, summary["reached"]
     assert "Mission complete" in t2
     # The killed log: read back, up to within 1 s of wall time of the last telemetry seen.
     assert last_robot_s >= last_gps_s - SPEEDUP * 1.0, (last_robot_s, last_gps_s)
     # Every failsafe that should have triggered did.
-    # The dropout: 5 s without a fix, a HOLD from the 1 s timeout to the fix's return (about
-    # 4 s of robot time; the other GPS-lost holds, if any, are fixes late by 1 s of robot time,
-    # 0.1 s of wall time, on a loaded machine), and every hold resumed.
+    # The dropout: 5 s without a fix, a HOLD from the 1 s timeout to the fix's return (4 s of
+    # the world's robot time; the bridge's clock, counting its own steps, may run a little
+    # ahead or behind under load: 3.7 to 6.5 s seen). The other GPS-lost holds, if any, are
+    # fixes late by 1 s of robot time (0.1 s of wall time) on a loaded machine, resumed at
+    # once. Every hold resumed AUTO.
     assert world_faults["gps_epochs_without_fix"] == 50, world_faults  # 5 s at 10 Hz
-    assert len(long_gps_holds) == 1 and long_gps_holds[0] <= 6.0, gps_holds
+    assert len(long_gps_holds) == 1 and long_gps_holds[0] <= 10.0, gps_holds
     assert summary["recoveries"]["resumed_auto"] == len(holds1) + len(holds2), both
     # The spike: 5 readings 40 degrees off; those the bridge took (it keeps the latest per
     # step) were all refused by the filter's innovation gate.
