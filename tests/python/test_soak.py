@@ -347,6 +347,13 @@ def uploaded(items):
     return [(it[2], round(it[9] * 1e-7, 7), round(it[10] * 1e-7, 7)) for it in items[1:]]
 
 
+def items_lost(items, state):
+    """Uploaded mission items (after home) not found, the same, at their place in mission.plan."""
+    want, got = uploaded(items), plan_items(state)
+    return sum(1 for i, w in enumerate(want) if i >= len(got) or got[i] != w) + max(
+        0, len(got) - len(want))
+
+
 def kind(outcome):
     """A filter outcome's kind: "accepted", "rejected", "reseeded", "skipped", ..."""
     return next(iter(outcome)) if isinstance(outcome, dict) else outcome
@@ -464,7 +471,9 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     before = {f: (state / f).read_bytes() for f in ("params.parm", "mission.plan")}
     vehicle_state = (state / "vehicle.state").read_text()
     persisted = int(re.search(r"\nMISSION_CURRENT (\d+)\n", vehicle_state).group(1))
-    assert uploaded(items) == plan_items(state)
+    lost = {"mission items changed by the kill": items_lost(items, state),
+            "WP_SPEED missing from params.parm after the kill":
+                int(f"\nWP_SPEED {WP_SPEED}\n" not in before["params.parm"].decode())}
     # What the old bridge sent before it died, still on its way, is read and forgotten.
     link.pump(0.5)
     logs = state / "logs"
@@ -488,11 +497,13 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     link.current = None
     link.until(lambda: link.current is not None, 20.0, "MISSION_CURRENT after the restart")
     resumed_at = link.current.seq
-    assert (state / "params.parm").read_bytes() == before["params.parm"]
-    assert (state / "mission.plan").read_bytes() == before["mission.plan"]
-    assert f"\nWP_SPEED {WP_SPEED}\n" in before["params.parm"].decode()
-    assert abs(link.param("WP_SPEED") - WP_SPEED) < 1e-6
-    assert uploaded(items) == plan_items(state)
+    lost["params.parm changed by the restart"] = int(
+        (state / "params.parm").read_bytes() != before["params.parm"])
+    lost["mission.plan changed by the restart"] = int(
+        (state / "mission.plan").read_bytes() != before["mission.plan"])
+    lost["WP_SPEED not read back after the restart"] = int(
+        abs(link.param("WP_SPEED") - WP_SPEED) >= 1e-6)
+    lost["mission items changed by the restart"] = items_lost(items, state)
     link.arm_and_auto()
 
     # To the end of the mission.
@@ -554,11 +565,14 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
                    "gps": dict(Counter(kind(d["gps"]) for d in outputs))},
         "final_distance_m": round(d_true, 3),
         "wp_radius_m": radius,
-        "data_lost": 0,
+        "data_lost": sum(lost.values()),
+        "data_lost_by_kind": lost,
     }
     print(json.dumps(summary, indent=1))
     (tmp_path / "soak.json").write_text(json.dumps(summary, indent=1))
 
+    # Nothing persisted was lost.
+    assert sum(lost.values()) == 0, lost
     # The mission completed at the last waypoint, every item reached once, resumed after the
     # restart at the persisted item (not item 1).
     assert d_true <= radius + 0.2, f"the robot ended {d_true:.3f} m from the last waypoint"
