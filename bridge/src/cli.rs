@@ -125,6 +125,11 @@ pub struct DevicesArgs {
     /// run --config robot.toml --speedup N` and `[robot] simulated = true`.
     #[arg(long, default_value_t = 1.0)]
     pub speedup: f64,
+    /// A fault schedule: lines `AT_S COMMAND` (robot seconds, then any standard-input
+    /// command, e.g. `12.5 gps dropout 3`), each run when the robot's clock reaches AT_S and
+    /// answered on standard output as if typed; `#` starts a comment.
+    #[arg(long, value_name = "FILE")]
+    pub faults: Option<PathBuf>,
 }
 
 /// `tramline bench …`.

@@ -194,3 +194,51 @@ fn run_with_a_speedup_needs_simulated_devices() {
     );
     assert!(err.contains("simulated = true"), "{err}");
 }
+
+#[test]
+fn a_fault_schedule_runs_by_robot_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("faults.txt");
+    std::fs::write(
+        &file,
+        "# robot seconds, command\n1.0 gps dropout 0.5\n\n0.5 roboteq reject 1  # first\n",
+    )
+    .unwrap();
+    let d = Devices::start(&["--speedup", "10", "--faults", file.to_str().unwrap()]);
+    for _ in 0..3 {
+        d.line();
+    }
+    // In robot-time order, each at the step it was due (10 Hz: at 0.50 and 1.00 s).
+    assert_eq!(d.line(), "injected roboteq reject 1 at 0.50");
+    assert_eq!(d.line(), "injected gps dropout 0.5 at 1.00");
+}
+
+#[test]
+fn a_bad_fault_schedule_is_named_with_its_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("faults.txt");
+    std::fs::write(&file, "1 gps dropout 2\n2 compass spike 30\n").unwrap();
+    let out = Command::new(BIN)
+        .args(["devices", "--pty", "--faults"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(&format!(
+            "{}: line 2: say compass spike DEG COUNT",
+            file.display()
+        )),
+        "{err}"
+    );
+    std::fs::write(&file, "soon gps dropout 2\n").unwrap();
+    let out = Command::new(BIN)
+        .args(["devices", "--pty", "--faults"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("line 1: time \"soon\""), "{err}");
+}

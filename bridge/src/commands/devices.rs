@@ -40,12 +40,50 @@ pub fn main(a: &DevicesArgs) -> Result<()> {
         position: frame.to_local(home),
         heading_deg: a.heading,
     };
+    let schedule = match &a.faults {
+        Some(path) => load_schedule(path)?,
+        None => Vec::new(),
+    };
     let plant = Plant::new(&SimConfig::default(), frame, pose, a.seed)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .context("starting the runtime")?;
-    rt.block_on(serve(plant, a.link_dir.as_deref(), clock))
+    rt.block_on(serve(plant, a.link_dir.as_deref(), clock, schedule))
+}
+
+/// Reads a `--faults` schedule: `AT_S COMMAND` lines (blank lines and `#` comments skipped),
+/// each command checked as standard input would be; sorted by time (ties in file order).
+fn load_schedule(path: &Path) -> Result<Vec<(f64, String)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| InputError::File {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let bad = |message: String| InputError::File {
+            path: path.to_path_buf(),
+            message: format!("line {}: {message}", i + 1),
+        };
+        let (at, command) = line.split_once(char::is_whitespace).unwrap_or((line, ""));
+        let at_s = match at.parse::<f64>() {
+            Ok(t) if t.is_finite() && t >= 0.0 => t,
+            _ => {
+                return Err(bad(format!(
+                    "time {at:?}: give robot seconds (0 or more), then a command"
+                ))
+                .into());
+            }
+        };
+        parse_request(command).map_err(bad)?;
+        out.push((at_s, command.trim().to_string()));
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(out)
 }
 
 /// The `--help` text of `tramline devices`.
@@ -74,6 +112,8 @@ Faults (T is the world's robot time, seconds, when the fault was taken):
                            -> `injected roboteq reject COUNT at T`
   faults                   what the faults did so far -> `faults gps_epochs_without_fix N
                            compass_readings_spiked N roboteq_rejected N roboteq_pending N at T`
+--faults FILE runs such commands by robot time: lines `AT_S COMMAND` (e.g. `12.5 gps dropout
+3`), each answered as if typed when the clock reaches AT_S.
 DEVICE is gps, compass or roboteq. A refused command is answered `error: ...`.";
 
 /// The longest GPS dropout taken, robot seconds (a day).
@@ -234,7 +274,13 @@ async fn answer(
     }
 }
 
-async fn serve(mut plant: Plant, link_dir: Option<&Path>, clock: Clock) -> Result<()> {
+async fn serve(
+    mut plant: Plant,
+    link_dir: Option<&Path>,
+    clock: Clock,
+    schedule: Vec<(f64, String)>,
+) -> Result<()> {
+    let mut schedule: std::collections::VecDeque<(f64, String)> = schedule.into();
     let mut bench = match PtyBench::open_scaled(SimOptions::default(), link_dir, clock.speedup()) {
         Ok(b) => b,
         // A file of ours in the way: the user's input, refused with exit status 2.
@@ -300,6 +346,21 @@ async fn serve(mut plant: Plant, link_dir: Option<&Path>, clock: Clock) -> Resul
                     );
                     // The plant refuses only non-finite or backward times, excluded here.
                     let _ = plant.advance(now_s, applied);
+                }
+                // The schedule's commands due by now, answered as if typed.
+                let mut failed = None;
+                while let Some((at_s, command)) = schedule.front().cloned()
+                    && at_s <= now_s
+                {
+                    schedule.pop_front();
+                    let reply = answer(&command, &mut bench, &plant, &mut faults, now_s).await;
+                    if let Err(e) = say(&reply) {
+                        failed = Some(e);
+                        break;
+                    }
+                }
+                if let Some(e) = failed {
+                    break Err(e);
                 }
                 let utc_s = (UTC0_S + now_s).rem_euclid(86_400.0);
                 let mut epoch = GpsEpoch::new(utc_s, plant.gps());
