@@ -96,6 +96,19 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         .map(RobotToml::load)
         .transpose()
         .map_err(|e| InputError::Arg(e.to_string()))?;
+    if let (Some(r), Some(path)) = (&robot, &a.config)
+        && clock.speedup() != 1.0
+        && !r.robot.simulated
+    {
+        return Err(InputError::Arg(format!(
+            "--speedup {} with --config {}: real devices run in real time; a speedup needs \
+             simulated ports (`tramline devices --pty --speedup N`) and `simulated = true` in \
+             its [robot] section",
+            a.speedup,
+            path.display()
+        ))
+        .into());
+    }
     // Signing (docs/signing.md): a bad key file stops the run here, before any device starts.
     let signing = Signing::from_args(a.signing_key.as_deref(), a.require_signing, &state_dir)
         .map_err(|e| InputError::Arg(e.to_string()))?;
