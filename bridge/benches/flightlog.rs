@@ -4,11 +4,14 @@
 //! - `flightlog/per cycle`: everything `tramline run` does for the log in one control tick —
 //!   the replica's clone and step, the step's messages (input, output, fix, Map-panel fix,
 //!   heading, estimate, pose, guidance), the command, the event checks — into a live writer.
-//! - `flightlog/throughput`: 20 000 messages (a real step's output, about 700 bytes of JSON)
-//!   through the channel into zstd chunks on disk, the file finished (index, fsync) included.
-//! - `flightlog/throughput, a tick's mix`: the same for 2 000 ticks of a step's ten messages
+//! - `flightlog/throughput`: 200 000 messages (a real step's output, about 700 bytes of JSON)
+//!   through `LogHandle::log`, the channel and the writer thread into zstd chunks on disk,
+//!   from opening the file to finishing it (index, sidecar, fsync) — the path `tramline run`
+//!   takes, with its flush and fsync every 500 ms. 200 000 messages take seconds, so the
+//!   fsyncs of opening and finishing weigh on the figure no more than they would on a run.
+//! - `flightlog/throughput, a tick's mix`: the same for 20 000 ticks of a step's ten messages
 //!   (input, output, fix, Map-panel fix, heading, estimate, its Map-panel fix, pose, guidance,
-//!   command: 20 000 messages of 100–700 bytes).
+//!   command: 200 000 messages of 100–700 bytes).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -51,37 +54,49 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("flightlog");
     g.measurement_time(Duration::from_secs(5));
     {
-        let mut opts = LogOptions::new("bench", serde_json::json!({}));
-        opts.queue = 1 << 20;
-        let log =
-            FlightLog::start(Naming::Single(dir.path().join("cycle.mcap")), opts).expect("log");
-        let h = log.handle();
+        // Criterion runs the cycles back to back, faster than the writer drains them; a
+        // 10 Hz loop does not. So each sample gets its own log with room for all its messages
+        // (opening and finishing it untimed), and every message is written: none dropped.
         let mut k = 0usize;
         let mut replica = ap.clone();
+        let mut file = 0u32;
+        let (mut written, mut dropped) = (0u64, 0u64);
         g.bench_function("per cycle", |b| {
-            b.iter(|| {
-                let n = k % ins.len();
-                k += 1;
-                // The replica: a clone and a step, as the run loop's recorder does.
-                let mut r = black_box(&replica).clone();
-                let _ = r.step(&ins[n]);
-                if n == 0 {
-                    replica = ap.clone();
+            b.iter_custom(|iters| {
+                file += 1;
+                let mut opts = LogOptions::new("bench", serde_json::json!({}));
+                opts.queue = usize::try_from(iters).unwrap_or(usize::MAX / 16) * 10 + 1024;
+                let path = dir.path().join(format!("cycle{file}.mcap"));
+                let log = FlightLog::start(Naming::Single(path.clone()), opts).expect("log");
+                let h = log.handle();
+                let start = std::time::Instant::now();
+                for _ in 0..iters {
+                    let n = k % ins.len();
+                    k += 1;
+                    // The replica: a clone and a step, as the run loop's recorder does.
+                    let mut r = black_box(&replica).clone();
+                    let _ = r.step(&ins[n]);
+                    if n == 0 {
+                        replica = ap.clone();
+                    }
+                    record_step(&h, &frame, &ins[n], &outs[n], None);
+                    record_command(&h, ins[n].time_s, &outs[n].wheels);
                 }
-                record_step(&h, &frame, &ins[n], &outs[n], None);
-                record_command(&h, ins[n].time_s, &outs[n].wheels);
+                let t = start.elapsed();
+                let s = log.finish().expect("finish");
+                written += s.files.iter().map(|f| f.total).sum::<u64>();
+                dropped += s.dropped;
+                let _ = std::fs::remove_file(path);
+                t
             });
         });
-        let s = log.finish().expect("finish");
-        println!(
-            "per cycle: {} messages written, {} dropped",
-            s.files.iter().map(|f| f.total).sum::<u64>(),
-            s.dropped
-        );
+        println!("per cycle: {written} messages written, {dropped} dropped");
+        assert_eq!(dropped, 0);
     }
-    const N: u64 = 20_000;
+    const N: u64 = 200_000;
     g.throughput(Throughput::Elements(N));
     g.sample_size(10);
+    g.measurement_time(Duration::from_secs(20));
     let mut file = 0;
     g.bench_function("throughput", |b| {
         b.iter(|| {

@@ -8,7 +8,13 @@
 //! every task waits on a timer, so the replica runs as fast as the CPU allows with no
 //! real-time clock, and the drivers' timeouts (reply, watchdog, polling) never fire on a
 //! healthy stream.
+//!
+//! With a flight log, the drivers' three streams are tapped as in `tramline run`: every chunk
+//! of bytes read or written goes to `/raw/gps`, `/raw/compass` and `/raw/motors`, at the trial
+//! time of the tick that moved it.
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use anyhow::Context as _;
@@ -24,6 +30,8 @@ use crate::devices::simulators::compass::CompassSample;
 use crate::devices::simulators::gps::GpsEpoch;
 use crate::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
 use crate::devices::{CompassSource, GpsSource, MotorSink};
+use crate::flightlog::tap::{TapConnector, TimeFn};
+use crate::flightlog::{LogHandle, Topic};
 
 /// How long (paused-clock time) a tick waits for its bytes before going on without them.
 const WAIT: Duration = Duration::from_secs(5);
@@ -48,6 +56,8 @@ pub struct FullStack {
     sims: DeviceSims,
     devices: DriverDevices,
     max_mps: f64,
+    /// The trial time of the tick under way (`f64` bits), for the raw bytes' log times.
+    now: Arc<AtomicU64>,
     /// What went missing.
     pub stats: WireStats,
 }
@@ -60,6 +70,20 @@ impl FullStack {
     /// The runtime cannot start, or the devices do not get ready (compass configured,
     /// watchdog set).
     pub fn new(max_mps: f64) -> anyhow::Result<Self> {
+        Self::logged(max_mps, &LogHandle::disabled())
+    }
+
+    /// [`FullStack::new`], the drivers' bytes recorded to `log` (`/raw/gps`, `/raw/compass`,
+    /// `/raw/motors`; nothing when the log is disabled).
+    ///
+    /// # Errors
+    /// As [`FullStack::new`].
+    pub fn logged(max_mps: f64, log: &LogHandle) -> anyhow::Result<Self> {
+        let now = Arc::new(AtomicU64::new(0f64.to_bits()));
+        let time: TimeFn = {
+            let now = now.clone();
+            Arc::new(move || f64::from_bits(now.load(Ordering::Relaxed)))
+        };
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .start_paused(true)
@@ -68,9 +92,9 @@ impl FullStack {
         let (sims, mut devices) = rt.block_on(async {
             let (sims, ends) = bench::spawn_duplex(SimOptions::default());
             let devices = spawn_drivers(
-                ends.gps,
-                ends.compass,
-                ends.motors,
+                TapConnector::new(ends.gps, Topic::RawGps, log.clone(), time.clone()),
+                TapConnector::new(ends.compass, Topic::RawCompass, log.clone(), time.clone()),
+                TapConnector::new(ends.motors, Topic::RawMotors, log.clone(), time),
                 DriverOptions::default(),
             );
             (sims, devices)
@@ -83,6 +107,7 @@ impl FullStack {
             sims,
             devices,
             max_mps,
+            now,
             stats: WireStats::default(),
         })
     }
@@ -101,6 +126,7 @@ impl TrialIo for FullStack {
         compass: CompassReading,
         status: CompassStatus,
     ) -> (Option<GpsFix>, Option<CompassReading>) {
+        self.now.store(time_s.to_bits(), Ordering::Relaxed);
         let epoch = GpsEpoch::new((UTC0_S + time_s).rem_euclid(86_400.0), gps);
         let sample = CompassSample::new(compass, status);
         let (sims, devices) = (&self.sims, &mut self.devices);
@@ -121,6 +147,7 @@ impl TrialIo for FullStack {
     }
 
     fn actuate(&mut self, time_s: f64, wheels: &WheelCommand) -> WheelSpeeds {
+        self.now.store(time_s.to_bits(), Ordering::Relaxed);
         let _ = self.devices.send(time_s, *wheels);
         let want = if wheels.speeds().is_finite() {
             wheels.roboteq()

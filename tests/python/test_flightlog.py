@@ -155,6 +155,57 @@ def test_report_from_a_sim_log_equals_the_runs_own(tramline_bin, sim_out, tmp_pa
         assert (tmp_path / f).stat().st_size > 0
 
 
+def nmea_degrees(value: str, hemi: str) -> float:
+    """ddmm.mmmm (or dddmm.mmmm) and N/S/E/W as signed degrees."""
+    head, _, _ = value.partition(".")
+    d = int(head[:-2])
+    deg = d + float(value[len(head) - 2:]) / 60.0
+    return -deg if hemi in "SW" else deg
+
+
+def test_full_stack_sim_records_the_device_bytes(tramline_bin, tmp_path):
+    out = tmp_path / "fs"
+    p = run([tramline_bin, "sim", "--full-stack", "--lines", "1", "--length", "6", "--out", out])
+    assert "0 fixes, 0 headings and 0 commands went missing" in p.stdout, p.stdout
+    _, msgs = read_all(out / "flight.mcap")
+    check_messages(msgs)
+    raw = defaultdict(list)
+    for _, c, m in msgs:
+        if c.topic.startswith("/raw/"):
+            raw[c.topic].append(json.loads(m.data))
+    assert set(raw) == {"/raw/gps", "/raw/compass", "/raw/motors"}
+    for chunks in raw.values():
+        assert all(x["len"] == len(x["text"].encode()) > 0 for x in chunks)
+
+    def stream(topic, direction):
+        return "".join(x["text"] for x in raw[topic] if x["direction"] == direction)
+
+    # Every GGA the GPS simulator sent parses back to the fix the autopilot was given.
+    ggas = [s.split(",") for s in stream("/raw/gps", "rx").split("\r\n") if s.startswith("$GPGGA")]
+    fixes = [json.loads(m.data)["fix"] for _, c, m in msgs if c.topic == "/gps/fix"]
+    assert len(ggas) == len(fixes) > 50
+    for g, f in zip(ggas, fixes):
+        assert abs(nmea_degrees(g[2], g[3]) - f["position"]["lat_deg"]) < 1e-8
+        assert abs(nmea_degrees(g[4], g[5]) - f["position"]["lon_deg"]) < 1e-8
+    # Every $PTNTHPR heading is a heading the autopilot read (to the sentence's 0.1°).
+    hprs = [s.split(",") for s in stream("/raw/compass", "rx").split("\r\n")
+            if s.startswith("$PTNTHPR")]
+    readings = [json.loads(m.data)["reading"] for _, c, m in msgs if c.topic == "/compass/heading"]
+    assert len(hprs) == len(readings) > 50
+    for h, r in zip(hprs, readings):
+        assert abs(float(h[1]) - r["heading_deg"]) < 0.051
+    # The `!M` commands written to the RoboteQ are the logged wheel commands, in order.
+    sent = [tuple(map(int, m.groups()))
+            for m in re.finditer(r"!M (-?\d+) (-?\d+)\r", stream("/raw/motors", "tx"))]
+    logged = [tuple(json.loads(m.data)["roboteq"]) for _, c, m in msgs if c.topic == "/motors/command"]
+
+    def changes(xs):
+        return [x for i, x in enumerate(xs) if i == 0 or xs[i - 1] != x]
+
+    assert len(sent) >= len(changes(logged)) > 10
+    assert changes(sent)[: len(changes(logged))] == changes(logged)
+
+
 def test_a_bad_log_is_named(tramline_bin, tmp_path):
     bad = tmp_path / "x.mcap"
     bad.write_bytes(b"not an mcap file")
@@ -210,6 +261,25 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
     assert [line["line"] for line in rep["lines"]] == [1, 2]
     assert all(line["n"] >= 10 and line["mean_xte_cm"] < 30 for line in rep["lines"])
     assert rep["config"]["kind"] == "run"
+    # A field log off the paper's field: measured from the log, no paper columns.
+    assert rep["measured"] == "field_log" and "paper" not in rep["summary"]
+    table = run([tramline_bin, "report", path, "--out", tmp_path / "report2"]).stdout
+    assert "sim (paper)" not in table and " log " in table and "paper" not in table, table
+    # What-if: the simulated plant from the logged start on the logged legs, closed loop.
+    p = run([tramline_bin, "replay", path, "--guidance", "stanley", "--json"])
+    w = json.loads(p.stdout)["what_if"]
+    assert w["logged_ticks"] > 50
+    for k in ("simulated_logged", "simulated_changed"):
+        assert w[k]["measured"] == "what_if"
+        assert [line["line"] for line in w[k]["lines"]] == [1, 2]
+        assert w[k]["summary"]["completed"], k
+        assert all(line["mean_xte_cm"] < 30 for line in w[k]["lines"])
+    assert w["changed_config"]["guidance"] != w["logged_config"]["guidance"]
+    assert (w["simulated_changed"]["summary"]["mean_of_means_cm"]
+            != w["simulated_logged"]["summary"]["mean_of_means_cm"])
+    text = run([tramline_bin, "replay", path, "--guidance", "stanley"]).stdout
+    assert "what-if (simulated plant), the changed autopilot: stanley guidance" in text, text
+    assert text.count(" what-if ") >= 2 and "sim (paper)" not in text
     for f in ("tracks.csv", "tracks.geojson", "tracks.png"):
         assert (tmp_path / "report" / f).stat().st_size > 0
 

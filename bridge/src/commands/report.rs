@@ -11,7 +11,7 @@ use tramline_core::analysis::signed_xte_m;
 use tramline_core::autopilot::{AutopilotInput, AutopilotOutput};
 use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
 use tramline_core::kinematics::Pose;
-use tramline_core::mission::{Leg, Mission};
+use tramline_core::mission::{FieldPattern, Leg, Mission};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 use tramline_core::sim::Terrain;
 use tramline_core::trial::{TrialConfig, TrialRecord, TrialResult};
@@ -38,6 +38,36 @@ pub struct FromLog {
 
 /// Shortest leg of a field log counted as a line, metres.
 pub const MIN_LINE_M: f64 = 3.0;
+
+/// True when `lines` (local ends, in driving order) are the paper's field, so that its
+/// Table 2 is the comparison: at most its 18 lines, each of its length (30 m, within 1 m),
+/// each next one its spacing (0.70 m, within 0.10 m) from the last and driven the other way
+/// ([`FieldPattern::paper`]'s serpentine).
+pub fn is_paper_field(lines: &[(En, En)]) -> bool {
+    // Only the pattern's shape is used, not where it starts.
+    let p = FieldPattern::paper(LatLon {
+        lat_deg: 0.0,
+        lon_deg: 0.0,
+    });
+    if lines.is_empty() || lines.len() > p.lines as usize {
+        return false;
+    }
+    let unit = |(a, b): (En, En)| {
+        let d = distance_m(a, b);
+        ((b.east_m - a.east_m) / d, (b.north_m - a.north_m) / d)
+    };
+    let lengths_fit = lines
+        .iter()
+        .all(|&(a, b)| (distance_m(a, b) - p.length_m).abs() <= 1.0);
+    lengths_fit
+        && lines.windows(2).all(|w| {
+            let (u, v) = (unit(w[0]), unit(w[1]));
+            let opposite = u.0 * v.0 + u.1 * v.1 < -0.99;
+            let apart = signed_xte_m(w[1].0, w[0].0, w[0].1)
+                .is_ok_and(|x| (x.abs() - p.spacing_m).abs() <= 0.10);
+            opposite && apart
+        })
+}
 
 /// The report of `log`.
 ///
@@ -239,7 +269,14 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
         });
     }
     let result = lines::result_with(&ticks, |_| Terrain::Smooth, false)?;
-    let mut report = Report::from_trial(log.configuration()?, &result);
+    let driven: Vec<(En, En)> = numbered
+        .iter()
+        .zip(&local)
+        .filter(|(l, _)| l.line.is_some())
+        .map(|(_, e)| *e)
+        .collect();
+    let paper_field = is_paper_field(&driven);
+    let mut report = Report::from_trial(log.configuration()?, &result).field_log(paper_field);
     for l in &mut report.lines {
         // The field's terrain is not known; what the robot's GPS saw is the measure itself.
         l.terrain = None;
@@ -247,9 +284,17 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
     }
     report.summary.gps_mean_of_means_cm = None;
     let title = format!(
-        "Tramline field log: {} lines — mean of means {:.2} cm (paper 4.14 cm)",
+        "Tramline field log: {} lines — mean of means {:.2} cm{}",
         report.lines.len(),
-        report.summary.mean_of_means_cm
+        report.summary.mean_of_means_cm,
+        report
+            .summary
+            .paper
+            .as_ref()
+            .map_or(String::new(), |p| format!(
+                " (paper {:.2} cm)",
+                p.mean_of_means_cm
+            ))
     );
     Ok(FromLog {
         report,
@@ -290,4 +335,46 @@ pub fn main(a: &ReportArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    fn local(p: &FieldPattern) -> Vec<(En, En)> {
+        let frame = EnuFrame::new(p.start).unwrap();
+        p.line_ends()
+            .unwrap()
+            .into_iter()
+            .map(|(a, b)| (frame.to_local(a), frame.to_local(b)))
+            .collect()
+    }
+
+    #[test]
+    fn the_papers_field_is_recognised_and_other_fields_are_not() {
+        let home = LatLon::new(36.94, 30.84).unwrap();
+        let paper = FieldPattern::paper(home);
+        assert!(is_paper_field(&local(&paper)));
+        // Its first three lines, at another bearing, still are.
+        let mut part = paper;
+        part.lines = 3;
+        part.bearing_deg = 37.0;
+        assert!(is_paper_field(&local(&part)));
+        // 10 m lines, 1 m apart, or more lines than the paper drove, are not.
+        let mut short = paper;
+        short.length_m = 10.0;
+        assert!(!is_paper_field(&local(&short)));
+        let mut wide = paper;
+        wide.spacing_m = 1.0;
+        assert!(!is_paper_field(&local(&wide)));
+        let mut many = paper;
+        many.lines = 19;
+        assert!(!is_paper_field(&local(&many)));
+        // Two lines driven the same way are not the serpentine.
+        let l = local(&paper);
+        assert!(!is_paper_field(&[l[0], l[2]]));
+        assert!(!is_paper_field(&[]));
+    }
 }

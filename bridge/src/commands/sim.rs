@@ -355,7 +355,7 @@ pub fn main(a: &SimArgs) -> Result<()> {
         .map_or_else(LogHandle::disabled, FlightLog::handle);
     let started = std::time::Instant::now();
     let (result, records, wire) = if a.full_stack {
-        let mut io = FullStack::new(cfg.autopilot.max_wheel_speed_mps)?;
+        let mut io = FullStack::logged(cfg.autopilot.max_wheel_speed_mps, &log)?;
         let (result, records) = run_logged(&cfg, &mut io, !a.json, &log)?;
         io.shutdown();
         (result, records, Some(io.stats))

@@ -22,6 +22,11 @@ use serde::Serialize;
 
 pub use writer::{FlightLog, LogOptions, LogSummary, Rotation};
 
+thread_local! {
+    /// The serialisation buffer of [`LogHandle::log_at`], one per thread.
+    static SCRATCH: std::cell::RefCell<Vec<u8>> = std::cell::RefCell::new(Vec::with_capacity(4096));
+}
+
 /// Messages the channel to the writer holds before the loop's `try_send` starts dropping.
 pub const QUEUE: usize = 65_536;
 
@@ -154,7 +159,8 @@ impl Topic {
     }
 
     fn index(self) -> usize {
-        Topic::ALL.iter().position(|t| *t == self).unwrap_or(0)
+        // The declaration order is the order of `ALL` (checked by a test).
+        self as usize
     }
 }
 
@@ -235,14 +241,19 @@ impl LogHandle {
     }
 
     /// Records `msg` on `topic` at Unix-epoch nanoseconds `time_ns`.
+    ///
+    /// The JSON is written into a buffer kept per thread (no growth on the way), then copied
+    /// once into the message's own allocation for the channel.
     pub fn log_at<T: Serialize + ?Sized>(&self, topic: Topic, time_ns: u64, msg: &T) {
         let Some(tx) = &self.tx else { return };
-        let data = match serde_json::to_vec(msg) {
-            Ok(d) => d,
-            Err(_) => {
-                self.counters.unserialisable.fetch_add(1, Ordering::Relaxed);
-                return;
-            }
+        let data = SCRATCH.with(|b| {
+            let mut b = b.borrow_mut();
+            b.clear();
+            serde_json::to_writer(&mut *b, msg).map(|()| b.as_slice().to_vec())
+        });
+        let Ok(data) = data else {
+            self.counters.unserialisable.fetch_add(1, Ordering::Relaxed);
+            return;
         };
         let entry = Entry {
             topic,
@@ -366,24 +377,117 @@ pub struct FoxLog<'a> {
     pub line: u32,
 }
 
+/// A point or vector in `foxglove.PoseInFrame`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Xyz {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+}
+
+/// A quaternion in `foxglove.PoseInFrame`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Quaternion {
+    /// x.
+    pub x: f64,
+    /// y.
+    pub y: f64,
+    /// z.
+    pub z: f64,
+    /// w.
+    pub w: f64,
+}
+
+/// The pose of `foxglove.PoseInFrame`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Pose3 {
+    /// Metres.
+    pub position: Xyz,
+    /// The rotation.
+    pub orientation: Quaternion,
+}
+
+/// `foxglove.PoseInFrame`.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PoseInFrame {
+    /// When.
+    pub timestamp: FoxTime,
+    /// The frame (`enu`).
+    pub frame_id: &'static str,
+    /// The pose.
+    pub pose: Pose3,
+}
+
 /// `foxglove.PoseInFrame` of a heading (degrees clockwise from north) and an east–north
 /// position, in frame `enu` (x east, y north, z up).
-pub fn pose_in_frame(
-    time_ns: u64,
-    east_m: f64,
-    north_m: f64,
-    heading_deg: f64,
-) -> serde_json::Value {
+pub fn pose_in_frame(time_ns: u64, east_m: f64, north_m: f64, heading_deg: f64) -> PoseInFrame {
     // Yaw about z, counter-clockwise from east.
     let yaw = (90.0 - heading_deg).to_radians();
-    serde_json::json!({
-        "timestamp": FoxTime::from_ns(time_ns),
-        "frame_id": "enu",
-        "pose": {
-            "position": {"x": east_m, "y": north_m, "z": 0.0},
-            "orientation": {"x": 0.0, "y": 0.0, "z": (yaw / 2.0).sin(), "w": (yaw / 2.0).cos()}
-        }
-    })
+    PoseInFrame {
+        timestamp: FoxTime::from_ns(time_ns),
+        frame_id: "enu",
+        pose: Pose3 {
+            position: Xyz {
+                x: east_m,
+                y: north_m,
+                z: 0.0,
+            },
+            orientation: Quaternion {
+                x: 0.0,
+                y: 0.0,
+                z: (yaw / 2.0).sin(),
+                w: (yaw / 2.0).cos(),
+            },
+        },
+    }
+}
+
+/// `/gps/fix` (`tramline.GpsFix`).
+#[derive(Debug, Serialize)]
+struct FixMsg<'a> {
+    time_s: f64,
+    fix: &'a tramline_core::sensors::GpsFix,
+}
+
+/// `/compass/heading` (`tramline.CompassReading`).
+#[derive(Debug, Serialize)]
+struct CompassMsg<'a> {
+    time_s: f64,
+    reading: &'a tramline_core::sensors::CompassReading,
+}
+
+/// `/nav/estimate` (`tramline.Estimate`).
+#[derive(Debug, Serialize)]
+struct EstimateMsg<'a> {
+    time_s: f64,
+    estimate: &'a tramline_core::estimate::Estimate,
+    position: tramline_core::geo::LatLon,
+}
+
+/// `/guidance/command` (`tramline.Guidance`).
+#[derive(Debug, Serialize)]
+struct GuidanceMsg {
+    time_s: f64,
+    state: tramline_core::autopilot::AutopilotState,
+    leg_index: usize,
+    line: Option<u32>,
+    leg_start: Option<tramline_core::geo::LatLon>,
+    leg_end: Option<tramline_core::geo::LatLon>,
+    heading_error_deg: Option<f64>,
+    xte_m: Option<f64>,
+    distance_to_target_m: Option<f64>,
+    azimuth_deg: Option<f64>,
+}
+
+/// `/motors/command` (`tramline.MotorCommand`).
+#[derive(Debug, Serialize)]
+struct CommandMsg<'a> {
+    time_s: f64,
+    wheels: &'a tramline_core::autopilot::WheelCommand,
+    roboteq: [i32; 2],
 }
 
 /// Records one autopilot step: its input and output, the samples it got (also for the Map
@@ -404,11 +508,7 @@ pub fn record_step(
     log.log_at(Topic::AutopilotInput, ns, input);
     log.log_at(Topic::AutopilotOutput, ns, out);
     if let Some(f) = &input.gps {
-        log.log_at(
-            Topic::GpsFix,
-            ns,
-            &serde_json::json!({"time_s": t, "fix": f}),
-        );
+        log.log_at(Topic::GpsFix, ns, &FixMsg { time_s: t, fix: f });
         log.log_at(
             Topic::GpsLocation,
             ns,
@@ -419,7 +519,10 @@ pub fn record_step(
         log.log_at(
             Topic::CompassHeading,
             ns,
-            &serde_json::json!({"time_s": t, "reading": c}),
+            &CompassMsg {
+                time_s: t,
+                reading: c,
+            },
         );
     }
     if let Some(e) = &out.estimate {
@@ -427,7 +530,11 @@ pub fn record_step(
         log.log_at(
             Topic::NavEstimate,
             ns,
-            &serde_json::json!({"time_s": t, "estimate": e, "position": p}),
+            &EstimateMsg {
+                time_s: t,
+                estimate: e,
+                position: p,
+            },
         );
         log.log_at(
             Topic::NavLocation,
@@ -450,18 +557,18 @@ pub fn record_step(
     log.log_at(
         Topic::GuidanceCommand,
         ns,
-        &serde_json::json!({
-            "time_s": t,
-            "state": out.state,
-            "leg_index": out.leg_index,
-            "line": out.line,
-            "leg_start": leg.map(|l| frame.to_geodetic(l.0)),
-            "leg_end": leg.map(|l| frame.to_geodetic(l.1)),
-            "heading_error_deg": tr.map(|x| x.heading_error_deg),
-            "xte_m": tr.map(|x| x.xte_m),
-            "distance_to_target_m": tr.map(|x| x.distance_to_target_m),
-            "azimuth_deg": tr.map(|x| x.azimuth_deg),
-        }),
+        &GuidanceMsg {
+            time_s: t,
+            state: out.state,
+            leg_index: out.leg_index,
+            line: out.line,
+            leg_start: leg.map(|l| frame.to_geodetic(l.0)),
+            leg_end: leg.map(|l| frame.to_geodetic(l.1)),
+            heading_error_deg: tr.map(|x| x.heading_error_deg),
+            xte_m: tr.map(|x| x.xte_m),
+            distance_to_target_m: tr.map(|x| x.distance_to_target_m),
+            azimuth_deg: tr.map(|x| x.azimuth_deg),
+        },
     );
 }
 
@@ -474,7 +581,11 @@ pub fn record_command(log: &LogHandle, t_s: f64, w: &tramline_core::autopilot::W
     log.log(
         Topic::MotorsCommand,
         t_s,
-        &serde_json::json!({"time_s": t_s, "wheels": w, "roboteq": [l, r]}),
+        &CommandMsg {
+            time_s: t_s,
+            wheels: w,
+            roboteq: [l, r],
+        },
     );
 }
 
@@ -496,4 +607,17 @@ pub fn record_text(log: &LogHandle, t_s: f64, level: u8, name: &str, message: &s
             line: 0,
         },
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_topics_index_is_its_place_in_all() {
+        for (i, t) in Topic::ALL.iter().enumerate() {
+            assert_eq!(t.index(), i, "{}", t.name());
+            assert_eq!(Topic::from_name(t.name()), Some(*t));
+        }
+    }
 }

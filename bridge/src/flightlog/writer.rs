@@ -272,6 +272,8 @@ impl Part {
             .with_context(|| format!("opening {} for fsync", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1: the fastest of zstd's levels, about half the time of the default (3).
+            .compression_level(1)
             // zstd on this thread: no worker threads competing with the control loop.
             .compression_threads(0)
             .profile("")
