@@ -3,7 +3,9 @@
 //!
 //! - `flightlog/per cycle`: everything `tramline run` does for the log in one control tick —
 //!   the replica's clone and step, the step's messages (input, output, fix, Map-panel fix,
-//!   heading, estimate, pose, guidance), the command, the event checks — into a live writer.
+//!   heading, estimate, pose, guidance), the command — into a live writer; each sample has a
+//!   log of its own with room for all its messages, so none is dropped (criterion runs the
+//!   cycles back to back, faster than the writer drains them; the 10 Hz loop does not).
 //! - `flightlog/throughput`: 200 000 messages (a real step's output, about 700 bytes of JSON)
 //!   through `LogHandle::log`, the channel and the writer thread into zstd chunks on disk,
 //!   from opening the file to finishing it (index, sidecar, fsync) — the path `tramline run`

@@ -272,7 +272,8 @@ impl Part {
             .with_context(|| format!("opening {} for fsync", path.display()))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
-            // Level 1: the fastest of zstd's levels, about half the time of the default (3).
+            // Level 1, zstd's fastest positive level (0, the crate's default, is zstd's 3): zstd
+            // was most of the writer's time at 3 (docs/flightlog.md, "Benchmark").
             .compression_level(1)
             // zstd on this thread: no worker threads competing with the control loop.
             .compression_threads(0)
