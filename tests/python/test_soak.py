@@ -20,7 +20,8 @@ running. Asserted, with numbers:
   mission item for item, before and after the kill;
 - the killed log is recoverable (`tramline log recover`, then the Python mcap reader), with
   messages up to within 1 s of wall time (10 s of robot time) of the last telemetry seen;
-- every failsafe that should have triggered did, found in the logs: the GPS dropout's
+- every failsafe that should have triggered did, found in the logs (the /vehicle/event
+  failsafe records: gps, compass and motors triggered and cleared; no gcs, battery or fence): the GPS dropout's
   "Failsafe: GPS lost: HOLD" and "Sensors back: resuming AUTO", the spiked compass readings
   rejected by the filter's innovation gate, the RoboteQ's `-` answers (counted in /raw/motors)
   and its "rejected (-), motors stopped" / "answering again" notices, the compass port's
@@ -537,6 +538,13 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     lost_in_flush = sorted(set(range(1, persisted)) - set(reached(t1)))
     gps_holds = [h for what, h in holds1 + holds2 if what == "GPS lost"]
     long_gps_holds = [h for h in gps_holds if h >= 2.0]
+    # The failsafe events of the flight logs (docs/run.md "Failsafes"): each trigger, by name.
+    failsafes = Counter(d["which"] for t, _, d in log1 + log2
+                        if t == "/vehicle/event" and d.get("kind") == "failsafe"
+                        and d.get("action") != "cleared")
+    cleared = Counter(d["which"] for t, _, d in log1 + log2
+                      if t == "/vehicle/event" and d.get("kind") == "failsafe"
+                      and d.get("action") == "cleared")
 
     summary = {
         "speedup": SPEEDUP,
@@ -557,6 +565,7 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
             "compass_port_back": both.count("Compass port back"),
             "restart_resumed_at_item": resumed_at,
         },
+        "failsafe_events": {"triggered": dict(failsafes), "cleared": dict(cleared)},
         "reached": {"before_kill": reached(t1), "after_restart": reached(t2),
                     "before_kill_not_in_log": lost_in_flush},
         "log": {"recovered_messages": n_recovered, "last_robot_s": last_robot_s,
@@ -595,6 +604,13 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     # fixes late by 1 s of robot time (0.1 s of wall time) on a loaded machine, resumed at
     # once. Every hold resumed AUTO.
     assert world_faults["gps_epochs_without_fix"] == 50, world_faults  # 5 s at 10 Hz
+    # Each failsafe the faults call for is a logged event, and each one triggered was cleared
+    # (the mission went on); the ground station's heartbeats, the battery and the fence were
+    # never at fault, so their failsafes never triggered.
+    assert failsafes["gps"] >= 1 and failsafes["compass"] >= 1, failsafes
+    assert failsafes["motors"] >= 1, failsafes  # the RoboteQ's rejected commands: stop
+    assert all(cleared[k] >= 1 for k in failsafes), (failsafes, cleared)
+    assert not set(failsafes) & {"gcs", "battery_low", "battery_critical", "fence"}, failsafes
     assert len(long_gps_holds) == 1 and long_gps_holds[0] <= 10.0, gps_holds
     assert summary["recoveries"]["resumed_auto"] == len(holds1) + len(holds2), both
     # The spike: 5 readings 40 degrees off; those the bridge took (it keeps the latest per
