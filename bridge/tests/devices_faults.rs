@@ -5,66 +5,16 @@
 //! `simulated = true`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::process::{Command, Stdio};
+use std::io::{Read, Write};
+use std::process::Command;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_tramline");
 
-struct Devices {
-    child: std::process::Child,
-    stdin: std::process::ChildStdin,
-    lines: mpsc::Receiver<String>,
-}
-
-impl Devices {
-    fn start(args: &[&str]) -> Self {
-        let mut child = Command::new(BIN)
-            .args(["devices", "--pty", "--seed", "2"])
-            .args(args)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
-        let stdin = child.stdin.take().unwrap();
-        let out = BufReader::new(child.stdout.take().unwrap());
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in out.lines() {
-                let Ok(line) = line else { break };
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
-        Self {
-            child,
-            stdin,
-            lines,
-        }
-    }
-
-    fn line(&self) -> String {
-        self.lines
-            .recv_timeout(Duration::from_secs(10))
-            .expect("no line from tramline devices within 10 s")
-    }
-
-    fn ask(&mut self, command: &str) -> String {
-        writeln!(self.stdin, "{command}").unwrap();
-        self.stdin.flush().unwrap();
-        self.line()
-    }
-}
-
-impl Drop for Devices {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
+#[path = "support/devices.rs"]
+mod support;
+use support::Devices;
 
 /// GGA fix-quality fields read from `port` on a thread, one per GGA, until `done` says so
 /// (or 20 s pass).
@@ -102,7 +52,7 @@ fn field(answer: &str, name: &str) -> u64 {
 
 #[test]
 fn faults_are_injected_acknowledged_and_counted() {
-    let mut d = Devices::start(&["--speedup", "10"]);
+    let mut d = Devices::start(&["--seed", "2", "--speedup", "10"]);
     let gps = d.line().split_once(' ').unwrap().1.to_string();
     let _compass = d.line();
     let roboteq = d.line().split_once(' ').unwrap().1.to_string();
@@ -204,7 +154,14 @@ fn a_fault_schedule_runs_by_robot_time() {
         "# robot seconds, command\n1.0 gps dropout 0.5\n\n0.5 roboteq reject 1  # first\n",
     )
     .unwrap();
-    let d = Devices::start(&["--speedup", "10", "--faults", file.to_str().unwrap()]);
+    let d = Devices::start(&[
+        "--seed",
+        "2",
+        "--speedup",
+        "10",
+        "--faults",
+        file.to_str().unwrap(),
+    ]);
     for _ in 0..3 {
         d.line();
     }

@@ -17,15 +17,12 @@ programs are stopped in `finally`.
 
 import math
 import os
-import queue
-import signal
-import subprocess
-import threading
 import time
 
 import pytest
 
 from mavlink_helpers import HOME, Bridge, mavlink, offset, waypoint
+from pty_world import PtyWorld
 
 MODE_HOLD, MODE_AUTO = 4, 10
 
@@ -34,67 +31,6 @@ def distance_m(lat1, lon1, lat2, lon2):
     n = (lat2 - lat1) * 111_132.954
     e = (lon2 - lon1) * 111_319.488 * math.cos(math.radians(lat1))
     return math.hypot(n, e)
-
-
-class Devices:
-    """A running `tramline devices --pty --link-dir DIR`, talked to through its stdin/stdout."""
-
-    def __init__(self, binary, link_dir, log):
-        self.link_dir = link_dir
-        self.log = log
-        logf = open(log, "ab")
-        self.proc = subprocess.Popen(
-            [str(binary), "devices", "--pty", "--link-dir", str(link_dir), "--seed", "1"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=logf, text=True, bufsize=1,
-        )
-        logf.close()
-        self.lines = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
-        self.paths = {}
-        try:
-            for _ in range(3):
-                name, path = self.line(20.0).split(" ", 1)
-                self.paths[name] = path
-        except BaseException:
-            self.stop()
-            raise
-
-    def _pump(self):
-        for line in self.proc.stdout:
-            self.lines.put(line.rstrip("\n"))
-        self.lines.put(None)
-
-    def line(self, timeout):
-        try:
-            got = self.lines.get(timeout=timeout)
-        except queue.Empty:
-            raise AssertionError(f"tramline devices said nothing for {timeout} s") from None
-        assert got is not None, f"tramline devices ended; log:\n{self.log.read_text()}"
-        return got
-
-    def ask(self, command, timeout=10.0):
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-        return self.line(timeout)
-
-    def where(self):
-        """The simulated robot's true (lat, lon, heading)."""
-        word, lat, lon, hdg = self.ask("where").split()
-        assert word == "robot"
-        return float(lat), float(lon), float(hdg)
-
-    def link(self, name):
-        return os.path.join(self.link_dir, name)
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        return self.proc.returncode
 
 
 def robot_toml(link_dir):
@@ -135,7 +71,7 @@ def mission():
 @pytest.fixture
 def rig(tramline_bin, tmp_path):
     links = tmp_path / "links"
-    devices = Devices(tramline_bin, links, tmp_path / "devices.log")
+    devices = PtyWorld(tramline_bin, links, tmp_path / "devices.log")
     bridge = None
     try:
         # The links exist before the bridge starts, each pointing at the printed pty.

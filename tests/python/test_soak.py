@@ -33,11 +33,9 @@ every process is stopped by the fixture's finalizer, also on failure.
 
 import json
 import math
-import queue
 import re
 import signal
 import subprocess
-import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -48,6 +46,7 @@ from mcap.reader import make_reader
 from conftest import free_port
 from lossy_proxy import LossyProxy
 from mavlink_helpers import HOME, mavlink, mavutil, offset, waypoint
+from pty_world import PtyWorld
 
 SPEEDUP = 10.0
 MODE_AUTO = 10
@@ -89,71 +88,6 @@ def distance_m(lat1, lon1, lat2, lon2):
     n = (lat2 - lat1) * 111_132.954
     e = (lon2 - lon1) * 111_319.488 * math.cos(math.radians(lat1))
     return math.hypot(n, e)
-
-
-class World:
-    """`tramline devices --pty --speedup SPEEDUP`, talked to through its stdin/stdout."""
-
-    def __init__(self, binary, link_dir, log):
-        self.log = log
-        with open(log, "ab") as logf:
-            self.proc = subprocess.Popen(
-                [str(binary), "devices", "--pty", "--link-dir", str(link_dir), "--seed", "1",
-                 "--speedup", str(SPEEDUP)],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=logf, text=True,
-                bufsize=1)
-        self.lines = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
-        try:
-            for _ in range(3):
-                self.line(20.0)
-        except BaseException:
-            self.stop()
-            raise
-
-    def _pump(self):
-        for line in self.proc.stdout:
-            self.lines.put(line.rstrip("\n"))
-        self.lines.put(None)
-
-    def line(self, timeout):
-        try:
-            got = self.lines.get(timeout=timeout)
-        except queue.Empty:
-            raise AssertionError(f"tramline devices said nothing for {timeout} s") from None
-        assert got is not None, f"tramline devices ended; log:\n{self.log.read_text()}"
-        return got
-
-    def ask(self, command, timeout=10.0):
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-        return self.line(timeout)
-
-    def where(self):
-        """The simulated robot's true (lat, lon, heading)."""
-        word, lat, lon, hdg = self.ask("where").split()
-        assert word == "robot"
-        return float(lat), float(lon), float(hdg)
-
-    def stop(self):
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout=10)
-        return self.proc.returncode
-
-    def inject(self, command):
-        answer = self.ask(command)
-        assert answer.startswith(f"injected {command} at "), (command, answer)
-        return float(answer.rsplit(" ", 1)[1])
-
-    def faults(self):
-        words = self.ask("faults").split()
-        assert words[0] == "faults", words
-        return {words[i]: int(words[i + 1]) for i in range(1, len(words) - 2, 2)}
 
 
 class Link:
@@ -310,7 +244,7 @@ def soak(tramline_bin, tmp_path):
     links, state = tmp_path / "links", tmp_path / "state"
     toml = tmp_path / "robot.toml"
     toml.write_text(robot_toml(links))
-    world = World(tramline_bin, links, tmp_path / "devices.log")
+    world = PtyWorld(tramline_bin, links, tmp_path / "devices.log", speedup=SPEEDUP)
     port = free_port()
     bridge = BridgeProc(tramline_bin, toml, state, port)
     proxy = link = None
