@@ -42,3 +42,32 @@ pub fn chunks(stream: &[u8], seed: u8) -> impl Iterator<Item = &[u8]> {
         Some(a)
     })
 }
+
+/// The decoder targets' check: `data`'s first byte seeds the chunk sizes and the rest is the
+/// stream, fed to one decoder (`new`) whole and to another in [`chunks`]; the chunking must not
+/// change what they decode nor what they count. Returns the stream (`None`: no data).
+pub fn check_chunking<D, T: std::fmt::Debug, S: std::fmt::Debug>(
+    data: &[u8],
+    new: fn() -> D,
+    feed: fn(&mut D, &[u8]) -> Vec<T>,
+    stats: for<'a> fn(&'a D) -> &'a S,
+) -> Option<&[u8]> {
+    let (&seed, stream) = data.split_first()?;
+    let mut whole = new();
+    let all = feed(&mut whole, stream);
+    let mut split = new();
+    let mut got = Vec::new();
+    for chunk in chunks(stream, seed) {
+        got.extend(feed(&mut split, chunk));
+    }
+    assert_eq!(
+        format!("{all:?}"),
+        format!("{got:?}"),
+        "chunking changed the result"
+    );
+    assert_eq!(
+        format!("{:?}", stats(&whole)),
+        format!("{:?}", stats(&split))
+    );
+    Some(stream)
+}

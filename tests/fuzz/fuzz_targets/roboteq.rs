@@ -4,32 +4,20 @@
 
 use libfuzzer_sys::fuzz_target;
 use tramline_bridge::devices::roboteq::{Reply, RoboteqDecoder, parse_reply};
-use tramline_fuzz_common::chunks;
+use tramline_fuzz_common::check_chunking;
 
 #[path = "common.rs"]
 mod tramline_fuzz_common;
 
 fuzz_target!(|data: &[u8]| {
-    // The first byte seeds the chunk sizes; the rest is the stream.
-    let Some((&seed, stream)) = data.split_first() else {
+    let Some(stream) = check_chunking(
+        data,
+        RoboteqDecoder::new,
+        RoboteqDecoder::feed,
+        RoboteqDecoder::stats,
+    ) else {
         return;
     };
-    let mut whole = RoboteqDecoder::new();
-    let all = whole.feed(stream);
-    let mut split = RoboteqDecoder::new();
-    let mut got = Vec::new();
-    for chunk in chunks(stream, seed) {
-        got.extend(split.feed(chunk));
-    }
-    assert_eq!(
-        format!("{all:?}"),
-        format!("{got:?}"),
-        "chunking changed the result"
-    );
-    assert_eq!(
-        format!("{:?}", whole.stats()),
-        format!("{:?}", split.stats())
-    );
     // Each line of the input straight into `parse_reply` too (the decoder only passes it
     // printable lines; the parser is public and takes any text).
     for line in String::from_utf8_lossy(stream).split('\r') {
