@@ -114,6 +114,10 @@ pub struct ReplayArgs {
     /// Another cruise speed, m/s.
     #[arg(long)]
     pub speed: Option<f64>,
+    /// Field logs: the what-if is driven on this many simulated grounds (seeds 1…N), and its
+    /// spread printed beside the logged run.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub grounds: u32,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

@@ -356,6 +356,98 @@ pub fn fit_five_coefficient(
     .validate()
 }
 
+/// The least reciprocal condition number [`fit_deviation`] fits a fuller model at: 0.1, ten
+/// times [`MIN_RCOND`]. Samples from a field lie in a few directions with a few degrees of
+/// scatter, and that scatter alone gives a condition of a few hundredths to a model the
+/// directions cannot determine (two opposite directions and `sin θ`, say).
+pub const FIT_DEVIATION_MIN_RCOND: f64 = 0.1;
+
+/// Fits as many terms of the 5-coefficient model as the samples' headings determine: all five
+/// ([`fit_five_coefficient`]); else `A + B sin θ + C cos θ` (D = E = 0), which three
+/// directions determine, e.g. a line driven both ways and a headland between; else the
+/// constant `A` alone (one direction, or two opposite ones). Each step down is taken when the
+/// fuller fit's reciprocal condition number is below [`FIT_DEVIATION_MIN_RCOND`].
+///
+/// This is what a field log gives: `tramline replay` pairs the compass readings with the
+/// GPS track's course while driving straight, over the few directions a mission drives.
+///
+/// ```
+/// use tramline_core::calibrate::{fit_deviation, FiveCoefficient, HeadingAzimuth};
+/// let truth = FiveCoefficient { a_deg: 9.0, b_deg: 1.5, c_deg: -0.5, ..Default::default() };
+/// // North, east and south only: the 2θ terms cannot be told apart, A, B and C can.
+/// let samples: Vec<_> = [0.0, 90.0, 180.0, 0.0, 90.0, 180.0]
+///     .iter()
+///     .map(|&t: &f64| HeadingAzimuth::new(t + truth.deviation_deg(t), t).unwrap())
+///     .collect();
+/// let fit = fit_deviation(&samples)?;
+/// assert!((fit.a_deg - 9.0).abs() < 1e-9 && (fit.b_deg - 1.5).abs() < 1e-9);
+/// assert_eq!((fit.d_deg, fit.e_deg), (0.0, 0.0));
+/// # Ok::<(), tramline_core::calibrate::CalibrationError>(())
+/// ```
+///
+/// # Errors
+///
+/// [`CalibrationError::TooFewSamples`] without a sample, [`CalibrationError::Invalid`] for a
+/// non-finite angle.
+pub fn fit_deviation(samples: &[HeadingAzimuth]) -> Result<FiveCoefficient, CalibrationError> {
+    if samples.is_empty() {
+        return Err(CalibrationError::TooFewSamples { needed: 1, got: 0 });
+    }
+    for s in samples {
+        s.validate()?;
+    }
+    if samples.len() >= 5 {
+        let mut normal = Matrix5::<f64>::zeros();
+        for s in samples {
+            let t = s.azimuth_deg.to_radians();
+            let (s1, c1) = t.sin_cos();
+            let (s2, c2) = (2.0 * t).sin_cos();
+            let row = Vector5::new(1.0, s1, c1, s2, c2);
+            normal += row * row.transpose();
+        }
+        if reciprocal_condition(&normal) >= FIT_DEVIATION_MIN_RCOND
+            && let Ok(f) = fit_five_coefficient(samples)
+        {
+            return Ok(f);
+        }
+    }
+    // A + B sin θ + C cos θ, by the normal equations with the same conditioning check.
+    if samples.len() >= 3 {
+        let mut normal = nalgebra::Matrix3::<f64>::zeros();
+        let mut rhs = nalgebra::Vector3::<f64>::zeros();
+        for s in samples {
+            let (s1, c1) = s.azimuth_deg.to_radians().sin_cos();
+            let row = nalgebra::Vector3::new(1.0, s1, c1);
+            normal += row * row.transpose();
+            rhs += row * difference_deg(*s);
+        }
+        let rcond = match normal.try_symmetric_eigen(f64::EPSILON, 10_000) {
+            Some(e) if e.eigenvalues.max() > 0.0 => {
+                (e.eigenvalues.min().max(0.0) / e.eigenvalues.max()).sqrt()
+            }
+            _ => 0.0,
+        };
+        if rcond >= FIT_DEVIATION_MIN_RCOND
+            && let Some(c) = normal.cholesky()
+        {
+            let x = c.solve(&rhs);
+            return FiveCoefficient {
+                a_deg: x.x,
+                b_deg: x.y,
+                c_deg: x.z,
+                ..FiveCoefficient::default()
+            }
+            .validate();
+        }
+    }
+    let a_deg = samples.iter().map(|s| difference_deg(*s)).sum::<f64>() / samples.len() as f64;
+    FiveCoefficient {
+        a_deg,
+        ..FiveCoefficient::default()
+    }
+    .validate()
+}
+
 /// `σ_min / σ_max` of the design matrix `X`, from the eigenvalues of `XᵀX` (the squared
 /// singular values of `X`); 0 when the eigen-decomposition does not converge.
 fn reciprocal_condition(normal: &Matrix5<f64>) -> f64 {
@@ -618,6 +710,50 @@ mod tests {
         d_deg: 1.1,
         e_deg: -2.4,
     };
+
+    #[test]
+    fn fit_deviation_fits_all_five_terms_where_the_headings_span_the_circle() {
+        let table = paper_table1();
+        assert_eq!(
+            fit_deviation(&table).unwrap(),
+            fit_five_coefficient(&table).unwrap()
+        );
+    }
+
+    #[test]
+    fn fit_deviation_steps_down_to_what_a_mission_s_few_directions_determine() {
+        // A field's lines driven north and south with a headland east, each with a few
+        // degrees of course scatter: the three first-order terms, not the 2θ ones.
+        let scatter = [-3.0, -1.0, 0.5, 2.0, 3.5];
+        let dirs = |c: &[f64]| -> Vec<f64> {
+            c.iter()
+                .flat_map(|d| scatter.iter().map(move |s| d + s))
+                .collect()
+        };
+        let three = synthetic(&MODEL, dirs(&[0.0, 95.0, 180.0]).into_iter());
+        let f = fit_deviation(&three).unwrap();
+        assert_eq!((f.d_deg, f.e_deg), (0.0, 0.0), "{f:?}");
+        for s in &three {
+            let err = f.deviation_deg(s.azimuth_deg) - difference_deg(*s);
+            assert!(err.abs() < 0.6, "{err} at {}", s.azimuth_deg);
+        }
+        // North and south only: sin θ is the scatter alone, so the offset only.
+        let two = synthetic(&MODEL, dirs(&[0.0, 180.0]).into_iter());
+        let f = fit_deviation(&two).unwrap();
+        assert_eq!((f.b_deg, f.c_deg, f.d_deg, f.e_deg), (0.0, 0.0, 0.0, 0.0));
+        let mean = two.iter().map(|s| difference_deg(*s)).sum::<f64>() / two.len() as f64;
+        assert!((f.a_deg - mean).abs() < 1e-12);
+        // One sample is an offset; none is an error that says so.
+        assert_eq!(
+            fit_deviation(&two[..1]).unwrap().a_deg,
+            difference_deg(two[0])
+        );
+        assert!(matches!(
+            fit_deviation(&[]),
+            Err(CalibrationError::TooFewSamples { needed: 1, got: 0 })
+        ));
+        assert!(fit_deviation(&[sample(f64::NAN, 0.0)]).is_err());
+    }
 
     #[test]
     fn embedded_table1_parses_every_row_and_only_the_135_rows_are_reconstructed() {

@@ -12,6 +12,7 @@ Every wait is bounded; every process started is stopped.
 """
 
 import json
+import math
 import os
 import re
 import signal
@@ -277,8 +278,38 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
     assert w["changed_config"]["guidance"] != w["logged_config"]["guidance"]
     assert (w["simulated_changed"]["summary"]["mean_of_means_cm"]
             != w["simulated_logged"]["summary"]["mean_of_means_cm"])
+    # The logged AUTO mission (/mission) is driven again through the run loop's executor.
+    missions = [json.loads(m.data) for _, c, m in msgs if c.topic == "/mission"]
+    assert [i["seq"] for i in missions[-1]["items"]] == [0, 1, 2, 3]
+    assert w["executor"] is True and len(w["grounds"]) == 10
+    # The compass error the what-if gives its plant, fitted to the GPS course: the SITL's
+    # compass has the paper's Table 1 deviation, 9.2° facing north or south and 4.1° east.
+    dev = w["compass_error"]["deviation"]
+    def delta(deg):
+        t = math.radians(deg)
+        return (dev["a_deg"] + dev["b_deg"] * math.sin(t) + dev["c_deg"] * math.cos(t)
+                + dev["d_deg"] * math.sin(2 * t) + dev["e_deg"] * math.cos(2 * t))
+    assert w["compass_error"]["samples"] >= 20, w["compass_error"]
+    assert abs(delta(0) - 9.2) < 1.0 and abs(delta(180) - 9.17) < 1.0, dev
+    assert abs(delta(90) - 4.11) < 1.5, dev
+    # The mission takes as long as the logged one from AUTO (pivots, headland, the run loop's
+    # approach): the grounds' median within 35 %. Its XTE: the logged run's mean of means
+    # within 5 cm of the grounds' range.
+    t_auto = next(e["time_s"] for e in events if e["kind"] == "mode" and e["to"] == "AUTO")
+    logged_s = rep["summary"]["duration_s"] - t_auto
+    durations = sorted(g["logged"][2] for g in w["grounds"])
+    median_s = durations[len(durations) // 2]
+    print(f"what-if: mission {median_s:.1f} s (median of {len(durations)} grounds) "
+          f"against {logged_s:.1f} s logged from AUTO")
+    assert abs(median_s - logged_s) <= 0.35 * logged_s, (median_s, logged_s, durations)
+    spread, logged_cm = w["logged_spread"], w["logged"]["summary"]["mean_of_means_cm"]
+    print(f"what-if: mean of means {spread['mean']:.2f} ± {spread['sd']:.2f} cm "
+          f"({spread['min']:.2f}–{spread['max']:.2f}) against {logged_cm:.2f} cm logged")
+    assert spread["min"] - 5.0 <= logged_cm <= spread["max"] + 5.0, (logged_cm, spread)
     text = run([tramline_bin, "replay", path, "--guidance", "stanley"]).stdout
     assert "what-if (simulated plant), the changed autopilot: stanley guidance" in text, text
+    assert "over 10 grounds, mean of means: logged autopilot" in text, text
+    assert "run through tramline run's mission executor" in text, text
     assert text.count(" what-if ") >= 2 and "sim (paper)" not in text
     for f in ("tracks.csv", "tracks.geojson", "tracks.png"):
         assert (tmp_path / "report" / f).stat().st_size > 0

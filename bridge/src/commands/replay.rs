@@ -18,7 +18,8 @@ use tramline_core::angle::{wrap_180, wrap_360};
 use tramline_core::autopilot::{
     Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput, AutopilotState,
 };
-use tramline_core::geo::{En, EnuFrame, LatLon};
+use tramline_core::calibrate::{FiveCoefficient, HeadingAzimuth, difference_deg, fit_deviation};
+use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
 use tramline_core::guide::GuidanceKind;
 use tramline_core::kinematics::Pose;
 use tramline_core::mission::Mission;
@@ -31,6 +32,8 @@ use crate::error::InputError;
 use crate::flightlog::Topic;
 use crate::flightlog::lines::Tick;
 use crate::flightlog::read::LogFile;
+use crate::mavlink::exec::Executor;
+use crate::mavlink::mission::Item;
 use crate::report::Report;
 
 /// The outcome of a replay.
@@ -250,7 +253,7 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
             open.commands_differing, open.steps, open.mean_abs_wheel_change_mps
         );
     } else {
-        let w = field_what_if(&log, &change)?;
+        let w = field_what_if(&log, &change, a.grounds)?;
         if a.json {
             println!(
                 "{}",
@@ -263,20 +266,48 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
         let (lc, cc) = (&w.logged_config.guidance, &w.changed_config.guidance);
         println!("the logged run (XTE of its GPS fixes):");
         print!("{}", w.logged.table());
+        let d = &w.compass_error;
         println!(
-            "\nwhat-if (simulated plant): the core simulator's plant from the logged start pose ({:.2} m E, {:.2} m N, heading {:.1}°) on the logged legs, fed its true pose plus the logged GPS and compass errors ({} ticks, relative to the logged estimate)",
-            w.start.position.east_m, w.start.position.north_m, w.start.heading_deg, w.logged_ticks
+            "\nwhat-if (simulated plant): the core simulator's plant on its default ground, from the logged start pose ({:.2} m E, {:.2} m N, heading {:.1}°), {}, fed its true pose plus the logged GPS and compass noise ({} ticks) and the compass error {}",
+            w.start.position.east_m,
+            w.start.position.north_m,
+            w.start.heading_deg,
+            if w.executor {
+                "the logged AUTO mission run through tramline run's mission executor"
+            } else {
+                "the logged legs"
+            },
+            w.logged_ticks,
+            if d.samples > 0 {
+                format!(
+                    "δ(θ) = {:.2}° {:+.2}° sin θ {:+.2}° cos θ {:+.2}° sin 2θ {:+.2}° cos 2θ fitted to the GPS course over {} straight-driving ticks (RMS {:.2}°)",
+                    d.deviation.a_deg,
+                    d.deviation.b_deg,
+                    d.deviation.c_deg,
+                    d.deviation.d_deg,
+                    d.deviation.e_deg,
+                    d.samples,
+                    d.rms_deg
+                )
+            } else {
+                format!(
+                    "{:.2}° (the reading minus the estimate: too little straight driving to fit it to the GPS course)",
+                    d.deviation.a_deg
+                )
+            }
         );
         println!(
-            "what-if (simulated plant), the logged autopilot: {} guidance at {} m/s",
+            "what-if (simulated plant), the logged autopilot: {} guidance at {} m/s (ground 1 of {})",
             lc.kind().name(),
-            lc.cruise_speed_mps()
+            lc.cruise_speed_mps(),
+            w.grounds.len()
         );
         print!("{}", w.simulated_logged.table());
         println!(
-            "\nwhat-if (simulated plant), the changed autopilot: {} guidance at {} m/s",
+            "\nwhat-if (simulated plant), the changed autopilot: {} guidance at {} m/s (ground 1 of {})",
             cc.kind().name(),
-            cc.cruise_speed_mps()
+            cc.cruise_speed_mps(),
+            w.grounds.len()
         );
         print!("{}", w.simulated_changed.table());
         let s = |r: &Report| (r.summary.mean_of_means_cm, r.summary.max_xte_cm);
@@ -286,12 +317,41 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
             s(&w.simulated_changed),
         );
         println!(
-            "\nmean of means: logged run {:.2} cm; what-if (simulated plant): logged autopilot {:.2} cm, changed {:.2} cm",
+            "\nmean of means: logged run {:.2} cm; what-if (simulated plant, ground 1): logged autopilot {:.2} cm, changed {:.2} cm",
             l.0, sl.0, sc.0
         );
         println!(
-            "max XTE: logged run {:.2} cm; what-if (simulated plant): logged autopilot {:.2} cm, changed {:.2} cm",
+            "max XTE: logged run {:.2} cm; what-if (simulated plant, ground 1): logged autopilot {:.2} cm, changed {:.2} cm",
             l.1, sl.1, sc.1
+        );
+        let (ls, cs) = (&w.logged_spread, &w.changed_spread);
+        println!(
+            "over {} grounds, mean of means: logged autopilot {:.2} ± {:.2} cm ({:.2}–{:.2}), changed {:.2} ± {:.2} cm ({:.2}–{:.2}); the changed autopilot lower on {} of {}",
+            w.grounds.len(),
+            ls.mean,
+            ls.sd,
+            ls.min,
+            ls.max,
+            cs.mean,
+            cs.sd,
+            cs.min,
+            cs.max,
+            w.changed_better,
+            w.grounds.len()
+        );
+        let z = if ls.sd > 0.0 {
+            format!(", {:+.1} SD from their mean", (l.0 - ls.mean) / ls.sd)
+        } else {
+            String::new()
+        };
+        println!(
+            "the logged run's {:.2} cm against the what-if with the logged autopilot: {}{z}",
+            l.0,
+            if (ls.min..=ls.max).contains(&l.0) {
+                "within the grounds' range"
+            } else {
+                "outside the grounds' range"
+            }
         );
         println!(
             "open loop on the logged inputs: {} of {} steps command other wheel speeds (mean |Δ| {:.3} m/s)",
@@ -331,6 +391,200 @@ struct FieldRun {
     errors: Vec<Errors>,
     /// True when the lines are the paper's field.
     paper_field: bool,
+    /// The mission the run loop executed in AUTO, when the log has one (`None`: the logged
+    /// legs are driven by the core autopilot instead).
+    auto: Option<AutoMission>,
+    /// The compass's error as a function of the true heading.
+    compass_error: CompassError,
+}
+
+/// The compass's slow error as the what-if gives it to the plant's compass: its deviation
+/// from the true heading, fitted to the GPS track's course where the robot drove straight.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CompassError {
+    /// `δ(θ)`: what the compass adds to the true heading `θ`, as read (before the calibration).
+    pub deviation: FiveCoefficient,
+    /// Straight-driving samples the fit used (0: too few, and `deviation` is the mean reading
+    /// minus the estimate, the calibration's view).
+    pub samples: usize,
+    /// The RMS of the samples about the fit, degrees (the course's own noise included).
+    pub rms_deg: f64,
+}
+
+/// Least forward speed of both wheels for a straight-driving sample, m/s.
+const STRAIGHT_MIN_SPEED_MPS: f64 = 0.3;
+/// Largest estimated yaw rate for a straight-driving sample, °/s.
+const STRAIGHT_MAX_YAW_DPS: f64 = 5.0;
+/// Half the baseline of the GPS course, ticks (±0.3 s at 10 Hz: a 2 m headland has a few).
+const COURSE_HALF_TICKS: usize = 3;
+/// The shortest baseline of a GPS course, metres (2 cm of RTK noise: about 2°).
+const COURSE_MIN_M: f64 = 0.4;
+/// Fewer straight-driving samples than this and the course is not used.
+const COURSE_MIN_SAMPLES: usize = 10;
+/// Half the window of the high-pass filter on the logged errors, ticks (±1 s at 10 Hz).
+const HIGH_PASS_HALF_TICKS: usize = 10;
+
+/// The compass's slow error: the readings against the GPS track's course over ±0.5 s
+/// wherever the robot drove straight for that long, fitted by [`fit_deviation`] (as many
+/// terms of the 5-coefficient model as the driven directions determine). The logged estimate
+/// cannot give it: the estimate follows the compass, and its heading carries the same error
+/// (which is why the logged reading minus the estimate is about the calibration offset
+/// everywhere). Too few samples: the mean of the reading minus the estimate.
+fn compass_error(track: &[(Option<En>, Option<f64>, bool)], errors: &[Errors]) -> CompassError {
+    let k = COURSE_HALF_TICKS;
+    let mut samples = Vec::new();
+    for i in k..track.len().saturating_sub(k) {
+        let (Some(a), Some(b), Some(reading)) = (track[i - k].0, track[i + k].0, track[i].1) else {
+            continue;
+        };
+        if !track[i - k..=i + k].iter().all(|t| t.2) || distance_m(a, b) < COURSE_MIN_M {
+            continue;
+        }
+        let course = wrap_360(
+            (b.east_m - a.east_m)
+                .atan2(b.north_m - a.north_m)
+                .to_degrees(),
+        );
+        if let Ok(s) = HeadingAzimuth::new(reading, course) {
+            samples.push(s);
+        }
+    }
+    if samples.len() >= COURSE_MIN_SAMPLES
+        && let Ok(deviation) = fit_deviation(&samples)
+    {
+        let rms_deg = (samples
+            .iter()
+            .map(|s| (difference_deg(*s) - deviation.deviation_deg(s.azimuth_deg)).powi(2))
+            .sum::<f64>()
+            / samples.len() as f64)
+            .sqrt();
+        return CompassError {
+            deviation,
+            samples: samples.len(),
+            rms_deg,
+        };
+    }
+    let d: Vec<f64> = errors
+        .iter()
+        .filter_map(|e| e.compass.map(|c| c.0))
+        .collect();
+    let a_deg = if d.is_empty() {
+        0.0
+    } else {
+        d.iter().sum::<f64>() / d.len() as f64
+    };
+    let rms_deg =
+        (d.iter().map(|x| (x - a_deg).powi(2)).sum::<f64>() / d.len().max(1) as f64).sqrt();
+    CompassError {
+        deviation: FiveCoefficient {
+            a_deg,
+            ..FiveCoefficient::default()
+        },
+        samples: 0,
+        rms_deg,
+    }
+}
+
+/// Keeps only the quick part of the logged errors: each minus its mean over ±1 s. What is
+/// slow in "fix minus estimate" and "reading minus estimate" is mostly the estimate's own
+/// error (its heading follows the compass's bias, its position drifts with it until a fix
+/// pulls it back), which the what-if's own estimate makes again from the compass error it is
+/// given; the receiver's and the compass's noise are quick.
+fn high_pass(errors: &mut [Errors]) {
+    let k = HIGH_PASS_HALF_TICKS;
+    let n = errors.len();
+    let mean = |f: &dyn Fn(&Errors) -> Option<f64>, i: usize| {
+        let w = &errors[i.saturating_sub(k)..(i + k + 1).min(n)];
+        let v: Vec<f64> = w.iter().filter_map(f).collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let fwd = |e: &Errors| e.gps.filter(|g| g.2.quality.is_measurement()).map(|g| g.0);
+    let right = |e: &Errors| e.gps.filter(|g| g.2.quality.is_measurement()).map(|g| g.1);
+    let cmp = |e: &Errors| e.compass.map(|c| c.0);
+    let means: Vec<(f64, f64, f64)> = (0..n)
+        .map(|i| (mean(&fwd, i), mean(&right, i), mean(&cmp, i)))
+        .collect();
+    for (e, (f, r, c)) in errors.iter_mut().zip(means) {
+        if let Some(g) = e.gps.as_mut()
+            && g.2.quality.is_measurement()
+        {
+            g.0 -= f;
+            g.1 -= r;
+        }
+        if let Some(x) = e.compass.as_mut() {
+            x.0 -= c;
+        }
+    }
+}
+
+/// What `tramline run` executed in AUTO, as logged when the vehicle entered it: the what-if
+/// runs the same executor ([`Executor`]) on the same items, so each waypoint is its own leg
+/// from the last target, with the run loop's arrival radii and final approach.
+#[derive(Debug, Clone)]
+struct AutoMission {
+    /// The stored mission (`/mission`), item 0 home.
+    items: Vec<Item>,
+    /// Home (for RTL items).
+    home: LatLon,
+    /// The item AUTO started at.
+    current: u16,
+    /// `TL_APPROACH`, metres.
+    approach_m: f64,
+}
+
+#[derive(serde::Deserialize)]
+struct MissionMsg {
+    time_s: f64,
+    home: LatLon,
+    current: u16,
+    items: Vec<Item>,
+}
+
+#[derive(serde::Deserialize)]
+struct EventMsg {
+    time_s: f64,
+    kind: String,
+    to: String,
+}
+
+#[derive(serde::Deserialize)]
+struct ParamsMsg {
+    time_s: f64,
+    values: std::collections::HashMap<String, f64>,
+}
+
+/// The AUTO the what-if starts from: the time the vehicle first entered AUTO with a stored
+/// mission, and that mission; `None` when the log has none (a mission driven in GUIDED, a log
+/// written before `/mission` was recorded).
+fn auto_mission(log: &LogFile) -> Result<Option<(f64, AutoMission)>> {
+    let missions: Vec<MissionMsg> = log.decode("/mission")?;
+    let events: Vec<EventMsg> = log.decode("/vehicle/event")?;
+    let params: Vec<ParamsMsg> = log.decode("/params")?;
+    for e in events.iter().filter(|e| e.kind == "mode" && e.to == "AUTO") {
+        let Some(m) = missions.iter().rev().find(|m| m.time_s <= e.time_s) else {
+            continue;
+        };
+        if m.items.len() < 2 {
+            continue;
+        }
+        let approach_m = params
+            .iter()
+            .rev()
+            .find(|p| p.time_s <= e.time_s)
+            .and_then(|p| p.values.get("TL_APPROACH").copied())
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .unwrap_or(Executor::default().approach_m);
+        return Ok(Some((
+            e.time_s,
+            AutoMission {
+                items: m.items.clone(),
+                home: m.home,
+                current: m.current,
+                approach_m,
+            },
+        )));
+    }
+    Ok(None)
 }
 
 #[derive(serde::Deserialize)]
@@ -350,15 +604,21 @@ fn field_run(log: &LogFile, from: &crate::commands::report::FromLog) -> Result<F
         .map(|e| (e.time_s.to_bits(), e.position))
         .collect();
     let frame = EnuFrame::new(from.mission.start())?;
-    // The mission starts at the first step on a leg with an estimate.
+    let auto = auto_mission(log)?;
+    // The mission starts when the vehicle entered AUTO, or else at the first step on a leg;
+    // at a step with an estimate.
     let first = outputs
         .iter()
         .position(|o| {
-            matches!(
-                o.state,
-                AutopilotState::Rotate | AutopilotState::Drive | AutopilotState::Arrived
-            ) && o.estimate.is_some()
-                && estimates.contains_key(&o.time_s.to_bits())
+            let started = match &auto {
+                // The mode event is stamped with the step it was seen after.
+                Some((t, _)) => o.time_s >= t - 1e-6,
+                None => matches!(
+                    o.state,
+                    AutopilotState::Rotate | AutopilotState::Drive | AutopilotState::Arrived
+                ),
+            };
+            started && o.estimate.is_some() && estimates.contains_key(&o.time_s.to_bits())
         })
         .context("the log has no step on a leg with an estimate: no mission was driven")?;
     let t0 = outputs[first].time_s;
@@ -391,6 +651,8 @@ fn field_run(log: &LogFile, from: &crate::commands::report::FromLog) -> Result<F
     let mut errors = Vec::with_capacity(end + 1 - first);
     let mut est: Option<(En, f64)> = None;
     let mut steps = Vec::with_capacity(end + 1 - first);
+    // Per kept tick: the fix (local), the raw reading, and whether the robot drove straight.
+    let mut track: Vec<(Option<En>, Option<f64>, bool)> = Vec::with_capacity(end + 1 - first);
     for (i, o) in outputs.iter().enumerate().take(end + 1).skip(first) {
         if let (Some(e), Some(p)) = (o.estimate, estimates.get(&o.time_s.to_bits())) {
             est = Some((frame.to_local(*p), e.heading_deg));
@@ -398,21 +660,37 @@ fn field_run(log: &LogFile, from: &crate::commands::report::FromLog) -> Result<F
         let Some((p, h)) = est else { continue };
         let input = inputs.get(i).filter(|x| x.time_s == o.time_s);
         let (s, c) = (h.to_radians().sin(), h.to_radians().cos());
+        let fix = input
+            .and_then(|x| x.gps)
+            .filter(|f| f.quality.is_measurement())
+            .map(|f| frame.to_local(f.position));
         let gps = input.and_then(|x| x.gps).map(|f| {
-            let d = if f.quality.is_measurement() {
-                let q = frame.to_local(f.position);
-                (q.east_m - p.east_m, q.north_m - p.north_m)
-            } else {
-                (0.0, 0.0)
+            let d = match fix {
+                Some(q) => (q.east_m - p.east_m, q.north_m - p.north_m),
+                None => (0.0, 0.0),
             };
             (d.0 * s + d.1 * c, d.0 * c - d.1 * s, f)
         });
         let compass = input
             .and_then(|x| x.compass)
             .map(|r| (wrap_180(r.heading_deg - h), r));
+        let straight = o.state == AutopilotState::Drive
+            && o.wheels.left_mps.min(o.wheels.right_mps) >= STRAIGHT_MIN_SPEED_MPS
+            && o.estimate
+                .is_some_and(|e| e.yaw_rate_dps.abs() <= STRAIGHT_MAX_YAW_DPS);
+        track.push((
+            fix,
+            input
+                .and_then(|x| x.compass)
+                .filter(|r| r.valid)
+                .map(|r| r.heading_deg),
+            straight,
+        ));
         errors.push(Errors { gps, compass });
         steps.push(o.time_s);
     }
+    let compass_error = compass_error(&track, &errors);
+    high_pass(&mut errors);
     let (position, heading_deg) = est
         .map(|_| {
             let o = &outputs[first];
@@ -445,22 +723,57 @@ fn field_run(log: &LogFile, from: &crate::commands::report::FromLog) -> Result<F
         duration_s: outputs[end].time_s - t0,
         errors,
         paper_field: crate::commands::report::is_paper_field(&driven),
+        auto: auto.map(|(_, a)| a),
+        compass_error,
     })
 }
 
-/// The seed of the what-if plant's ground (its smooth terrain's disturbances).
+/// The seed of the first what-if ground (the others count on from it).
 pub const WHAT_IF_SEED: u64 = 1;
 
 /// The what-if of a field run with autopilot `config`: the core simulator's plant from the
-/// logged start pose, driven by a fresh autopilot on the logged legs, fed the plant's true
-/// pose plus the logged errors (repeated from the start when the what-if outlasts the log).
-/// XTE is the plant's true track's.
-fn what_if(run: &FieldRun, config: AutopilotConfig) -> Result<Report> {
-    let mut ap = Autopilot::new(config, run.mission.clone())
-        .map_err(|e| InputError::Arg(format!("the changed autopilot: {e}")))?;
+/// logged start pose, fed the plant's true pose plus the logged errors (repeated from the
+/// start when the what-if outlasts the log). With the logged AUTO mission it is driven as the
+/// run loop drove it, through the mission executor; else a fresh autopilot drives the logged
+/// legs. XTE is the plant's true track's.
+fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<Report> {
+    let mut ap = match &run.auto {
+        // As the vehicle starts: a placeholder leg until the executor sets the first one.
+        Some(_) => {
+            let o = run.mission.start();
+            let placeholder = LatLon::new(o.lat_deg + 1e-5, o.lon_deg)?;
+            let m = crate::mavlink::exec::leg(o, placeholder)
+                .context("the log's first leg start is not a valid position")?;
+            Autopilot::new(config, m)
+        }
+        None => Autopilot::new(config, run.mission.clone()),
+    }
+    .map_err(|e| InputError::Arg(format!("the changed autopilot: {e}")))?;
     let frame = *ap.frame();
-    let mut plant = Plant::new(&SimConfig::paper(), frame, run.start, WHAT_IF_SEED)?;
-    plant.set_terrain(Terrain::Smooth);
+    // The plant's compass: the simulator's HMR3000 (its heading filter's lag, its resolution)
+    // with the deviation fitted from the log; its noise is the log's, its episodes of
+    // warnings and alarms the log's flags.
+    let mut sim = SimConfig::paper();
+    sim.compass.deviation = run.compass_error.deviation;
+    sim.compass.noise_sigma_deg = 0.0;
+    sim.compass.warning_rate_per_s = 0.0;
+    let mut plant = Plant::new(&sim, frame, run.start, seed)?;
+    let mut exec = run.auto.as_ref().map(|a| {
+        let mut x = Executor::default();
+        x.approach_m = a.approach_m;
+        let current = if usize::from(a.current) < a.items.len() {
+            a.current
+        } else {
+            1
+        };
+        x.set_current(current);
+        x.resume();
+        (x, a.home)
+    });
+    // Legs as the report numbers them: in the order driven, lines the long ones.
+    let mut legs: Vec<(En, En)> = Vec::new();
+    let mut lines = 0u32;
+    let mut numbered: Vec<Option<u32>> = Vec::new();
     // Twice the logged run and two minutes more: a slower law still finishes.
     let limit_s = 2.0 * run.duration_s + 120.0;
     let mut ticks = Vec::with_capacity(run.errors.len());
@@ -468,45 +781,62 @@ fn what_if(run: &FieldRun, config: AutopilotConfig) -> Result<Report> {
     loop {
         let t = k as f64 * run.dt_s;
         let e = run.errors[usize::try_from(k).unwrap_or(0) % run.errors.len()];
-        let truth = plant.truth();
-        let h = truth.heading_deg.to_radians();
-        let gps = e.gps.map(|(fwd, right, f)| {
-            let p = En::new(
-                truth.position.east_m + fwd * h.sin() + right * h.cos(),
-                truth.position.north_m + fwd * h.cos() - right * h.sin(),
-            );
-            GpsFix {
-                position: frame.to_geodetic(p),
-                ..f
-            }
-        });
-        let compass = e.compass.map(|(d, r)| CompassReading {
-            heading_deg: wrap_360(truth.heading_deg + d),
-            ..r
-        });
+        let (gps, compass) = sensed(&mut plant, &e);
         let out = ap.step(&AutopilotInput {
             time_s: t,
             gps,
             compass,
         });
+        // The leg as of the step (the executor may set the next one now).
         let leg = ap.current_leg_local().map(|(a, b, _)| (a, b));
+        let (wheels, done) = match exec.as_mut() {
+            Some((x, home)) => {
+                let estimate = ap.estimate_lat_lon();
+                let mut events = Vec::new();
+                let items = run.auto.as_ref().map_or(&[][..], |a| a.items.as_slice());
+                let w = x.step(items, &mut ap, &out, t, estimate, home, &mut events);
+                ap.note_applied(w);
+                (w, x.complete())
+            }
+            None => (out.wheels, out.state == AutopilotState::Done),
+        };
+        let (leg_index, line) = match (&run.auto, leg) {
+            (Some(_), Some(l)) => {
+                if legs.last() != Some(&l) {
+                    legs.push(l);
+                    numbered.push(
+                        (distance_m(l.0, l.1) >= crate::commands::report::MIN_LINE_M).then(|| {
+                            lines += 1;
+                            lines
+                        }),
+                    );
+                }
+                (legs.len() - 1, numbered.last().copied().flatten())
+            }
+            _ => (out.leg_index, out.line),
+        };
         ticks.push(Tick {
             time_s: t,
-            position: truth.position,
+            position: plant.truth().position,
             gps: gps
                 .filter(|f| f.quality.is_measurement())
                 .map(|f| frame.to_local(f.position)),
-            state: out.state,
-            leg_index: out.leg_index,
-            line: out.line,
+            // The executor's mission is complete: the run is done.
+            state: if done {
+                AutopilotState::Done
+            } else {
+                out.state
+            },
+            leg_index,
+            line,
             leg,
             fault: out.fault.is_some(),
         });
-        if out.state == AutopilotState::Done || t >= limit_s {
+        if done || t >= limit_s {
             break;
         }
         k += 1;
-        plant.advance(k as f64 * run.dt_s, out.wheels.speeds())?;
+        plant.advance(k as f64 * run.dt_s, wheels.speeds())?;
     }
     let result = crate::flightlog::lines::result_with(&ticks, |_| Terrain::Smooth, false)?;
     let mut report = Report::from_trial(
@@ -514,9 +844,11 @@ fn what_if(run: &FieldRun, config: AutopilotConfig) -> Result<Report> {
             "kind": "what-if",
             "autopilot": config,
             "plant": "tramline_core::sim::SimConfig::paper()",
-            "seed": WHAT_IF_SEED,
+            "seed": seed,
+            "ground": "the simulator's default (the paper's rough first lines)",
             "start": run.start,
             "logged_ticks": run.errors.len(),
+            "executor": run.auto.is_some(),
         }),
         &result,
     )
@@ -529,17 +861,96 @@ fn what_if(run: &FieldRun, config: AutopilotConfig) -> Result<Report> {
     Ok(report)
 }
 
+/// What the sensors report of the plant's true pose with the logged errors `e`: the fix
+/// moved along and across the plant's heading; the plant's compass (deviation and filter lag)
+/// plus the logged noise.
+fn sensed(plant: &mut Plant, e: &Errors) -> (Option<GpsFix>, Option<CompassReading>) {
+    let truth = plant.truth();
+    let h = truth.heading_deg.to_radians();
+    let gps = e.gps.map(|(fwd, right, f)| {
+        let p = En::new(
+            truth.position.east_m + fwd * h.sin() + right * h.cos(),
+            truth.position.north_m + fwd * h.cos() - right * h.sin(),
+        );
+        GpsFix {
+            position: plant.frame().to_geodetic(p),
+            ..f
+        }
+    });
+    let compass = e.compass.map(|(d, r)| CompassReading {
+        heading_deg: wrap_360(plant.compass().heading_deg + d),
+        ..r
+    });
+    (gps, compass)
+}
+
+/// One simulated ground of the what-if: the mean of means and max XTE with each autopilot.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Ground {
+    /// The plant's seed.
+    pub seed: u64,
+    /// With the logged autopilot: mean of means, max XTE (cm), the mission's duration (s).
+    pub logged: (f64, f64, f64),
+    /// With the changed autopilot: the same.
+    pub changed: (f64, f64, f64),
+    /// Both completed their lines.
+    pub completed: bool,
+}
+
+/// Mean, SD, least and greatest of some figures.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Spread {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (0 for one figure).
+    pub sd: f64,
+    /// Least.
+    pub min: f64,
+    /// Greatest.
+    pub max: f64,
+}
+
+impl Spread {
+    fn of(x: impl Iterator<Item = f64>) -> Self {
+        let v: Vec<f64> = x.collect();
+        let n = v.len().max(1) as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = if v.len() > 1 {
+            (v.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        Self {
+            mean,
+            sd,
+            min: v.iter().copied().fold(f64::INFINITY, f64::min),
+            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        }
+    }
+}
+
 /// The what-if of a field log: the logged run's report, and the simulated plant's with the
-/// logged autopilot and with the changed one.
+/// logged autopilot and with the changed one, on each of the simulated grounds.
 #[derive(Debug, Clone, Serialize)]
 pub struct FieldWhatIf {
     /// The logged run's report (XTE of its GPS fixes).
     pub logged: Report,
-    /// The simulated plant driven by the logged autopilot: how far the simulation is from
-    /// the field.
+    /// The simulated plant driven by the logged autopilot on the first ground: how far the
+    /// simulation is from the field.
     pub simulated_logged: Report,
-    /// The simulated plant driven by the changed autopilot.
+    /// The simulated plant driven by the changed autopilot on the first ground.
     pub simulated_changed: Report,
+    /// Every ground's figures (the first is the two reports').
+    pub grounds: Vec<Ground>,
+    /// The spread of the mean of means over the grounds, logged autopilot (cm).
+    pub logged_spread: Spread,
+    /// The same, changed autopilot (cm).
+    pub changed_spread: Spread,
+    /// Grounds on which the changed autopilot's mean of means was the lower.
+    pub changed_better: usize,
+    /// True when the mission was driven through the run loop's mission executor (the log has
+    /// the AUTO mission); false: the logged legs by the core autopilot.
+    pub executor: bool,
     /// The plant's start pose (the logged estimate when the mission started).
     pub start: Pose,
     /// Logged ticks whose errors fed the plant.
@@ -548,10 +959,12 @@ pub struct FieldWhatIf {
     pub logged_config: AutopilotConfig,
     /// The changed one.
     pub changed_config: AutopilotConfig,
+    /// The compass error given to the plant's compass.
+    pub compass_error: CompassError,
 }
 
 /// The closed-loop what-if of field log `log` with the autopilot `change` makes of the
-/// logged one.
+/// logged one, on `grounds` simulated grounds (seeds [`WHAT_IF_SEED`] on).
 ///
 /// # Errors
 ///
@@ -560,6 +973,7 @@ pub struct FieldWhatIf {
 pub fn field_what_if(
     log: &LogFile,
     change: &dyn Fn(AutopilotConfig) -> AutopilotConfig,
+    grounds: u32,
 ) -> Result<FieldWhatIf> {
     let from = crate::commands::report::from_log(log)?;
     let run = field_run(log, &from)?;
@@ -567,14 +981,53 @@ pub fn field_what_if(
     changed_config
         .validate()
         .map_err(|e| InputError::Arg(format!("the changed autopilot: {e}")))?;
+    let figures = |r: &Report| {
+        (
+            r.summary.mean_of_means_cm,
+            r.summary.max_xte_cm,
+            r.summary.duration_s,
+        )
+    };
+    let mut first = None;
+    let mut all = Vec::new();
+    // On standard error, drawn only on a terminal (indicatif hides it elsewhere).
+    let bar = indicatif::ProgressBar::new(u64::from(grounds.max(1)));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} what-if ground {pos}/{len} [{bar:30}]")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    for g in 0..u64::from(grounds.max(1)) {
+        let seed = WHAT_IF_SEED + g;
+        let a = what_if(&run, run.config, seed)?;
+        let b = what_if(&run, changed_config, seed)?;
+        all.push(Ground {
+            seed,
+            logged: figures(&a),
+            changed: figures(&b),
+            completed: a.summary.completed && b.summary.completed,
+        });
+        if first.is_none() {
+            first = Some((a, b));
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let (simulated_logged, simulated_changed) = first.context("no what-if ground was driven")?;
     Ok(FieldWhatIf {
         logged: from.report,
-        simulated_logged: what_if(&run, run.config)?,
-        simulated_changed: what_if(&run, changed_config)?,
+        simulated_logged,
+        simulated_changed,
+        logged_spread: Spread::of(all.iter().map(|g| g.logged.0)),
+        changed_spread: Spread::of(all.iter().map(|g| g.changed.0)),
+        changed_better: all.iter().filter(|g| g.changed.0 < g.logged.0).count(),
+        grounds: all,
+        executor: run.auto.is_some(),
         start: run.start,
         logged_ticks: run.errors.len(),
         logged_config: run.config,
         changed_config,
+        compass_error: run.compass_error,
     })
 }
 
@@ -607,8 +1060,19 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (log, logged_mean_cm) = sim_log(dir.path());
         let stanley = |c: AutopilotConfig| changed(c, Some(GuidanceKind::Stanley), None);
-        let w = field_what_if(&log, &stanley).unwrap();
+        let w = field_what_if(&log, &stanley, 3).unwrap();
         assert!(w.logged_ticks > 100, "{} ticks", w.logged_ticks);
+        // A sim log has no AUTO mission: the logged legs, on three grounds.
+        assert!(!w.executor);
+        assert_eq!(
+            w.grounds.iter().map(|g| g.seed).collect::<Vec<_>>(),
+            [1, 2, 3]
+        );
+        assert!(w.grounds.iter().all(|g| g.completed));
+        assert_eq!(
+            w.grounds[0].logged.0,
+            w.simulated_logged.summary.mean_of_means_cm
+        );
         for r in [&w.simulated_logged, &w.simulated_changed] {
             assert!(r.summary.completed);
             assert_eq!(r.lines.iter().map(|l| l.line).collect::<Vec<_>>(), [1, 2]);
@@ -637,13 +1101,98 @@ mod tests {
         assert!(w.simulated_changed.table().contains("what-if"));
     }
 
+    /// A track of `(direction, seconds)` legs driven straight at 1 m/s at 10 Hz, each ending
+    /// with a second turning on the spot; readings are the true heading plus `dev`.
+    fn straight_track(
+        legs: &[(f64, usize)],
+        dev: &FiveCoefficient,
+    ) -> Vec<(Option<En>, Option<f64>, bool)> {
+        let mut p = En::new(0.0, 0.0);
+        let mut out = Vec::new();
+        for &(dir, s) in legs {
+            let (sn, cs) = dir.to_radians().sin_cos();
+            for _ in 0..s * 10 {
+                p = En::new(p.east_m + 0.1 * sn, p.north_m + 0.1 * cs);
+                out.push((Some(p), Some(wrap_360(dir + dev.deviation_deg(dir))), true));
+            }
+            for _ in 0..10 {
+                out.push((Some(p), Some(wrap_360(dir + dev.deviation_deg(dir))), false));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_compass_error_is_fitted_to_the_gps_course_where_the_robot_drove_straight() {
+        let dev = tramline_core::sim::PAPER_TABLE1_DEVIATION;
+        // Lines north and south, a 2 m headland east: the Table 1 deviation at those three
+        // directions (9.2°, 4.1°, 9.2°), recovered from the course.
+        let track = straight_track(&[(0.0, 6), (90.0, 2), (180.0, 6)], &dev);
+        let none = Errors {
+            gps: None,
+            compass: None,
+        };
+        let e = compass_error(&track, &vec![none; track.len()]);
+        assert!(e.samples > 50, "{e:?}");
+        for dir in [0.0, 90.0, 180.0] {
+            let err = e.deviation.deviation_deg(dir) - dev.deviation_deg(dir);
+            assert!(err.abs() < 0.05, "{err}° at {dir}°: {e:?}");
+        }
+        // Turning on the spot only: no course; the reading minus the estimate instead.
+        let turning: Vec<_> = track.iter().map(|t| (t.0, t.1, false)).collect();
+        let errors: Vec<Errors> = [8.0, 10.0]
+            .iter()
+            .cycle()
+            .take(track.len())
+            .map(|&d| Errors {
+                gps: None,
+                compass: Some((d, CompassReading::new(d))),
+            })
+            .collect();
+        let e = compass_error(&turning, &errors);
+        assert_eq!(e.samples, 0);
+        assert!((e.deviation.a_deg - 9.0).abs() < 1e-9 && e.deviation.b_deg == 0.0);
+        assert!((e.rms_deg - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_high_pass_keeps_the_quick_errors_and_drops_the_slow_ones() {
+        let fix = GpsFix {
+            position: LatLon::new(36.94, 30.84).unwrap(),
+            quality: tramline_core::sensors::FixQuality::RtkFixed,
+            hdop: None,
+            sigma_m: None,
+        };
+        // A slow 20 cm offset of the estimate and 9.2° of calibration offset, plus ±1 cm and
+        // ±0.5° of alternating noise.
+        let mut errors: Vec<Errors> = (0..200)
+            .map(|i| {
+                let q = if i % 2 == 0 { 1.0 } else { -1.0 };
+                Errors {
+                    gps: Some((0.2 + 0.01 * q, -0.2 - 0.01 * q, fix)),
+                    compass: Some((9.2 + 0.5 * q, CompassReading::new(9.2))),
+                }
+            })
+            .collect();
+        high_pass(&mut errors);
+        for e in &errors[20..180] {
+            let (f, r, _) = e.gps.unwrap();
+            let (c, _) = e.compass.unwrap();
+            assert!(
+                (f.abs() - 0.01).abs() < 1e-3 && (r.abs() - 0.01).abs() < 1e-3,
+                "{f} {r}"
+            );
+            assert!((c.abs() - 0.5).abs() < 0.05, "{c}");
+        }
+    }
+
     #[test]
     fn a_log_without_a_driven_mission_is_refused_by_name() {
         let dir = tempfile::tempdir().unwrap();
         let (mut log, _) = sim_log(dir.path());
         log.messages.retain(|m| m.topic != "/nav/estimate");
         let same = |c: AutopilotConfig| c;
-        let e = field_what_if(&log, &same).unwrap_err();
+        let e = field_what_if(&log, &same, 1).unwrap_err();
         assert!(format!("{e:#}").contains("no mission was driven"), "{e:#}");
     }
 }

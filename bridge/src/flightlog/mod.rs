@@ -75,11 +75,14 @@ pub enum Topic {
     Log,
     /// `tramline sim`: each control tick's truth, samples and output.
     SimRecord,
+    /// `tramline run`: the stored mission, home and the current item, at start and after
+    /// every change (what the what-if of `tramline replay` executes again).
+    Mission,
 }
 
 impl Topic {
     /// Every topic, in channel order.
-    pub const ALL: [Topic; 21] = [
+    pub const ALL: [Topic; 22] = [
         Topic::GpsFix,
         Topic::GpsLocation,
         Topic::CompassHeading,
@@ -101,6 +104,7 @@ impl Topic {
         Topic::Params,
         Topic::Log,
         Topic::SimRecord,
+        Topic::Mission,
     ];
 
     /// The topic's name.
@@ -127,6 +131,7 @@ impl Topic {
             Topic::Params => "/params",
             Topic::Log => "/log",
             Topic::SimRecord => "/sim/record",
+            Topic::Mission => "/mission",
         }
     }
 
@@ -150,6 +155,7 @@ impl Topic {
             Topic::Params => "tramline.Params",
             Topic::Log => "foxglove.Log",
             Topic::SimRecord => "tramline.TrialRecord",
+            Topic::Mission => "tramline.Mission",
         }
     }
 
@@ -188,7 +194,7 @@ pub struct Entry {
 #[derive(Debug, Default)]
 pub struct Counters {
     /// Messages handed to the channel, per topic (index of [`Topic::ALL`]).
-    pub sent: [AtomicU64; 21],
+    pub sent: [AtomicU64; Topic::ALL.len()],
     /// Messages dropped because the channel was full or the writer had ended.
     pub dropped: AtomicU64,
     /// Messages that could not be serialised.

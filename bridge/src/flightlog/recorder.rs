@@ -20,6 +20,12 @@ pub struct RunRecorder {
     mode: String,
     armed: bool,
     items: usize,
+    /// The mission last recorded on `/mission`: items, home, current item.
+    mission: Option<(
+        Vec<crate::mavlink::mission::Item>,
+        tramline_core::geo::LatLon,
+        u16,
+    )>,
     params: Option<crate::mavlink::params::Params>,
     step: u64,
     /// The number of the next failsafe event to record.
@@ -49,6 +55,7 @@ impl RunRecorder {
             mode: String::new(),
             armed: false,
             items: 0,
+            mission: None,
             params: None,
             step: 0,
             failsafe_seq: 0,
@@ -114,7 +121,8 @@ impl RunRecorder {
         self.events(vehicle, input.time_s);
     }
 
-    /// Records mode, arming, mission and parameter changes, and failsafes triggered or
+    /// Records mode, arming, mission (`/mission`: items, home, current item) and parameter
+    /// changes, and failsafes triggered or
     /// cleared (kind `failsafe`: `from` the failsafe, `to` the action or `cleared`, with
     /// `which`, `action`, `value` and `text`), since the last call.
     pub fn events(&mut self, vehicle: &Vehicle, t_s: f64) {
@@ -157,6 +165,19 @@ impl RunRecorder {
                 &format!("{items} items"),
             );
             self.items = items;
+        }
+        let (home, current) = (vehicle.home(), vehicle.current_item());
+        let same = self.mission.as_ref().is_some_and(|(i, h, c)| {
+            i.as_slice() == vehicle.items() && *h == home && *c == current
+        });
+        if !same {
+            self.log.log(
+                Topic::Mission,
+                t_s,
+                &serde_json::json!({"time_s": t_s, "home": home, "current": current,
+                                    "items": vehicle.items()}),
+            );
+            self.mission = Some((vehicle.items().to_vec(), home, current));
         }
         if self.params.as_ref() != Some(vehicle.params()) {
             let p = vehicle.params();

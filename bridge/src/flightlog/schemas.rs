@@ -262,6 +262,33 @@ pub fn schema(name: &str) -> Value {
             }),
             &["time_s", "truth", "gps", "gps_local", "compass", "output"],
         ),
+        "tramline.Mission" => {
+            let int = || json!({"type": "integer"});
+            let item = object(
+                json!({"seq": int(), "frame": int(), "command": int(), "current": int(),
+                       "autocontinue": int(),
+                       "params": {"type": "array", "items": float(), "minItems": 4,
+                                  "maxItems": 4},
+                       "x": int(), "y": int(), "z": float()}),
+                &[
+                    "seq",
+                    "frame",
+                    "command",
+                    "current",
+                    "autocontinue",
+                    "params",
+                    "x",
+                    "y",
+                    "z",
+                ],
+            );
+            object(
+                json!({"time_s": number(), "home": lat_lon(),
+                       "current": {"type": "integer", "minimum": 0},
+                       "items": {"type": "array", "items": item}}),
+                &["time_s", "home", "current", "items"],
+            )
+        }
         _ => json!({"type": "object"}),
     };
     with_title(name, body)

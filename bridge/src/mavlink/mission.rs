@@ -34,8 +34,9 @@ pub const MAX_RETRIES: u32 = 10;
 /// The largest mission accepted, items.
 pub const MAX_ITEMS: u16 = 10_000;
 
-/// One stored mission item, every field as the ground station sent it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One stored mission item, every field as the ground station sent it (the flight log's
+/// `/mission` carries them as JSON).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Item {
     /// Position in the mission (0 is home).
     pub seq: u16,
@@ -48,13 +49,26 @@ pub struct Item {
     /// The autocontinue flag as sent.
     pub autocontinue: u8,
     /// param1 … param4.
+    #[serde(deserialize_with = "params_or_nan")]
     pub params: [f32; 4],
     /// Latitude ×1e7 (global frames) or local x.
     pub x: i32,
     /// Longitude ×1e7 or local y.
     pub y: i32,
     /// Altitude or local z.
+    #[serde(deserialize_with = "f32_or_nan")]
     pub z: f32,
+}
+
+// JSON has no NaN: serde_json writes it as `null` (ground stations send NaN params, e.g. a
+// waypoint's yaw), and these read `null` back as NaN.
+fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(<Option<f32> as serde::Deserialize>::deserialize(d)?.unwrap_or(f32::NAN))
+}
+
+fn params_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f32; 4], D::Error> {
+    let p = <[Option<f32>; 4] as serde::Deserialize>::deserialize(d)?;
+    Ok(p.map(|x| x.unwrap_or(f32::NAN)))
 }
 
 /// Frames whose x and y are latitude and longitude ×1e7.

@@ -314,6 +314,11 @@ impl Vehicle {
         self.wheels
     }
 
+    /// The current mission item (MISSION_CURRENT's `seq`).
+    pub fn current_item(&self) -> u16 {
+        self.exec.current()
+    }
+
     /// True once the mission's last item is done.
     pub fn mission_complete(&self) -> bool {
         self.exec.complete()
