@@ -537,9 +537,8 @@ def test_soak_faults_kill_and_lossy_link(soak, tramline_bin, tmp_path):
     # ahead or behind under load: 3.7 to 6.5 s seen). The other GPS-lost holds, if any, are
     # fixes late by 1 s of robot time (0.1 s of wall time) on a loaded machine, resumed at
     # once. Every hold resumed AUTO.
-    # 5 s at 10 Hz: 50 epochs, or 51 when the window's end falls on an epoch's time within
-    # the float rounding of the world's clock (seen once in CI).
-    assert world_faults["gps_epochs_without_fix"] in (50, 51), world_faults
+    # 5 s at 10 Hz: 50 epochs (the world counts a dropout in whole epochs).
+    assert world_faults["gps_epochs_without_fix"] == 50, world_faults
     # Each failsafe the faults call for is a logged event, and each one triggered was cleared
     # (the mission went on); the ground station's heartbeats, the battery and the fence were
     # never at fault, so their failsafes never triggered.

@@ -104,7 +104,7 @@ Commands on standard input, one per line, each answered with one line on standar
   where           the simulated robot's true position and heading
                   -> `robot LAT LON HEADING_DEG` (8 and 2 decimals)
 Faults (T is the world's robot time, seconds, when the fault was taken):
-  gps dropout SECONDS      no fix for SECONDS of robot time: GGA with quality 0, no position
+  gps dropout SECONDS      no fix for SECONDS of robot time (whole 10 Hz epochs): GGA quality 0
                            -> `injected gps dropout SECONDS at T`
   compass spike DEG COUNT  the next COUNT HMR3000 readings off by DEG degrees
                            -> `injected compass spike DEG COUNT at T`
@@ -179,8 +179,9 @@ fn parse_request(line: &str) -> Result<Request, String> {
 /// what they did.
 #[derive(Debug, Default)]
 struct Faults {
-    /// No fix until this robot time.
-    gps_dropout_until_s: f64,
+    /// Epochs still to send without a fix (a dropout counts whole 10 Hz epochs, so that its
+    /// length does not hang on the rounding of robot time).
+    gps_dropout_epochs_left: u64,
     /// Degrees added to the next readings, and how many readings are left.
     compass_spike: (f64, u32),
     /// Epochs sent without a fix because of a dropout.
@@ -246,7 +247,9 @@ async fn answer(
             )
         }
         Ok(Request::GpsDropout(s)) => {
-            faults.gps_dropout_until_s = faults.gps_dropout_until_s.max(now_s + s);
+            // Whole epochs: `s` is at most a day, so the count fits.
+            let epochs = (s / CONTROL_DT_S).round() as u64;
+            faults.gps_dropout_epochs_left = faults.gps_dropout_epochs_left.max(epochs);
             eprintln!("GPS dropout of {s} s from robot time {now_s:.2} s");
             format!("injected gps dropout {s} at {now_s:.2}")
         }
@@ -364,9 +367,13 @@ async fn serve(
                 }
                 let utc_s = (UTC0_S + now_s).rem_euclid(86_400.0);
                 let mut epoch = GpsEpoch::new(utc_s, plant.gps());
-                if now_s < faults.gps_dropout_until_s && bench.is_plugged(BenchDevice::Gps) {
-                    epoch.fix = None;
-                    faults.gps_epochs_without_fix += 1;
+                if faults.gps_dropout_epochs_left > 0 {
+                    // The dropout's time runs on while the port is unplugged, as it did.
+                    faults.gps_dropout_epochs_left -= 1;
+                    if bench.is_plugged(BenchDevice::Gps) {
+                        epoch.fix = None;
+                        faults.gps_epochs_without_fix += 1;
+                    }
                 }
                 bench.send_gps(epoch);
                 let mut reading = plant.compass();
