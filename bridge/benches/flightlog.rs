@@ -81,7 +81,8 @@ fn bench(c: &mut Criterion) {
                     if n == 0 {
                         replica = ap.clone();
                     }
-                    record_step(&h, &frame, &ins[n], &outs[n], None);
+                    let p = r.filter().covariance_row_major();
+                    record_step(&h, &frame, &ins[n], &outs[n], None, Some(&p));
                     record_command(&h, ins[n].time_s, &outs[n].wheels);
                 }
                 let t = start.elapsed();
@@ -134,8 +135,9 @@ fn bench(c: &mut Criterion) {
             let path = dir.path().join(format!("m{file}.mcap"));
             let log = FlightLog::start(Naming::Single(path.clone()), opts).expect("log");
             let h = log.handle();
+            let p = ap.filter().covariance_row_major();
             for &n in &ticks {
-                record_step(&h, &frame, &ins[n], &outs[n], None);
+                record_step(&h, &frame, &ins[n], &outs[n], None, Some(&p));
                 record_command(&h, ins[n].time_s, &outs[n].wheels);
             }
             let s = log.finish().expect("finish");

@@ -130,6 +130,11 @@ pub struct TrialRecord {
     pub xte_true_m: f64,
     /// Signed XTE of the GPS fix to the current leg, metres (NaN without a fix).
     pub xte_gps_m: f64,
+    /// The filter's covariance after the step, row by row over east (m), north (m), heading
+    /// (rad), speed (m/s) and yaw rate (rad/s); `None` where it is not known (the records a
+    /// field log's report makes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance: Option<[f64; 25]>,
 }
 
 /// The statistics of one line.
@@ -383,6 +388,7 @@ fn run(
             output: out,
             xte_true_m,
             xte_gps_m,
+            covariance: Some(ap.filter().covariance_row_major()),
         });
 
         result.duration_s = t;

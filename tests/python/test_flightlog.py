@@ -77,6 +77,29 @@ def check_messages(msgs):
         seqs[channel.topic].append(message.sequence)
     for topic, s in seqs.items():
         assert s == list(range(1, len(s) + 1)), f"{topic}: sequence numbers {s[:5]}…"
+    check_covariances(msgs)
+
+
+def check_covariances(msgs):
+    """Every estimate carries the filter's 5×5 covariance: symmetric, its diagonal not
+    negative, and its east–north block's larger eigenvalue the square of the estimate's
+    position σ."""
+    n = 0
+    for _, channel, message in msgs:
+        if channel.topic != "/nav/estimate":
+            continue
+        doc = json.loads(message.data)
+        p, e = doc["covariance"], doc["estimate"]
+        assert len(p) == 25
+        assert all(abs(p[5 * i + j] - p[5 * j + i]) <= 1e-12 * (1 + abs(p[5 * i + j]))
+                   for i in range(5) for j in range(5)), p
+        assert all(p[6 * i] >= 0 for i in range(5)), p
+        a, b, d = p[0], p[1], p[6]
+        top = (a + d) / 2 + math.sqrt(((a - d) / 2) ** 2 + b * b)
+        assert math.isclose(math.sqrt(top), e["position_sigma_m"], rel_tol=1e-6, abs_tol=1e-9), (
+            top, e["position_sigma_m"])
+        n += 1
+    assert n > 0, "no /nav/estimate"
 
 
 @pytest.fixture(scope="module")

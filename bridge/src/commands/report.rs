@@ -266,6 +266,7 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
             output,
             xte_true_m: xte,
             xte_gps_m: if fix.is_some() { xte } else { f64::NAN },
+            covariance: None,
         });
     }
     let result = lines::result_with(&ticks, |_| Terrain::Smooth, false)?;

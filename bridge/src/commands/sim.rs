@@ -186,6 +186,7 @@ pub fn run_logged(
                 &input,
                 &r.output,
                 legs.get(r.output.leg_index).copied(),
+                r.covariance.as_ref(),
             );
             log.log(Topic::SimRecord, r.time_s, r);
         }

@@ -471,6 +471,9 @@ struct EstimateMsg<'a> {
     time_s: f64,
     estimate: &'a tramline_core::estimate::Estimate,
     position: tramline_core::geo::LatLon,
+    /// The filter's covariance, row by row (see [`record_step`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    covariance: Option<&'a [f64; 25]>,
 }
 
 /// `/guidance/command` (`tramline.Guidance`).
@@ -505,6 +508,7 @@ pub fn record_step(
     input: &tramline_core::autopilot::AutopilotInput,
     out: &tramline_core::autopilot::AutopilotOutput,
     leg: Option<(tramline_core::geo::En, tramline_core::geo::En)>,
+    covariance: Option<&[f64; 25]>,
 ) {
     if !log.enabled() {
         return;
@@ -540,6 +544,7 @@ pub fn record_step(
                 time_s: t,
                 estimate: e,
                 position: p,
+                covariance,
             },
         );
         log.log_at(

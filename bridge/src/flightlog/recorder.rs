@@ -114,6 +114,7 @@ impl RunRecorder {
                 input,
                 o,
                 replica.current_leg_local().map(|(a, b, _)| (a, b)),
+                Some(&replica.filter().covariance_row_major()),
             );
         }
         self.replica = Some(replica);

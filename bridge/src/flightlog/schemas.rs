@@ -206,7 +206,12 @@ pub fn schema(name: &str) -> Value {
             &["time_s", "step", "full", "fields"],
         ),
         "tramline.Estimate" => object(
-            json!({"time_s": number(), "estimate": estimate(), "position": lat_lon()}),
+            json!({"time_s": number(), "estimate": estimate(), "position": lat_lon(),
+                   "covariance": {"type": "array", "items": float(), "minItems": 25,
+                                  "maxItems": 25,
+                                  "description": "the filter's covariance row by row over \
+                                      east (m), north (m), heading (rad), speed (m/s), yaw \
+                                      rate (rad/s)"}}),
             &["time_s", "estimate", "position"],
         ),
         "tramline.Guidance" => object(

@@ -121,6 +121,16 @@ impl KalmanFilter {
         &self.p
     }
 
+    /// `P` row by row (east m, north m, heading rad, speed m/s, yaw rate rad/s), as the flight
+    /// log records it.
+    pub fn covariance_row_major(&self) -> [f64; 25] {
+        let mut out = [0.0; 25];
+        for (k, v) in out.iter_mut().enumerate() {
+            *v = self.p[(k / 5, k % 5)];
+        }
+        out
+    }
+
     /// True once a GPS fix has seeded the position.
     pub fn has_position(&self) -> bool {
         self.position_seeded
