@@ -118,6 +118,10 @@ pub struct ReplayArgs {
     /// spread printed beside the logged run.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub grounds: u32,
+    /// Field logs: also write the what-if's whatif.png (the tracks, every ground's mean of
+    /// means) and whatif.json into this directory.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Print JSON.
     #[arg(long)]
     pub json: bool,

@@ -187,3 +187,168 @@ fn draw(path: &Path, title: &str, lines: &[PlotLine]) -> Result<(), Box<dyn std:
     root.present()?;
     Ok(())
 }
+
+/// What `whatif.png` shows: the logged run's track and the what-if's two on the first ground,
+/// over the legs, and every ground's mean of means beside the logged run's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WhatIfPlot {
+    /// The legs driven (start, end), local metres.
+    pub legs: Vec<(En, En)>,
+    /// The logged run's track (its GPS fixes), local metres.
+    pub logged: Vec<En>,
+    /// The what-if's true track with the logged autopilot, first ground.
+    pub simulated_logged: Vec<En>,
+    /// The same with the changed autopilot.
+    pub simulated_changed: Vec<En>,
+    /// Each ground's mean of means, cm: (logged autopilot, changed autopilot).
+    pub grounds: Vec<(f64, f64)>,
+    /// The logged run's mean of means, cm.
+    pub logged_cm: f64,
+    /// The legend's names of the two autopilots.
+    pub names: (String, String),
+}
+
+/// Draws `p` into the PNG at `path` (written to a temporary name, then renamed).
+///
+/// # Errors
+///
+/// The font or the file.
+pub fn render_what_if(path: &Path, title: &str, p: &WhatIfPlot) -> Result<()> {
+    register_font()?;
+    let tmp = path.with_file_name(".whatif.tmp.png");
+    draw_what_if(&tmp, title, p).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        anyhow!("drawing {}: {e}", path.display())
+    })?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+fn draw_what_if(
+    path: &Path,
+    title: &str,
+    p: &WhatIfPlot,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (1600, 900)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 26))?;
+    let (left, right) = root.split_horizontally(760);
+    let grey = RGBColor(120, 120, 120);
+    let blue = RGBColor(40, 90, 200);
+    let orange = RGBColor(235, 130, 30);
+
+    // Map: the legs, the logged fixes and the two what-if tracks, equal scales.
+    let pts = p
+        .legs
+        .iter()
+        .flat_map(|l| [l.0, l.1])
+        .chain(p.logged.iter().copied())
+        .chain(p.simulated_logged.iter().copied())
+        .chain(p.simulated_changed.iter().copied());
+    let (mut e0, mut e1, mut n0, mut n1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for q in pts {
+        e0 = e0.min(q.east_m);
+        e1 = e1.max(q.east_m);
+        n0 = n0.min(q.north_m);
+        n1 = n1.max(q.north_m);
+    }
+    if e0 > e1 {
+        (e0, e1, n0, n1) = (-1.0, 1.0, -1.0, 1.0);
+    }
+    let span = (e1 - e0).max(n1 - n0) * 0.55 + 0.5;
+    let (ce, cn) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    let mut map = ChartBuilder::on(&left)
+        .caption("Tracks over the legs (first ground)", ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(ce - span..ce + span, cn - span..cn + span)?;
+    map.configure_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    for l in &p.legs {
+        map.draw_series(LineSeries::new(
+            [(l.0.east_m, l.0.north_m), (l.1.east_m, l.1.north_m)],
+            ShapeStyle::from(&RGBColor(200, 200, 200)).stroke_width(1),
+        ))?;
+    }
+    let series: [(&[En], RGBColor, String); 3] = [
+        (&p.logged, grey, "logged run (GPS fixes)".to_string()),
+        (&p.simulated_logged, blue, format!("what-if, {}", p.names.0)),
+        (
+            &p.simulated_changed,
+            orange,
+            format!("what-if, {}", p.names.1),
+        ),
+    ];
+    for (track, colour, name) in series {
+        map.draw_series(LineSeries::new(
+            track.iter().map(|q| (q.east_m, q.north_m)),
+            ShapeStyle::from(&colour).stroke_width(2),
+        ))?
+        .label(name)
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour));
+    }
+    map.configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+
+    // Every ground's mean of means, beside the logged run's.
+    let n = p.grounds.len();
+    let top = p
+        .grounds
+        .iter()
+        .flat_map(|g| [g.0, g.1])
+        .chain([p.logged_cm])
+        .filter(|v| v.is_finite())
+        .fold(1.0, f64::max)
+        * 1.15;
+    let mut chart = ChartBuilder::on(&right)
+        .caption("Mean of means on each simulated ground", ("sans-serif", 22))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..(n as f64 + 1.0), 0.0..top)?;
+    chart
+        .configure_mesh()
+        .x_desc("ground (seed)")
+        .y_desc("mean of means (cm)")
+        .x_labels(n.min(30) + 2)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style(("sans-serif", 15))
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(
+            [(0.0, p.logged_cm), (n as f64 + 1.0, p.logged_cm)],
+            ShapeStyle::from(&BLACK).stroke_width(2),
+        ))?
+        .label(format!("logged run {:.2} cm", p.logged_cm))
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK));
+    let dots = |k: usize| {
+        p.grounds.iter().enumerate().map(move |(i, g)| {
+            let v = if k == 0 { g.0 } else { g.1 };
+            (i as f64 + 1.0, v)
+        })
+    };
+    chart
+        .draw_series(dots(0).map(|c| Circle::new(c, 6, blue.filled())))?
+        .label(format!("what-if, {}", p.names.0))
+        .legend(move |(x, y)| Circle::new((x + 9, y), 5, blue.filled()));
+    chart
+        .draw_series(dots(1).map(|c| Circle::new(c, 6, orange.filled())))?
+        .label(format!("what-if, {}", p.names.1))
+        .legend(move |(x, y)| Circle::new((x + 9, y), 5, orange.filled()));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -167,6 +167,11 @@ def test_replay_with_another_law_prints_another_table(tramline_bin, sim_out):
     assert "stanley guidance" in p.stdout
     steps = re.search(r"(\d+) of (\d+) steps command other wheel speeds", p.stdout)
     assert steps and int(steps.group(1)) > 0
+    # --out is a field log's what-if's; a sim log's replay says what to do instead.
+    p = run([tramline_bin, "replay", sim_out / "flight.mcap", "--guidance", "stanley",
+             "--out", sim_out / "whatif"], check=False)
+    assert p.returncode != 0 and "--out is for a field log's what-if" in p.stderr, p.stderr
+    assert not (sim_out / "whatif").exists()
 
 
 def test_report_from_a_sim_log_equals_the_runs_own(tramline_bin, sim_out, tmp_path):
@@ -333,6 +338,13 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
     assert "what-if (simulated plant), the changed autopilot: stanley guidance" in text, text
     assert "over 10 grounds, mean of means: logged autopilot" in text, text
     assert "run through tramline run's mission executor" in text, text
+    # --out: the same what-if as JSON, and its picture.
+    p = run([tramline_bin, "replay", path, "--guidance", "stanley", "--out", tmp_path / "whatif"])
+    assert "whatif.png" in p.stderr, p.stderr
+    assert json.loads((tmp_path / "whatif" / "whatif.json").read_text()) == w
+    png = (tmp_path / "whatif" / "whatif.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000, len(png)
+    assert sorted(x.name for x in (tmp_path / "whatif").iterdir()) == ["whatif.json", "whatif.png"]
     assert text.count(" what-if ") >= 2 and "sim (paper)" not in text
     for f in ("tracks.csv", "tracks.geojson", "tracks.png"):
         assert (tmp_path / "report" / f).stat().st_size > 0

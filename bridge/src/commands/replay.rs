@@ -208,7 +208,14 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
     let change = move |c: AutopilotConfig| changed(c, kind, a.speed);
     let open = replay(&log, Some(&change))?;
     let conf = log.configuration()?;
-    if conf.get("kind").and_then(serde_json::Value::as_str) == Some("sim") {
+    let sim_log = conf.get("kind").and_then(serde_json::Value::as_str) == Some("sim");
+    if sim_log && a.out.is_some() {
+        return Err(InputError::Arg(
+            "--out is for a field log's what-if; a sim log is re-run as a trial: run `tramline sim` with the changed options and its --out instead".into(),
+        )
+        .into());
+    }
+    if sim_log {
         let logged_cfg: TrialConfig = serde_json::from_value(
             conf.get("trial")
                 .cloned()
@@ -254,6 +261,14 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
         );
     } else {
         let w = field_what_if(&log, &change, a.grounds)?;
+        if let Some(dir) = &a.out {
+            write_what_if(dir, &w, &a.file)?;
+            eprintln!(
+                "tramline replay: wrote {} and {}",
+                dir.join("whatif.png").display(),
+                dir.join("whatif.json").display()
+            );
+        }
         if a.json {
             println!(
                 "{}",
@@ -359,6 +374,35 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Writes `whatif.json` and `whatif.png` of `w` into `dir` (each to a temporary name, then
+/// renamed: no half-written file is left).
+fn write_what_if(dir: &std::path::Path, w: &FieldWhatIf, log: &std::path::Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    crate::tracks::write_atomic(
+        &dir.join("whatif.json"),
+        &serde_json::to_vec_pretty(w).context("the what-if as JSON")?,
+    )?;
+    let name = log.file_name().map_or_else(
+        || log.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    crate::plot::render_what_if(
+        &dir.join("whatif.png"),
+        &format!(
+            "What-if of {name}: logged run {:.2} cm; over {} grounds {:.2} ± {:.2} cm ({}) and {:.2} ± {:.2} cm ({})",
+            w.logged.summary.mean_of_means_cm,
+            w.grounds.len(),
+            w.logged_spread.mean,
+            w.logged_spread.sd,
+            w.logged_config.guidance.kind().name(),
+            w.changed_spread.mean,
+            w.changed_spread.sd,
+            w.changed_config.guidance.kind().name(),
+        ),
+        &w.plot,
+    )
 }
 
 /// A logged tick's sensor errors, relative to the logged estimate: what the what-if adds to
@@ -736,7 +780,7 @@ pub const WHAT_IF_SEED: u64 = 1;
 /// start when the what-if outlasts the log). With the logged AUTO mission it is driven as the
 /// run loop drove it, through the mission executor; else a fresh autopilot drives the logged
 /// legs. XTE is the plant's true track's.
-fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<Report> {
+fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<(Report, Vec<En>)> {
     let mut ap = match &run.auto {
         // As the vehicle starts: a placeholder leg until the executor sets the first one.
         Some(_) => {
@@ -858,7 +902,7 @@ fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<Report>
         l.gps = None;
     }
     report.summary.gps_mean_of_means_cm = None;
-    Ok(report)
+    Ok((report, ticks.iter().map(|t| t.position).collect()))
 }
 
 /// What the sensors report of the plant's true pose with the logged errors `e`: the fix
@@ -882,6 +926,15 @@ fn sensed(plant: &mut Plant, e: &Errors) -> (Option<GpsFix>, Option<CompassReadi
         ..r
     });
     (gps, compass)
+}
+
+/// "the logged autopilot (paper at 1.08 m/s)".
+fn describe(c: &AutopilotConfig, which: &str) -> String {
+    format!(
+        "the {which} autopilot ({} at {} m/s)",
+        c.guidance.kind().name(),
+        c.guidance.cruise_speed_mps()
+    )
 }
 
 /// One simulated ground of the what-if: the mean of means and max XTE with each autopilot.
@@ -961,6 +1014,9 @@ pub struct FieldWhatIf {
     pub changed_config: AutopilotConfig,
     /// The compass error given to the plant's compass.
     pub compass_error: CompassError,
+    /// The picture's tracks and legs (local metres; not in the JSON).
+    #[serde(skip)]
+    pub plot: crate::plot::WhatIfPlot,
 }
 
 /// The closed-loop what-if of field log `log` with the autopilot `change` makes of the
@@ -999,8 +1055,8 @@ pub fn field_what_if(
     );
     for g in 0..u64::from(grounds.max(1)) {
         let seed = WHAT_IF_SEED + g;
-        let a = what_if(&run, run.config, seed)?;
-        let b = what_if(&run, changed_config, seed)?;
+        let (a, ta) = what_if(&run, run.config, seed)?;
+        let (b, tb) = what_if(&run, changed_config, seed)?;
         all.push(Ground {
             seed,
             logged: figures(&a),
@@ -1008,13 +1064,33 @@ pub fn field_what_if(
             completed: a.summary.completed && b.summary.completed,
         });
         if first.is_none() {
-            first = Some((a, b));
+            first = Some((a, b, ta, tb));
         }
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let (simulated_logged, simulated_changed) = first.context("no what-if ground was driven")?;
+    let (simulated_logged, simulated_changed, ta, tb) =
+        first.context("no what-if ground was driven")?;
+    let frame = EnuFrame::new(run.mission.start())?;
+    let plot = crate::plot::WhatIfPlot {
+        legs: run
+            .mission
+            .legs()
+            .iter()
+            .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
+            .collect(),
+        logged: from.records.iter().map(|r| r.truth.position).collect(),
+        simulated_logged: ta,
+        simulated_changed: tb,
+        grounds: all.iter().map(|g| (g.logged.0, g.changed.0)).collect(),
+        logged_cm: from.report.summary.mean_of_means_cm,
+        names: (
+            describe(&run.config, "logged"),
+            describe(&changed_config, "changed"),
+        ),
+    };
     Ok(FieldWhatIf {
+        plot,
         logged: from.report,
         simulated_logged,
         simulated_changed,
