@@ -106,9 +106,9 @@ class Bridge:
 
     # ---- missions -------------------------------------------------------------------------
 
-    def upload(self, items, timeout=30.0):
-        """Uploads MISSION_ITEM_INT tuples; returns the MISSION_ACK."""
-        self.conn.mav.mission_count_send(1, 1, len(items), mavlink.MAV_MISSION_TYPE_MISSION)
+    def upload(self, items, timeout=30.0, mission_type=mavlink.MAV_MISSION_TYPE_MISSION):
+        """Uploads MISSION_ITEM_INT tuples (of mission_type); returns the MISSION_ACK."""
+        self.conn.mav.mission_count_send(1, 1, len(items), mission_type)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             m = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 2.0)
@@ -117,11 +117,11 @@ class Bridge:
             if m.get_type() == "MISSION_ACK":
                 return m
             it = items[m.seq]
-            self.conn.mav.mission_item_int_send(1, 1, m.seq, *it[1:], mavlink.MAV_MISSION_TYPE_MISSION)
+            self.conn.mav.mission_item_int_send(1, 1, m.seq, *it[1:], mission_type)
         return None
 
-    def download(self, timeout=30.0):
-        self.conn.mav.mission_request_list_send(1, 1, mavlink.MAV_MISSION_TYPE_MISSION)
+    def download(self, timeout=30.0, mission_type=mavlink.MAV_MISSION_TYPE_MISSION):
+        self.conn.mav.mission_request_list_send(1, 1, mission_type)
         c = self.recv("MISSION_COUNT", 5.0)
         assert c is not None, "no MISSION_COUNT"
         got = []
@@ -129,11 +129,11 @@ class Bridge:
         for seq in range(c.count):
             m = None
             while m is None and time.monotonic() < deadline:
-                self.conn.mav.mission_request_int_send(1, 1, seq, mavlink.MAV_MISSION_TYPE_MISSION)
+                self.conn.mav.mission_request_int_send(1, 1, seq, mission_type)
                 m = self.recv("MISSION_ITEM_INT", 1.0, lambda x, s=seq: x.seq == s)
             assert m is not None, f"item {seq} not sent"
             got.append(m)
-        self.conn.mav.mission_ack_send(1, 1, mavlink.MAV_MISSION_ACCEPTED, mavlink.MAV_MISSION_TYPE_MISSION)
+        self.conn.mav.mission_ack_send(1, 1, mavlink.MAV_MISSION_ACCEPTED, mission_type)
         return got
 
 

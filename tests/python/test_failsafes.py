@@ -119,6 +119,51 @@ def fence_plan(path: Path):
     path.write_text(json.dumps(plan))
 
 
+def test_a_fence_uploaded_over_mavlink_is_enforced_downloaded_and_kept(tramline_bin, tmp_path):
+    """QGroundControl's way: the geofence as MAV_MISSION_TYPE_FENCE items."""
+    fence_type = mavlink.MAV_MISSION_TYPE_FENCE
+    # An inclusion square 10–30 m north of home (home outside it), then an exclusion circle.
+    square = [offset(10, -10), offset(10, 10), offset(30, 10), offset(30, -10)]
+    items = [waypoint(i, lat, lon, frame=mavlink.MAV_FRAME_GLOBAL, hold=4.0,
+                      command=mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION)
+             for i, (lat, lon) in enumerate(square)]
+    items.append(waypoint(4, *offset(20, 0), frame=mavlink.MAV_FRAME_GLOBAL, hold=3.0,
+                          command=mavlink.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION))
+    want = [(it[2], it[5], it[9], it[10]) for it in items]
+    state = tmp_path / "state"
+    b = Bridge(tramline_bin, state)
+    try:
+        b.start()
+        ack = b.upload(items, mission_type=fence_type)
+        assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED, ack
+        assert ack.mission_type == fence_type
+        text = b.recv("STATUSTEXT", 5.0, lambda m: m.text.startswith("Fence"))
+        assert text is not None and text.text == "Fence: 2 zones stored", text
+        got = b.download(mission_type=fence_type)
+        assert [(m.command, m.param1, m.x, m.y) for m in got] == want
+        # The mission is another list: still empty.
+        assert b.download() == []
+        # Enforced: with FENCE_ENABLE the robot at home, outside the square, may not arm.
+        set_param(b, "FENCE_ENABLE", 1)
+        ack = b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack is not None and ack.result != mavlink.MAV_RESULT_ACCEPTED, ack
+        why = b.recv("STATUSTEXT", 5.0, lambda m: m.text.startswith("PreArm"))
+        assert why is not None and why.text == "PreArm: robot outside the fence", why
+    finally:
+        assert b.stop() == 0
+    # Kept across a restart, with the parameters.
+    stored = json.loads((state / "mission.plan").read_text())
+    assert len(stored["geoFence"]["polygons"][0]["polygon"]) == 4
+    assert stored["geoFence"]["circles"][0]["circle"]["radius"] == 3.0
+    b = Bridge(tramline_bin, state)
+    try:
+        b.start()
+        got = b.download(mission_type=fence_type)
+        assert [(m.command, m.param1, m.x, m.y) for m in got] == want
+    finally:
+        assert b.stop() == 0
+
+
 def test_a_plan_geofence_across_the_mission_holds_inside_the_fence(tramline_bin, tmp_path):
     plan = tmp_path / "fenced.plan"
     fence_plan(plan)

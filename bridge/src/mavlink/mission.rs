@@ -10,9 +10,12 @@
 //! Download: `MISSION_REQUEST_LIST` → `MISSION_COUNT`, then `MISSION_ITEM_INT` for each
 //! `MISSION_REQUEST_INT` (and for the legacy `MISSION_REQUEST`).
 //!
-//! Only `MAV_MISSION_TYPE_MISSION` is stored: other types (fence, rally) are refused with
-//! `MAV_MISSION_UNSUPPORTED`, the type echoed. As in ArduPilot, item 0 is the home position; it
-//! is stored and sent back as uploaded, and execution starts at item 1.
+//! One [`MissionProtocol`] stores one type: the vehicle keeps one for `MAV_MISSION_TYPE_MISSION`
+//! and one for `MAV_MISSION_TYPE_FENCE` (the geofence's polygon vertices and circles, as
+//! QGroundControl uploads them; [`super::plan::fence_from_items`]); rally points are refused
+//! with `MAV_MISSION_UNSUPPORTED`, the type echoed. As in ArduPilot, a mission's item 0 is the
+//! home position; it is stored and sent back as uploaded, and execution starts at item 1. A
+//! fence has no home item.
 
 // Ground stations still send the legacy messages (MISSION_ITEM, MISSION_REQUEST, SET_MODE,
 // MISSION_SET_CURRENT): they are answered, so their deprecation is allowed here.
@@ -70,6 +73,17 @@ fn params_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f32; 4], D::
     let p = <[Option<f32>; 4] as serde::Deserialize>::deserialize(d)?;
     Ok(p.map(|x| x.unwrap_or(f32::NAN)))
 }
+
+/// `MAV_CMD_NAV_FENCE_RETURN_POINT`.
+pub const FENCE_RETURN_POINT: u16 = 5000;
+/// `MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION`.
+pub const FENCE_VERTEX_INCLUSION: u16 = 5001;
+/// `MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION`.
+pub const FENCE_VERTEX_EXCLUSION: u16 = 5002;
+/// `MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION`.
+pub const FENCE_CIRCLE_INCLUSION: u16 = 5003;
+/// `MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION`.
+pub const FENCE_CIRCLE_EXCLUSION: u16 = 5004;
 
 /// Frames whose x and y are latitude and longitude ×1e7.
 pub const GLOBAL_FRAMES: [u8; 5] = [0, 3, 5, 6, 10];
@@ -153,6 +167,42 @@ impl Item {
         self.command < 100
     }
 
+    /// Checks one geofence item as it arrives (`MAV_MISSION_TYPE_FENCE`): a polygon vertex
+    /// (`MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION`/`_EXCLUSION`, param1 the polygon's
+    /// vertex count, at least 3) or a circle (`MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION`/
+    /// `_EXCLUSION`, param1 its radius in metres), at a latitude and longitude; a return
+    /// point (`MAV_CMD_NAV_FENCE_RETURN_POINT`) is taken and kept, not used.
+    pub fn validate_fence(&self) -> Result<(), MavMissionResult> {
+        if !GLOBAL_FRAMES.contains(&self.frame) {
+            return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
+        }
+        if !(-900_000_000..=900_000_000).contains(&self.x) {
+            return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X);
+        }
+        if !(-1_800_000_000..=1_800_000_000).contains(&self.y) {
+            return Err(MavMissionResult::MAV_MISSION_INVALID_PARAM6_Y);
+        }
+        let p1 = self.params[0];
+        match self.command {
+            FENCE_VERTEX_INCLUSION | FENCE_VERTEX_EXCLUSION
+                if !(p1.is_finite() && p1 >= 3.0 && p1.fract() == 0.0) =>
+            {
+                Err(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
+            }
+            FENCE_CIRCLE_INCLUSION | FENCE_CIRCLE_EXCLUSION
+                if !super::plan::fence_radius_ok(p1) =>
+            {
+                Err(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
+            }
+            FENCE_RETURN_POINT
+            | FENCE_VERTEX_INCLUSION
+            | FENCE_VERTEX_EXCLUSION
+            | FENCE_CIRCLE_INCLUSION
+            | FENCE_CIRCLE_EXCLUSION => Ok(()),
+            _ => Err(MavMissionResult::MAV_MISSION_UNSUPPORTED),
+        }
+    }
+
     /// Checks one item as it arrives; the error is the `MAV_MISSION_RESULT` to answer.
     pub fn validate(&self) -> Result<(), MavMissionResult> {
         if !GLOBAL_FRAMES.contains(&self.frame) && self.frame != FRAME_MISSION {
@@ -196,9 +246,12 @@ pub enum Change {
     Replaced,
 }
 
-/// The stored mission and the transfers in progress.
-#[derive(Debug, Clone, Default)]
+/// The stored mission (or geofence) and the transfers in progress.
+#[derive(Debug, Clone)]
 pub struct MissionProtocol {
+    /// `MAV_MISSION_TYPE_MISSION` or `MAV_MISSION_TYPE_FENCE`: the items this one stores;
+    /// others are refused with `MAV_MISSION_UNSUPPORTED`.
+    kind: MavMissionType,
     items: Vec<Item>,
     upload: Option<Upload>,
     /// The peer and count of the last completed upload, to re-ACK a repeated last item.
@@ -220,21 +273,61 @@ fn ack(peer: Peer, result: MavMissionResult, mission_type: MavMissionType, id: u
     }
 }
 
-fn request(peer: Peer, seq: u16) -> Out {
+fn request(peer: Peer, seq: u16, mission_type: MavMissionType) -> Out {
     Out {
         to: Dest::Link(peer.link),
         msg: MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
             seq,
             target_system: peer.system,
             target_component: peer.component,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_MISSION,
+            mission_type,
         }),
     }
 }
 
 const MISSION: MavMissionType = MavMissionType::MAV_MISSION_TYPE_MISSION;
+/// `MAV_MISSION_TYPE_FENCE`.
+pub const FENCE: MavMissionType = MavMissionType::MAV_MISSION_TYPE_FENCE;
+
+/// Checks one item of a `kind` store.
+fn check(kind: MavMissionType, item: &Item) -> Result<(), MavMissionResult> {
+    if kind == FENCE {
+        item.validate_fence()
+    } else {
+        item.validate()
+    }
+}
+
+impl Default for MissionProtocol {
+    fn default() -> Self {
+        Self::new(MISSION)
+    }
+}
 
 impl MissionProtocol {
+    /// An empty store of `kind` items (`MAV_MISSION_TYPE_MISSION` or `_FENCE`).
+    pub fn new(kind: MavMissionType) -> Self {
+        Self {
+            kind,
+            items: Vec::new(),
+            upload: None,
+            finished: None,
+            id: 0,
+        }
+    }
+
+    /// Checks a whole upload before it replaces the stored items (a fence's polygons must
+    /// have their vertices together and as many as they say).
+    fn check_all(&self, items: &[Item]) -> Result<(), MavMissionResult> {
+        if self.kind == FENCE {
+            super::plan::fence_from_items(items)
+                .map(|_| ())
+                .map_err(|_| MavMissionResult::MAV_MISSION_INVALID_PARAM1)
+        } else {
+            Ok(())
+        }
+    }
+
     /// The stored items (item 0 is home).
     pub fn items(&self) -> &[Item] {
         &self.items
@@ -268,8 +361,9 @@ impl MissionProtocol {
             })
             .collect();
         for (i, it) in items.iter().enumerate() {
-            it.validate().map_err(|e| (i, e))?;
+            check(self.kind, it).map_err(|e| (i, e))?;
         }
+        self.check_all(&items).map_err(|e| (0, e))?;
         self.items = items;
         self.id = self.id.wrapping_add(1);
         Ok(())
@@ -283,7 +377,7 @@ impl MissionProtocol {
         d: &MISSION_COUNT_DATA,
         out: &mut Vec<Out>,
     ) -> Change {
-        if d.mission_type != MISSION {
+        if d.mission_type != self.kind {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
@@ -301,7 +395,7 @@ impl MissionProtocol {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_ACCEPTED,
-                MISSION,
+                self.kind,
                 self.id,
             ));
             return Change::Replaced;
@@ -311,7 +405,7 @@ impl MissionProtocol {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_NO_SPACE,
-                MISSION,
+                self.kind,
                 0,
             ));
             return Change::None;
@@ -323,7 +417,7 @@ impl MissionProtocol {
             last_request_s: now_s,
             retries: 0,
         });
-        out.push(request(peer, 0));
+        out.push(request(peer, 0, self.kind));
         Change::None
     }
 
@@ -336,7 +430,7 @@ impl MissionProtocol {
         mission_type: MavMissionType,
         out: &mut Vec<Out>,
     ) -> Change {
-        if mission_type != MISSION {
+        if mission_type != self.kind {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
@@ -355,7 +449,7 @@ impl MissionProtocol {
                 out.push(ack(
                     peer,
                     MavMissionResult::MAV_MISSION_ACCEPTED,
-                    MISSION,
+                    self.kind,
                     self.id,
                 ));
             }
@@ -363,7 +457,12 @@ impl MissionProtocol {
         };
         if up.peer != peer {
             // Another ground station while one uploads: ArduPilot says it is busy.
-            out.push(ack(peer, MavMissionResult::MAV_MISSION_DENIED, MISSION, 0));
+            out.push(ack(
+                peer,
+                MavMissionResult::MAV_MISSION_DENIED,
+                self.kind,
+                0,
+            ));
             return Change::None;
         }
         let next = up.items.len() as u16;
@@ -372,7 +471,7 @@ impl MissionProtocol {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                MISSION,
+                self.kind,
                 0,
             ));
             return Change::None;
@@ -380,14 +479,14 @@ impl MissionProtocol {
         if item.seq != next {
             // A duplicate or one out of order: ask again for the one we need.
             if item.seq > next {
-                out.push(request(peer, next));
+                out.push(request(peer, next, self.kind));
                 up.last_request_s = now_s;
             }
             return Change::None;
         }
-        if let Err(result) = item.validate() {
+        if let Err(result) = check(self.kind, &item) {
             self.upload = None;
-            out.push(ack(peer, result, MISSION, 0));
+            out.push(ack(peer, result, self.kind, 0));
             return Change::None;
         }
         up.items.push(item);
@@ -395,18 +494,22 @@ impl MissionProtocol {
         up.last_request_s = now_s;
         if up.items.len() == usize::from(up.count) {
             let done = self.upload.take().map(|u| u.items).unwrap_or_default();
+            if let Err(result) = self.check_all(&done) {
+                out.push(ack(peer, result, self.kind, 0));
+                return Change::None;
+            }
             self.items = done;
             self.id = self.id.wrapping_add(1);
             self.finished = Some((peer, next + 1));
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_ACCEPTED,
-                MISSION,
+                self.kind,
                 self.id,
             ));
             return Change::Replaced;
         }
-        out.push(request(peer, next + 1));
+        out.push(request(peer, next + 1, self.kind));
         Change::None
     }
 
@@ -417,7 +520,7 @@ impl MissionProtocol {
         mission_type: MavMissionType,
         out: &mut Vec<Out>,
     ) {
-        if mission_type != MISSION {
+        if mission_type != self.kind {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
@@ -432,7 +535,7 @@ impl MissionProtocol {
                 count: self.items.len() as u16,
                 target_system: peer.system,
                 target_component: peer.component,
-                mission_type: MISSION,
+                mission_type: self.kind,
                 opaque_id: self.id,
             }),
         });
@@ -446,7 +549,7 @@ impl MissionProtocol {
         mission_type: MavMissionType,
         out: &mut Vec<Out>,
     ) {
-        if mission_type != MISSION {
+        if mission_type != self.kind {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
@@ -458,12 +561,15 @@ impl MissionProtocol {
         match self.items.get(usize::from(seq)) {
             Some(it) => out.push(Out {
                 to: Dest::Link(peer.link),
-                msg: MavMessage::MISSION_ITEM_INT(it.to_int(peer)),
+                msg: MavMessage::MISSION_ITEM_INT(MISSION_ITEM_INT_DATA {
+                    mission_type: self.kind,
+                    ..it.to_int(peer)
+                }),
             }),
             None => out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_INVALID_SEQUENCE,
-                MISSION,
+                self.kind,
                 0,
             )),
         }
@@ -476,7 +582,7 @@ impl MissionProtocol {
         mission_type: MavMissionType,
         out: &mut Vec<Out>,
     ) -> Change {
-        if mission_type != MISSION {
+        if mission_type != self.kind {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_UNSUPPORTED,
@@ -491,7 +597,7 @@ impl MissionProtocol {
         out.push(ack(
             peer,
             MavMissionResult::MAV_MISSION_ACCEPTED,
-            MISSION,
+            self.kind,
             self.id,
         ));
         Change::Replaced
@@ -511,14 +617,14 @@ impl MissionProtocol {
             out.push(ack(
                 peer,
                 MavMissionResult::MAV_MISSION_OPERATION_CANCELLED,
-                MISSION,
+                self.kind,
                 0,
             ));
             return;
         }
         up.retries += 1;
         up.last_request_s = now_s;
-        out.push(request(up.peer, up.items.len() as u16));
+        out.push(request(up.peer, up.items.len() as u16, self.kind));
     }
 }
 

@@ -250,6 +250,18 @@ fn lat_lon_of(v: &Value, at: &str) -> Result<LatLon, String> {
     LatLon::new(lat, lon).map_err(|e| format!("{at}: {e}"))
 }
 
+/// The largest fence circle, metres (a quarter of the Earth's circumference; the mission
+/// protocol carries a radius as a 32-bit float).
+pub const MAX_FENCE_RADIUS_M: f64 = 1.0e7;
+/// The smallest fence circle, metres.
+pub const MIN_FENCE_RADIUS_M: f64 = 0.01;
+
+/// True when a fence item's param1 is a circle radius in range (compared as the 32-bit float
+/// the item carries, so that a `.plan`'s radius at either end passes as an item too).
+pub fn fence_radius_ok(param1: f32) -> bool {
+    (MIN_FENCE_RADIUS_M as f32..=MAX_FENCE_RADIUS_M as f32).contains(&param1)
+}
+
 /// The geofence of a `.plan` file's text: its `geoFence` polygons and circles (none when the
 /// plan has no `geoFence`).
 ///
@@ -293,8 +305,12 @@ pub fn parse_fence(text: &str) -> Result<Fence, String> {
         let radius_m = c
             .pointer("/circle/radius")
             .and_then(Value::as_f64)
-            .filter(|r| r.is_finite() && *r > 0.0)
-            .ok_or_else(|| format!("{at}: circle.radius must be a positive number of metres"))?;
+            .filter(|r| (MIN_FENCE_RADIUS_M..=MAX_FENCE_RADIUS_M).contains(r))
+            .ok_or_else(|| {
+                format!(
+                    "{at}: circle.radius must be a number of metres from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M}"
+                )
+            })?;
         zones.push(Zone::Circle {
             inclusion,
             centre,
@@ -315,6 +331,126 @@ pub fn load_fence(path: &Path) -> Result<Fence, InputError> {
         return Ok(Fence::default());
     }
     parse_fence(&text).map_err(|m| InputError::file(path, m))
+}
+
+/// The geofence of the items a ground station uploaded with `MAV_MISSION_TYPE_FENCE`: each
+/// polygon its vertices in order (as many consecutive items of one vertex command as their
+/// param1 says), each circle one item (param1 the radius); return points are skipped.
+///
+/// # Errors
+///
+/// What is wrong, naming the item (`fence item 4: polygon of 4 vertices cut short after 2`).
+pub fn fence_from_items(items: &[Item]) -> Result<Fence, String> {
+    use super::mission::{
+        FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_RETURN_POINT, FENCE_VERTEX_EXCLUSION,
+        FENCE_VERTEX_INCLUSION,
+    };
+    let pos = |i: usize, it: &Item| {
+        LatLon::new(f64::from(it.x) * 1e-7, f64::from(it.y) * 1e-7)
+            .map_err(|e| format!("fence item {i}: {e}"))
+    };
+    let mut zones = Vec::new();
+    let mut i = 0;
+    while i < items.len() {
+        let it = &items[i];
+        match it.command {
+            FENCE_VERTEX_INCLUSION | FENCE_VERTEX_EXCLUSION => {
+                let p1 = it.params[0];
+                if !(p1.is_finite() && p1 >= 3.0 && p1.fract() == 0.0) {
+                    return Err(format!(
+                        "fence item {i}: a polygon needs a vertex count of at least 3 in param1, got {p1}"
+                    ));
+                }
+                let n = p1 as usize;
+                let mut points = Vec::with_capacity(n);
+                for k in 0..n {
+                    let v = items
+                        .get(i + k)
+                        .filter(|v| v.command == it.command && v.params[0] == it.params[0]);
+                    let Some(v) = v else {
+                        return Err(format!(
+                            "fence item {}: polygon of {n} vertices cut short after {k}",
+                            i + k
+                        ));
+                    };
+                    points.push(pos(i + k, v)?);
+                }
+                zones.push(Zone::Polygon {
+                    inclusion: it.command == FENCE_VERTEX_INCLUSION,
+                    points,
+                });
+                i += n;
+            }
+            FENCE_CIRCLE_INCLUSION | FENCE_CIRCLE_EXCLUSION => {
+                let r = f64::from(it.params[0]);
+                if !fence_radius_ok(it.params[0]) {
+                    return Err(format!(
+                        "fence item {i}: a circle needs a radius from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M} m in param1, got {r}"
+                    ));
+                }
+                zones.push(Zone::Circle {
+                    inclusion: it.command == FENCE_CIRCLE_INCLUSION,
+                    centre: pos(i, it)?,
+                    radius_m: r,
+                });
+                i += 1;
+            }
+            FENCE_RETURN_POINT => i += 1,
+            other => {
+                return Err(format!(
+                    "fence item {i}: command {other} is not a fence item"
+                ));
+            }
+        }
+    }
+    Ok(Fence { zones })
+}
+
+/// The items of `fence` as a ground station downloads them with `MAV_MISSION_TYPE_FENCE`
+/// (the inverse of [`fence_from_items`]; frame `MAV_FRAME_GLOBAL`).
+pub fn fence_to_items(fence: &Fence) -> Vec<Item> {
+    use super::mission::{
+        FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_VERTEX_EXCLUSION,
+        FENCE_VERTEX_INCLUSION,
+    };
+    let mut out = Vec::new();
+    let mut push = |command: u16, p1: f64, at: &LatLon| {
+        if let Some(it) = item_from_params(
+            command,
+            0,
+            [p1, 0.0, 0.0, 0.0, at.lat_deg, at.lon_deg, 0.0],
+            1,
+        ) {
+            out.push(it);
+        }
+    };
+    for z in &fence.zones {
+        match z {
+            Zone::Polygon { inclusion, points } => {
+                let c = if *inclusion {
+                    FENCE_VERTEX_INCLUSION
+                } else {
+                    FENCE_VERTEX_EXCLUSION
+                };
+                for q in points {
+                    push(c, points.len() as f64, q);
+                }
+            }
+            Zone::Circle {
+                inclusion,
+                centre,
+                radius_m,
+            } => {
+                let c = if *inclusion {
+                    FENCE_CIRCLE_INCLUSION
+                } else {
+                    FENCE_CIRCLE_EXCLUSION
+                };
+                push(c, *radius_m, centre);
+            }
+        }
+    }
+    renumber(out)
 }
 
 fn fence_json(fence: &Fence) -> Value {
@@ -444,6 +580,29 @@ mod tests {
             parse_fence(&two)
                 .unwrap_err()
                 .contains("at least 3 vertices, got 2")
+        );
+        // A circle the mission protocol could not carry is refused by name.
+        for r in ["0.001", "1e39"] {
+            let e = parse_fence(&plan.replace("\"radius\":3.5", &format!("\"radius\":{r}")))
+                .unwrap_err();
+            assert_eq!(
+                e,
+                "geoFence.circles[0]: circle.radius must be a number of metres from 0.01 to 10000000"
+            );
+        }
+        // As fence items and back: the same zones (positions to the items' 1e-7°).
+        let items = fence_to_items(&f);
+        assert_eq!(
+            items.iter().map(|i| i.seq).collect::<Vec<_>>(),
+            (0..items.len() as u16).collect::<Vec<_>>()
+        );
+        let again = fence_from_items(&items).unwrap();
+        assert_eq!(again.zones.len(), f.zones.len());
+        assert_eq!(fence_to_items(&again), items);
+        assert!(
+            fence_from_items(&items[1..])
+                .unwrap_err()
+                .contains("cut short")
         );
     }
 

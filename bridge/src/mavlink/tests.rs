@@ -326,7 +326,7 @@ fn invalid_item_is_refused_and_old_mission_kept() {
     });
     assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_INVALID_PARAM5_X));
     assert_eq!(v.items(), &good[..]);
-    // Fence uploads are refused, the type echoed.
+    // Rally points are refused, the type echoed.
     out.clear();
     v.handle(
         at(101.0),
@@ -335,7 +335,7 @@ fn invalid_item_is_refused_and_old_mission_kept() {
             count: 2,
             target_system: 1,
             target_component: 1,
-            mission_type: MavMissionType::MAV_MISSION_TYPE_FENCE,
+            mission_type: MavMissionType::MAV_MISSION_TYPE_RALLY,
             opaque_id: 0,
         }),
         &mut out,
@@ -348,7 +348,7 @@ fn invalid_item_is_refused_and_old_mission_kept() {
         ack,
         Some((
             MavMissionResult::MAV_MISSION_UNSUPPORTED,
-            MavMissionType::MAV_MISSION_TYPE_FENCE
+            MavMissionType::MAV_MISSION_TYPE_RALLY
         ))
     );
     assert_eq!(v.items(), &good[..]);
@@ -1531,6 +1531,167 @@ fn local_items(pts: &[(f64, f64)]) -> Vec<Item> {
         })
         .collect();
     waypoint_items(HOME, &p)
+}
+
+/// Uploads `items` of `mission_type` the way a ground station does (COUNT, then each item as
+/// it is requested); returns the final MISSION_ACK's result and everything sent.
+fn upload_typed(
+    v: &mut Vehicle,
+    items: &[Item],
+    mission_type: MavMissionType,
+) -> (Option<MavMissionResult>, Vec<Out>) {
+    let mut all = Vec::new();
+    let mut out = Vec::new();
+    v.handle(
+        at(1.0),
+        GCS,
+        &MavMessage::MISSION_COUNT(MISSION_COUNT_DATA {
+            count: items.len() as u16,
+            target_system: 1,
+            target_component: 1,
+            mission_type,
+            opaque_id: 0,
+        }),
+        &mut out,
+    );
+    for _ in 0..=items.len() {
+        let req = out.iter().find_map(|o| match &o.msg {
+            MavMessage::MISSION_REQUEST_INT(r) => Some((r.seq, r.mission_type)),
+            _ => None,
+        });
+        let ack = out.iter().find_map(|o| match &o.msg {
+            MavMessage::MISSION_ACK(a) => Some(a.mavtype),
+            _ => None,
+        });
+        all.append(&mut out);
+        if let Some(a) = ack {
+            return (Some(a), all);
+        }
+        let Some((seq, t)) = req else { break };
+        assert_eq!(t, mission_type, "requested with the upload's type");
+        let mut m = items[usize::from(seq)].to_int(VEHICLE);
+        m.mission_type = mission_type;
+        v.handle(at(1.0), GCS, &MavMessage::MISSION_ITEM_INT(m), &mut out);
+    }
+    (None, all)
+}
+
+#[test]
+fn a_fence_uploaded_as_fence_items_is_stored_downloaded_saved_and_cleared() {
+    let fence_type = MavMissionType::MAV_MISSION_TYPE_FENCE;
+    let dir = tempfile::tempdir().unwrap();
+    let mut v = vehicle();
+    v.mission_file = Some(dir.path().join("mission.plan"));
+    // The U fence and an exclusion circle, as QGroundControl sends them: 8 vertices with
+    // param1 = 8, then the circle with param1 = its radius.
+    let mut fence = u_fence();
+    let centre = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap())
+        .unwrap()
+        .to_geodetic(tramline_core::geo::En::new(20.0, 10.0));
+    fence.zones.push(super::failsafe::Zone::Circle {
+        inclusion: false,
+        centre,
+        radius_m: 2.5,
+    });
+    let items = super::plan::fence_to_items(&fence);
+    assert_eq!(items.len(), 9);
+    assert!(
+        items[..8]
+            .iter()
+            .all(|i| i.command == 5001 && i.params[0] == 8.0)
+    );
+    assert_eq!((items[8].command, items[8].params[0]), (5004, 2.5));
+    let (ack, out) = upload_typed(&mut v, &items, fence_type);
+    assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_ACCEPTED));
+    assert!(
+        texts(&out).contains(&"Fence: 2 zones stored".to_string()),
+        "{:?}",
+        texts(&out)
+    );
+    // Stored (to the 1e-7° of the items), the mission untouched.
+    assert!(v.items().is_empty());
+    assert_eq!(v.fence().zones.len(), 2);
+    let close = |a: &LatLon, b: &LatLon| {
+        (a.lat_deg - b.lat_deg).abs() < 1e-7 && (a.lon_deg - b.lon_deg).abs() < 1e-7
+    };
+    match (&v.fence().zones[0], &fence.zones[0]) {
+        (
+            super::failsafe::Zone::Polygon { inclusion, points },
+            super::failsafe::Zone::Polygon { points: want, .. },
+        ) => {
+            assert!(*inclusion);
+            assert!(points.iter().zip(want).all(|(a, b)| close(a, b)) && points.len() == 8);
+        }
+        z => panic!("{z:?}"),
+    }
+    // Downloaded as uploaded.
+    let mut out = Vec::new();
+    v.handle(
+        at(2.0),
+        GCS,
+        &MavMessage::MISSION_REQUEST_LIST(MISSION_REQUEST_LIST_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: fence_type,
+        }),
+        &mut out,
+    );
+    let count = out.iter().find_map(|o| match &o.msg {
+        MavMessage::MISSION_COUNT(c) => Some((c.count, c.mission_type)),
+        _ => None,
+    });
+    assert_eq!(count, Some((9, fence_type)));
+    for (k, want) in items.iter().enumerate() {
+        out.clear();
+        v.handle(
+            at(2.0),
+            GCS,
+            &MavMessage::MISSION_REQUEST_INT(MISSION_REQUEST_INT_DATA {
+                seq: k as u16,
+                target_system: 1,
+                target_component: 1,
+                mission_type: fence_type,
+            }),
+            &mut out,
+        );
+        let got = out.iter().find_map(|o| match &o.msg {
+            MavMessage::MISSION_ITEM_INT(i) => Some(i.clone()),
+            _ => None,
+        });
+        let got = got.unwrap();
+        assert_eq!(got.mission_type, fence_type);
+        assert_eq!((got.x, got.y, got.param1), (want.x, want.y, want.params[0]));
+    }
+    // Saved with the (empty) mission: the plan holds home and the fence's two zones.
+    let text = std::fs::read_to_string(dir.path().join("mission.plan")).unwrap();
+    assert_eq!(super::plan::parse_fence(&text).unwrap().zones.len(), 2);
+    // A polygon cut short is refused whole, and the stored fence stays.
+    let mut bad = items[..3].to_vec();
+    for b in &mut bad {
+        b.params[0] = 4.0;
+    }
+    bad.push(Item { seq: 3, ..items[8] });
+    let (ack, _) = upload_typed(&mut v, &bad, fence_type);
+    assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_INVALID_PARAM1));
+    assert_eq!(v.fence().zones.len(), 2);
+    // A mission item in a fence upload is refused.
+    let (ack, _) = upload_typed(&mut v, &square_items()[..2], fence_type);
+    assert_eq!(ack, Some(MavMissionResult::MAV_MISSION_UNSUPPORTED));
+    // Cleared: no zone, and the plan file goes with the (empty) mission.
+    let mut out = Vec::new();
+    v.handle(
+        at(3.0),
+        GCS,
+        &MavMessage::MISSION_CLEAR_ALL(MISSION_CLEAR_ALL_DATA {
+            target_system: 1,
+            target_component: 1,
+            mission_type: fence_type,
+        }),
+        &mut out,
+    );
+    assert!(v.fence().is_empty());
+    assert!(texts(&out).contains(&"Fence cleared".to_string()));
+    assert!(!dir.path().join("mission.plan").exists());
 }
 
 #[test]

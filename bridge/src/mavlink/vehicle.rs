@@ -32,7 +32,7 @@ use super::dialect::{
 };
 use super::exec::{self, Event, Executor};
 use super::failsafe::{Action, Failsafes, Fence, Which};
-use super::mission::{Change, Item, MissionProtocol};
+use super::mission::{Change, FENCE, Item, MissionProtocol};
 use super::params::{PARAMS, ParamKind, ParamStore, Params, wide};
 use super::telemetry::{self, Rates};
 use super::{Dest, Out, Peer, SYSTEM_ID, chars, text};
@@ -155,8 +155,11 @@ pub struct Vehicle {
     gcs_heartbeat_wall_s: Option<f64>,
     /// The failsafes (see [`super::failsafe`] and `docs/run.md`).
     pub(super) fs: Failsafes,
-    /// The geofence of the mission's `.plan` (enforced with `FENCE_ENABLE`).
+    /// The geofence: the mission's `.plan`'s, or uploaded with `MAV_MISSION_TYPE_FENCE`
+    /// (enforced with `FENCE_ENABLE`).
     pub(super) fence: Fence,
+    /// The geofence's items for the mission protocol (uploads and downloads of type FENCE).
+    fence_items: MissionProtocol,
     pub(super) now: Now,
     /// Frames decoded and skipped on all links (for SYS_STATUS drop rate).
     pub comm_errors: u64,
@@ -261,6 +264,7 @@ impl Vehicle {
             gcs_heartbeat_wall_s: None,
             fs: Failsafes::default(),
             fence: Fence::default(),
+            fence_items: MissionProtocol::new(super::mission::FENCE),
             now: Now::default(),
             comm_errors: 0,
             mission_file: None,
@@ -339,8 +343,11 @@ impl Vehicle {
         &self.fence
     }
 
-    /// Sets the geofence (from the mission's `.plan`); it is saved with the mission.
+    /// Sets the geofence (from the mission's `.plan`); it is saved with the mission, and a
+    /// ground station downloads it as `MAV_MISSION_TYPE_FENCE` items.
     pub fn set_fence(&mut self, fence: Fence) {
+        // The items of a valid fence pass their own checks.
+        let _ = self.fence_items.load(super::plan::fence_to_items(&fence));
         self.fence = fence;
     }
 
@@ -453,9 +460,23 @@ impl Vehicle {
                 }
             }
             MavMessage::PARAM_SET(s) => self.param_set(&text(&s.param_id), s.param_value, out),
+            MavMessage::MISSION_COUNT(d) if d.mission_type == FENCE => {
+                let c = self.fence_items.on_count(now.wall_s, peer, d, out);
+                self.fence_changed(c, out);
+            }
             MavMessage::MISSION_COUNT(d) => {
                 let c = self.mission.on_count(now.wall_s, peer, d, out);
                 self.mission_changed(c, out);
+            }
+            MavMessage::MISSION_ITEM_INT(d) if d.mission_type == FENCE => {
+                let c = self.fence_items.on_item(
+                    now.wall_s,
+                    peer,
+                    It::from_int(d),
+                    d.mission_type,
+                    out,
+                );
+                self.fence_changed(c, out);
             }
             MavMessage::MISSION_ITEM_INT(d) => {
                 let c =
@@ -463,20 +484,45 @@ impl Vehicle {
                         .on_item(now.wall_s, peer, It::from_int(d), d.mission_type, out);
                 self.mission_changed(c, out);
             }
+            MavMessage::MISSION_ITEM(d) if d.mission_type == FENCE => {
+                let c = self.fence_items.on_item(
+                    now.wall_s,
+                    peer,
+                    It::from_float(d),
+                    d.mission_type,
+                    out,
+                );
+                self.fence_changed(c, out);
+            }
             MavMessage::MISSION_ITEM(d) => {
                 let c =
                     self.mission
                         .on_item(now.wall_s, peer, It::from_float(d), d.mission_type, out);
                 self.mission_changed(c, out);
             }
+            MavMessage::MISSION_REQUEST_LIST(d) if d.mission_type == FENCE => {
+                self.fence_items.on_request_list(peer, d.mission_type, out);
+            }
             MavMessage::MISSION_REQUEST_LIST(d) => {
                 self.mission.on_request_list(peer, d.mission_type, out);
+            }
+            MavMessage::MISSION_REQUEST_INT(d) if d.mission_type == FENCE => {
+                self.fence_items
+                    .on_request(peer, d.seq, d.mission_type, out);
             }
             MavMessage::MISSION_REQUEST_INT(d) => {
                 self.mission.on_request(peer, d.seq, d.mission_type, out);
             }
+            MavMessage::MISSION_REQUEST(d) if d.mission_type == FENCE => {
+                self.fence_items
+                    .on_request(peer, d.seq, d.mission_type, out);
+            }
             MavMessage::MISSION_REQUEST(d) => {
                 self.mission.on_request(peer, d.seq, d.mission_type, out);
+            }
+            MavMessage::MISSION_CLEAR_ALL(d) if d.mission_type == FENCE => {
+                let c = self.fence_items.on_clear(peer, d.mission_type, out);
+                self.fence_changed(c, out);
             }
             MavMessage::MISSION_CLEAR_ALL(d) => {
                 let c = self.mission.on_clear(peer, d.mission_type, out);
@@ -535,6 +581,33 @@ impl Vehicle {
         });
     }
 
+    /// A fence upload or clear finished: the fence is its items' (checked whole by the
+    /// protocol before it accepted them), saved with the mission.
+    fn fence_changed(&mut self, c: Change, out: &mut Vec<Out>) {
+        if c != Change::Replaced {
+            return;
+        }
+        self.fence = super::plan::fence_from_items(self.fence_items.items()).unwrap_or_default();
+        let n = self.fence.zones.len();
+        out.push(statustext(
+            MavSeverity::MAV_SEVERITY_INFO,
+            &if n == 0 {
+                "Fence cleared".to_string()
+            } else {
+                format!("Fence: {n} zone{} stored", if n == 1 { "" } else { "s" })
+            },
+        ));
+        if let Some(path) = &self.mission_file
+            && let Err(e) = self.save_mission()
+        {
+            tracing::error!("saving the fence to {}: {e:#}", path.display());
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_ERROR,
+                "fence not saved",
+            ));
+        }
+    }
+
     fn mission_changed(&mut self, c: Change, out: &mut Vec<Out>) {
         if c == Change::Replaced {
             if let Some(path) = &self.mission_file {
@@ -565,13 +638,22 @@ impl Vehicle {
         let Some(path) = &self.mission_file else {
             return Ok(());
         };
-        if self.mission.items().is_empty() {
+        if self.mission.items().is_empty() && self.fence.is_empty() {
             match std::fs::remove_file(path) {
                 Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e.into()),
                 _ => Ok(()),
             }
         } else {
-            let text = super::plan::to_plan_with_fence(self.mission.items(), &self.fence);
+            // A fence without a mission is kept in a plan of home alone.
+            let home_only;
+            let items = if self.mission.items().is_empty() {
+                home_only =
+                    super::plan::waypoint_items((self.home.lat_deg, self.home.lon_deg), &[]);
+                &home_only[..]
+            } else {
+                self.mission.items()
+            };
+            let text = super::plan::to_plan_with_fence(items, &self.fence);
             Ok(crate::persist::save(
                 path,
                 crate::persist::Format::Json,
@@ -1341,6 +1423,7 @@ impl Vehicle {
         self.now = now;
         self.save_state_if_changed(out);
         self.mission.tick(now.wall_s, out);
+        self.fence_items.tick(now.wall_s, out);
         let enable = self.params.get("FS_GCS_ENABLE");
         if enable >= 1.0
             && self.armed

@@ -6,7 +6,9 @@
 
 use libfuzzer_sys::fuzz_target;
 use tramline_bridge::mavlink::failsafe::Zone;
-use tramline_bridge::mavlink::plan::{parse_fence, parse_plan, to_plan, to_plan_with_fence};
+use tramline_bridge::mavlink::plan::{
+    fence_from_items, fence_to_items, parse_fence, parse_plan, to_plan, to_plan_with_fence,
+};
 use tramline_core::geo::LatLon;
 use tramline_fuzz_common::{load_into_vehicle, vehicle};
 
@@ -30,6 +32,12 @@ fuzz_target!(|data: &[u8]| {
             Zone::Polygon { points, .. } => points.first().copied(),
             Zone::Circle { centre, .. } => Some(*centre),
         }));
+        // As fence items (the mission protocol's MAV_MISSION_TYPE_FENCE) and back: every
+        // zone, each item passing the protocol's own check.
+        let fence_items = fence_to_items(&fence);
+        assert!(fence_items.iter().all(|i| i.validate_fence().is_ok()), "{fence_items:?}");
+        let back = fence_from_items(&fence_items);
+        assert_eq!(back.map(|f| f.zones.len()), Ok(fence.zones.len()));
         let mut v = vehicle();
         v.set_fence(fence);
         for p in points {
