@@ -38,6 +38,8 @@ def test_autopilot_version(bridge):
         | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
         | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        # QGroundControl's GeoFenceManager uploads fences only with this one.
+        | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
     )
     ack = bridge.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
@@ -167,11 +169,15 @@ def test_invalid_item_is_refused_and_the_old_mission_kept(bridge):
     bad[2] = waypoint(2, *HOME, frame=mavlink.MAV_FRAME_BODY_FRD)
     ack = bridge.upload(bad)
     assert ack is not None and ack.type == mavlink.MAV_MISSION_UNSUPPORTED_FRAME
-    # A fence is not stored: refused with its type echoed.
-    bridge.conn.mav.mission_count_send(1, 1, 3, mavlink.MAV_MISSION_TYPE_FENCE)
+    # Rally points are not stored: refused with their type echoed.
+    bridge.conn.mav.mission_count_send(1, 1, 3, mavlink.MAV_MISSION_TYPE_RALLY)
     ack = bridge.recv("MISSION_ACK", 5.0)
     assert ack.type == mavlink.MAV_MISSION_UNSUPPORTED
-    assert ack.mission_type == mavlink.MAV_MISSION_TYPE_FENCE
+    assert ack.mission_type == mavlink.MAV_MISSION_TYPE_RALLY
+    # Mission items in a fence upload are refused, and neither list changes.
+    ack = bridge.upload(items, mission_type=mavlink.MAV_MISSION_TYPE_FENCE)
+    assert ack is not None and ack.type == mavlink.MAV_MISSION_UNSUPPORTED, ack
+    assert bridge.download(mission_type=mavlink.MAV_MISSION_TYPE_FENCE) == []
     got = bridge.download()
     assert [(m.x, m.y) for m in got] == [(it[9], it[10]) for it in items]
 

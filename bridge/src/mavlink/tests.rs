@@ -117,6 +117,7 @@ fn heartbeat_and_capabilities() {
     });
     let caps = av.unwrap().capabilities;
     assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT));
+    assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE));
     assert!(caps.contains(MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST));
     assert_eq!(
         acks(&out),

@@ -1508,7 +1508,9 @@ impl Vehicle {
                 | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT,
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                // QGroundControl offers its GeoFence editor's upload only with this bit.
+                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
             uid: 0x7472_616d_6c69_6e65,
             // ArduPilot's layout: major, minor, patch, release type (255 = official).
             flight_sw_version: (u32::from(a) << 24)
