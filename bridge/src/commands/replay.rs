@@ -186,6 +186,12 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
         return Err(InputError::Arg(format!("--speed must be a positive number, got {v}")).into());
     }
     if kind.is_none() && a.speed.is_none() {
+        if a.out.is_some() {
+            return Err(InputError::Arg(
+                "--out writes a what-if: give the change with --guidance or --speed".into(),
+            )
+            .into());
+        }
         let r = replay(&log, None)?;
         if a.json {
             println!("{}", serde_json::to_string_pretty(&r)?);
