@@ -9,7 +9,7 @@
 use std::io;
 use std::net::UdpSocket;
 use std::pin::Pin;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::task::{Context, Poll};
@@ -71,17 +71,9 @@ impl<S: AsyncWrite + Unpin> AsyncWrite for Tap<S> {
     }
 }
 
-/// Kills the child if the test ends early.
-struct Guard(Option<Child>);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
+#[path = "support/run.rs"]
+mod support;
+use support::Run;
 
 fn free_udp_port() -> u16 {
     UdpSocket::bind("127.0.0.1:0")
@@ -228,27 +220,17 @@ async fn run_with_robot_toml_drives_the_devices_on_ptys() {
     };
 
     let port = free_udp_port();
-    let stderr = dir.path().join("stderr.txt");
-    let child = Command::new(BIN)
-        .args(["run", "--config"])
-        .arg(&cfg_path)
-        .arg("--mavlink")
-        .arg(format!("udpin:127.0.0.1:{port}"))
-        .arg("--state-dir")
-        .arg(dir.path().join("state"))
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&stderr).unwrap())
-        .spawn()
-        .unwrap();
-    let mut guard = Guard(Some(child));
+    let mut bridge = Run::start(&cfg_path, &format!("udpin:127.0.0.1:{port}"), dir.path());
 
     let got = tokio::task::spawn_blocking(move || wait_for_fix(port, Duration::from_secs(30)))
         .await
         .unwrap();
-    let log = || std::fs::read_to_string(&stderr).unwrap_or_default();
-    let g =
-        got.unwrap_or_else(|| panic!("no GPS_RAW_INT with the simulated fix; stderr:\n{}", log()));
+    let g = got.unwrap_or_else(|| {
+        panic!(
+            "no GPS_RAW_INT with the simulated fix; stderr:\n{}",
+            bridge.log()
+        )
+    });
     println!(
         "GPS_RAW_INT: lat {} lon {} fix_type {:?} eph {}",
         g.lat, g.lon, g.fix_type, g.eph
@@ -269,27 +251,10 @@ async fn run_with_robot_toml_drives_the_devices_on_ptys() {
     assert!(sent.contains("!M 0 0\r"), "the controller got: {sent:?}");
 
     // SIGINT: the motors are commanded to stop, acknowledged, and the process exits 0.
-    let mut child = guard.0.take().unwrap();
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break Some(s);
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            break None;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    };
+    let status = bridge.interrupt(Duration::from_secs(20)).await;
     stop.store(true, Ordering::Relaxed);
     let _ = feeder.await;
-    let text = log();
+    let text = bridge.log();
     assert!(status.is_some_and(|s| s.success()), "stderr:\n{text}");
     assert!(
         text.contains("motors: stop at shutdown (acknowledged: true)"),

@@ -5,7 +5,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use tokio::sync::{mpsc, watch};
@@ -19,19 +18,9 @@ use tramline_bridge::mavlink::codec::{self, Decoded};
 use tramline_bridge::mavlink::dialect::{self, MavMessage, MavSeverity};
 use tramline_bridge::mavlink::text;
 
-const BIN: &str = env!("CARGO_BIN_EXE_tramline");
-
-/// Kills the child if the test ends early.
-struct Guard(Option<Child>);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
+#[path = "support/run.rs"]
+mod support;
+use support::Run;
 
 const FAULT: &str = "RoboteQ fault: overheat, undervoltage";
 const LOW: &str = "Battery low: 21.8 V (below 22.0 V)";
@@ -158,26 +147,12 @@ max_ms = 200
 
     let gcs = UdpSocket::bind("127.0.0.1:0").unwrap();
     let port = gcs.local_addr().unwrap().port();
-    let stderr = dir.path().join("stderr.txt");
-    let child = Command::new(BIN)
-        .args(["run", "--config"])
-        .arg(&cfg_path)
-        .arg("--mavlink")
-        .arg(format!("udpout:127.0.0.1:{port}"))
-        .arg("--state-dir")
-        .arg(dir.path().join("state"))
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&stderr).unwrap())
-        .spawn()
-        .unwrap();
-    let mut guard = Guard(Some(child));
+    let mut bridge = Run::start(&cfg_path, &format!("udpout:127.0.0.1:{port}"), dir.path());
     let heard = tokio::task::spawn_blocking(move || listen(&gcs, Duration::from_secs(30)))
         .await
         .unwrap();
-    let log = || std::fs::read_to_string(&stderr).unwrap_or_default();
     println!("heard: {heard:?}");
-    assert!(heard.done(), "heard {heard:?}; stderr:\n{}", log());
+    assert!(heard.done(), "heard {heard:?}; stderr:\n{}", bridge.log());
     let sev = |t: &str| {
         heard
             .texts
@@ -192,23 +167,10 @@ max_ms = 200
     let mv = f64::from(heard.voltage_mv.unwrap());
     assert!((mv - 21_800.0).abs() <= 100.0, "voltage_battery {mv} mV");
 
-    let mut child = guard.0.take().unwrap();
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break Some(s);
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            break None;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    };
-    assert!(status.is_some_and(|s| s.success()), "stderr:\n{}", log());
+    let status = bridge.interrupt(Duration::from_secs(20)).await;
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "stderr:\n{}",
+        bridge.log()
+    );
 }
