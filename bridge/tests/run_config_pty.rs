@@ -6,17 +6,14 @@
 //! A bad robot.toml is refused with one line naming the file, the line and the field, exit 2.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::io;
 use std::net::UdpSocket;
-use std::pin::Pin;
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
-use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::sync::{mpsc, watch};
+use tokio_util::io::InspectReader;
 use tramline_bridge::devices::port::Pty;
 use tramline_bridge::devices::simulators::compass::{self as compass_sim, CompassSample};
 use tramline_bridge::devices::simulators::gps::{self as gps_sim, GpsEpoch, GpsSimConfig};
@@ -32,44 +29,6 @@ use tramline_core::sim::CompassStatus;
 const BIN: &str = env!("CARGO_BIN_EXE_tramline");
 const LAT: f64 = 36.9412345;
 const LON: f64 = 30.8412345;
-
-/// Records every byte the wrapped stream reads (what the driver sent the controller).
-struct Tap<S> {
-    inner: S,
-    seen: Arc<Mutex<Vec<u8>>>,
-}
-
-impl<S: AsyncRead + Unpin> AsyncRead for Tap<S> {
-    fn poll_read(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &mut ReadBuf<'_>,
-    ) -> Poll<io::Result<()>> {
-        let before = buf.filled().len();
-        let r = Pin::new(&mut self.inner).poll_read(cx, buf);
-        if let Poll::Ready(Ok(())) = r {
-            let new = buf.filled()[before..].to_vec();
-            self.seen.lock().unwrap().extend_from_slice(&new);
-        }
-        r
-    }
-}
-
-impl<S: AsyncWrite + Unpin> AsyncWrite for Tap<S> {
-    fn poll_write(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &[u8],
-    ) -> Poll<io::Result<usize>> {
-        Pin::new(&mut self.inner).poll_write(cx, buf)
-    }
-    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.inner).poll_flush(cx)
-    }
-    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.inner).poll_shutdown(cx)
-    }
-}
 
 #[path = "support/run.rs"]
 mod support;
@@ -184,14 +143,12 @@ async fn run_with_robot_toml_drives_the_devices_on_ptys() {
     tokio::spawn(compass_sim::run(c, compass_rx));
     let seen = Arc::new(Mutex::new(Vec::new()));
     let (out_tx, _out_rx) = watch::channel(MotorOutput::default());
-    tokio::spawn(roboteq_sim::run(
-        Tap {
-            inner: m,
-            seen: seen.clone(),
-        },
-        RoboteqSimConfig::default(),
-        out_tx,
-    ));
+    // Every byte the controller reads (what the driver sent it) recorded.
+    let tap = {
+        let seen = seen.clone();
+        InspectReader::new(m, move |b: &[u8]| seen.lock().unwrap().extend_from_slice(b))
+    };
+    tokio::spawn(roboteq_sim::run(tap, RoboteqSimConfig::default(), out_tx));
     // Feed 10 Hz samples until told to stop (bounded: 60 s of samples at most).
     let stop = Arc::new(AtomicBool::new(false));
     let feeder = {

@@ -3,11 +3,9 @@
 //! any [`Connector`] (a serial port, or SITL's in-memory stream), so the drivers need no hook.
 
 use std::io;
-use std::pin::Pin;
-use std::task::{Context, Poll};
 
 use serde::Serialize;
-use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
+use tokio_util::io::{InspectReader, InspectWriter};
 
 use super::{LogHandle, Topic};
 use crate::devices::driver::Connector;
@@ -61,13 +59,21 @@ impl<C: Connector> Connector for TapConnector<C> {
 
     async fn connect(&mut self) -> io::Result<Option<Self::Stream>> {
         let name = self.inner.name();
-        Ok(self.inner.connect().await?.map(|s| Tap {
-            inner: s,
-            topic: self.topic,
-            log: self.log.clone(),
-            now: self.now.clone(),
-            name,
-        }))
+        let side = |direction| {
+            recorder(
+                direction,
+                self.topic,
+                self.log.clone(),
+                self.now.clone(),
+                name.clone(),
+            )
+        };
+        let (rx, tx) = (side("rx"), side("tx"));
+        Ok(self
+            .inner
+            .connect()
+            .await?
+            .map(|s| InspectReader::new(InspectWriter::new(s, tx), rx)))
     }
 
     fn name(&self) -> String {
@@ -75,67 +81,34 @@ impl<C: Connector> Connector for TapConnector<C> {
     }
 }
 
-/// A tapped stream.
-pub struct Tap<S> {
-    inner: S,
+/// What a tap calls with each chunk (an empty one, at the end of the stream, is not logged).
+pub type Recorder = Box<dyn FnMut(&[u8]) + Send>;
+
+/// A tapped stream: tokio-util's inspectors, one a direction (each passes the other
+/// direction through).
+pub type Tap<S> = InspectReader<InspectWriter<S, Recorder>, Recorder>;
+
+/// The recorder of one direction of `name`'s bytes onto `topic`.
+fn recorder(
+    direction: &'static str,
     topic: Topic,
     log: LogHandle,
     now: TimeFn,
     name: String,
-}
-
-impl<S> Tap<S> {
-    fn record(&self, direction: &'static str, bytes: &[u8]) {
+) -> Recorder {
+    Box::new(move |bytes: &[u8]| {
         if bytes.is_empty() {
             return;
         }
-        self.log.log(
-            self.topic,
-            (self.now)(),
+        log.log(
+            topic,
+            now(),
             &RawBytes {
                 direction,
-                device: &self.name,
+                device: &name,
                 len: bytes.len(),
                 text: String::from_utf8_lossy(bytes).into_owned(),
             },
         );
-    }
-}
-
-impl<S: AsyncRead + Unpin> AsyncRead for Tap<S> {
-    fn poll_read(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &mut ReadBuf<'_>,
-    ) -> Poll<io::Result<()>> {
-        let before = buf.filled().len();
-        let r = Pin::new(&mut self.inner).poll_read(cx, buf);
-        if let Poll::Ready(Ok(())) = r {
-            let new = &buf.filled()[before..];
-            self.record("rx", new);
-        }
-        r
-    }
-}
-
-impl<S: AsyncWrite + Unpin> AsyncWrite for Tap<S> {
-    fn poll_write(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &[u8],
-    ) -> Poll<io::Result<usize>> {
-        let r = Pin::new(&mut self.inner).poll_write(cx, buf);
-        if let Poll::Ready(Ok(n)) = r {
-            self.record("tx", &buf[..n.min(buf.len())]);
-        }
-        r
-    }
-
-    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.inner).poll_flush(cx)
-    }
-
-    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.inner).poll_shutdown(cx)
-    }
+    })
 }

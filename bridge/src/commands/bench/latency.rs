@@ -14,17 +14,15 @@
 //!
 //! Each tick gives one sample per sentence: its last byte to the first `!` read after it.
 
-use std::io;
-use std::pin::Pin;
 use std::sync::{Arc, Mutex};
-use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context as _, Result};
 use serde::Serialize;
-use tokio::io::{AsyncRead, AsyncWrite, ReadBuf, duplex};
+use tokio::io::duplex;
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinSet;
+use tokio_util::io::{InspectReader, InspectWriter};
 use tramline_core::autopilot::AutopilotConfig;
 use tramline_core::geo::{EnuFrame, LatLon};
 use tramline_core::kinematics::{Pose, WheelSpeeds};
@@ -91,10 +89,10 @@ enum Watch {
     MotorsIn,
 }
 
-/// A stream that passes everything through and timestamps what [`Watch`] names.
+/// Timestamps what [`Watch`] names in the bytes a simulator's stream carries (the stream is
+/// wrapped in tokio-util's `InspectWriter` or `InspectReader`, which show it the bytes).
 #[derive(Debug)]
-struct Tap<S> {
-    inner: S,
+struct Scanner {
     watch: Watch,
     marks: Arc<Mutex<Marks>>,
     /// The first bytes of the line in progress.
@@ -102,10 +100,9 @@ struct Tap<S> {
     at_line_start: bool,
 }
 
-impl<S> Tap<S> {
-    fn new(inner: S, watch: Watch, marks: Arc<Mutex<Marks>>) -> Self {
+impl Scanner {
+    fn new(watch: Watch, marks: Arc<Mutex<Marks>>) -> Self {
         Self {
-            inner,
             watch,
             marks,
             head: Vec::with_capacity(8),
@@ -152,51 +149,6 @@ impl<S> Tap<S> {
             }
             self.at_line_start = b == b'\r';
         }
-    }
-}
-
-impl<S: AsyncRead + Unpin> AsyncRead for Tap<S> {
-    fn poll_read(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        buf: &mut ReadBuf<'_>,
-    ) -> Poll<io::Result<()>> {
-        let before = buf.filled().len();
-        let r = Pin::new(&mut self.inner).poll_read(cx, buf);
-        if let Poll::Ready(Ok(())) = &r
-            && self.watch == Watch::MotorsIn
-            && buf.filled().len() > before
-        {
-            let at = Instant::now();
-            self.read(&buf.filled()[before..], at);
-        }
-        r
-    }
-}
-
-impl<S: AsyncWrite + Unpin> AsyncWrite for Tap<S> {
-    fn poll_write(
-        mut self: Pin<&mut Self>,
-        cx: &mut Context<'_>,
-        data: &[u8],
-    ) -> Poll<io::Result<usize>> {
-        let r = Pin::new(&mut self.inner).poll_write(cx, data);
-        if let Poll::Ready(Ok(n)) = &r
-            && self.watch != Watch::MotorsIn
-        {
-            let at = Instant::now();
-            let n = (*n).min(data.len());
-            self.wrote(&data[..n], at);
-        }
-        r
-    }
-
-    fn poll_flush(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.inner).poll_flush(cx)
-    }
-
-    fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<io::Result<()>> {
-        Pin::new(&mut self.inner).poll_shutdown(cx)
     }
 }
 
@@ -336,17 +288,23 @@ async fn rig(seconds: f64, home: LatLon, seed: u64) -> Result<(Arc<Mutex<Marks>>
     let (compass_tx, compass_rx) = mpsc::channel::<CompassSample>(16);
     let (motors_tx, motors_rx) = watch::channel(MotorOutput::default());
     let mut sims = JoinSet::new();
+    // The simulators' writes (the sentences) and the controller's reads (the commands).
+    let writes = |watch| {
+        let mut s = Scanner::new(watch, marks.clone());
+        move |b: &[u8]| s.wrote(b, Instant::now())
+    };
+    let mut commands = Scanner::new(Watch::MotorsIn, marks.clone());
     sims.spawn(gps_sim::run(
-        Tap::new(g_sim, Watch::GpsOut, marks.clone()),
+        InspectWriter::new(g_sim, writes(Watch::GpsOut)),
         gps_rx,
         GpsSimConfig::default(),
     ));
     sims.spawn(compass_sim::run(
-        Tap::new(c_sim, Watch::CompassOut, marks.clone()),
+        InspectWriter::new(c_sim, writes(Watch::CompassOut)),
         compass_rx,
     ));
     sims.spawn(roboteq_sim::run(
-        Tap::new(m_sim, Watch::MotorsIn, marks.clone()),
+        InspectReader::new(m_sim, move |b: &[u8]| commands.read(b, Instant::now())),
         RoboteqSimConfig::default(),
         motors_tx,
     ));
