@@ -79,14 +79,6 @@ fn wait_for_fix(port: u16, limit: Duration) -> Option<dialect::GPS_RAW_INT_DATA>
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
     let to = format!("127.0.0.1:{port}");
-    let hb = MavMessage::HEARTBEAT(dialect::HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: dialect::MavType::MAV_TYPE_GCS,
-        autopilot: dialect::MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: dialect::MavModeFlag::empty(),
-        system_status: dialect::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    });
     let mut stats = codec::DecodeStats::default();
     let mut buf = [0u8; 2048];
     let deadline = Instant::now() + limit;
@@ -94,15 +86,8 @@ fn wait_for_fix(port: u16, limit: Duration) -> Option<dialect::GPS_RAW_INT_DATA>
     let mut last_hb = Instant::now() - Duration::from_secs(1);
     while Instant::now() < deadline {
         if last_hb.elapsed() >= Duration::from_millis(500) {
-            let mut bytes = Vec::new();
-            let header = mavlink::MavHeader {
-                system_id: 255,
-                component_id: 190,
-                sequence: seq,
-            };
+            let _ = sock.send_to(&support::gcs_heartbeat(seq), &to);
             seq = seq.wrapping_add(1);
-            mavlink::write_v2_msg(&mut bytes, header, &hb).unwrap();
-            let _ = sock.send_to(&bytes, &to);
             last_hb = Instant::now();
         }
         let Ok((n, _)) = sock.recv_from(&mut buf) else {

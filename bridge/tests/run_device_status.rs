@@ -15,7 +15,7 @@ use tramline_bridge::devices::simulators::roboteq::{
     self as roboteq_sim, MotorOutput, RoboteqSimConfig,
 };
 use tramline_bridge::mavlink::codec::{self, Decoded};
-use tramline_bridge::mavlink::dialect::{self, MavMessage, MavSeverity};
+use tramline_bridge::mavlink::dialect::{MavMessage, MavSeverity};
 use tramline_bridge::mavlink::text;
 
 #[path = "support/run.rs"]
@@ -46,14 +46,6 @@ fn listen(sock: &UdpSocket, limit: Duration) -> Heard {
     sock.set_read_timeout(Some(Duration::from_millis(200)))
         .unwrap();
     let mut to = None;
-    let hb = MavMessage::HEARTBEAT(dialect::HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: dialect::MavType::MAV_TYPE_GCS,
-        autopilot: dialect::MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: dialect::MavModeFlag::empty(),
-        system_status: dialect::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    });
     let mut stats = codec::DecodeStats::default();
     let mut buf = [0u8; 2048];
     let mut heard = Heard::default();
@@ -62,17 +54,10 @@ fn listen(sock: &UdpSocket, limit: Duration) -> Heard {
     let mut last_hb = Instant::now() - Duration::from_secs(1);
     while Instant::now() < deadline && !heard.done() {
         if last_hb.elapsed() >= Duration::from_millis(500) {
-            let mut bytes = Vec::new();
-            let header = mavlink::MavHeader {
-                system_id: 255,
-                component_id: 190,
-                sequence: seq,
-            };
-            seq = seq.wrapping_add(1);
-            mavlink::write_v2_msg(&mut bytes, header, &hb).unwrap();
             if let Some(to) = to {
-                let _ = sock.send_to(&bytes, to);
+                let _ = sock.send_to(&support::gcs_heartbeat(seq), to);
             }
+            seq = seq.wrapping_add(1);
             last_hb = Instant::now();
         }
         let Ok((n, from)) = sock.recv_from(&mut buf) else {

@@ -64,6 +64,27 @@ impl Run {
     }
 }
 
+/// A ground station's HEARTBEAT (system 255, component 190) as MAVLink 2 bytes, sequence `seq`.
+pub fn gcs_heartbeat(seq: u8) -> Vec<u8> {
+    use tramline_bridge::mavlink::dialect::{self, MavMessage};
+    let hb = MavMessage::HEARTBEAT(dialect::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: dialect::MavType::MAV_TYPE_GCS,
+        autopilot: dialect::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: dialect::MavModeFlag::empty(),
+        system_status: dialect::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    });
+    let header = mavlink::MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence: seq,
+    };
+    let mut bytes = Vec::new();
+    mavlink::write_v2_msg(&mut bytes, header, &hb).unwrap();
+    bytes
+}
+
 impl Drop for Run {
     fn drop(&mut self) {
         if let Some(c) = self.child.as_mut() {
