@@ -118,6 +118,10 @@ pub struct ReplayArgs {
     /// spread printed beside the logged run.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub grounds: u32,
+    /// Field logs: the simulated ground's roughness (the paper's profiles: rough as its
+    /// lines 1–9, smooth as lines 10–18).
+    #[arg(long, value_enum, default_value_t = GroundArg::Rough)]
+    pub ground: GroundArg,
     /// Field logs: also write the what-if's whatif.png (the tracks, every ground's mean of
     /// means) and whatif.json into this directory.
     #[arg(long)]
@@ -415,6 +419,15 @@ pub enum CalibrationArg {
     FiveCoefficient,
     /// No correction.
     None,
+}
+
+/// The what-if's ground.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum GroundArg {
+    /// The paper's rugged lines 1–9: a yaw-rate disturbance of 1°/s, a bump every 5 m.
+    Rough,
+    /// The paper's smoother lines 10–18: 0.3°/s, a bump every 20 m.
+    Smooth,
 }
 
 /// Terrain of the lines.

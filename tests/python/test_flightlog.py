@@ -338,6 +338,11 @@ def test_run_log_counts_validate_and_record_the_mission(tramline_bin, tmp_path):
     assert "what-if (simulated plant), the changed autopilot: stanley guidance" in text, text
     assert "over 10 grounds, mean of means: logged autopilot" in text, text
     assert "run through tramline run's mission executor" in text, text
+    assert "on rough ground (the paper's lines 1–9)" in text, text
+    smooth = json.loads(run([tramline_bin, "replay", path, "--guidance", "stanley", "--json",
+                             "--ground", "smooth"]).stdout)["what_if"]
+    assert smooth["ground"] == "smooth" and w["ground"] == "rough"
+    assert smooth["logged_spread"] != w["logged_spread"]
     # --out needs a change to write the what-if of.
     p = run([tramline_bin, "replay", path, "--out", tmp_path / "nothing"], check=False)
     assert p.returncode != 0 and "give the change with --guidance or --speed" in p.stderr, p.stderr

@@ -266,7 +266,11 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
             open.commands_differing, open.steps, open.mean_abs_wheel_change_mps
         );
     } else {
-        let w = field_what_if(&log, &change, a.grounds)?;
+        let ground = match a.ground {
+            crate::cli::GroundArg::Rough => Terrain::Rough,
+            crate::cli::GroundArg::Smooth => Terrain::Smooth,
+        };
+        let w = field_what_if(&log, &change, a.grounds, ground)?;
         if let Some(dir) = &a.out {
             write_what_if(dir, &w, &a.file)?;
             eprintln!(
@@ -289,7 +293,8 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
         print!("{}", w.logged.table());
         let d = &w.compass_error;
         println!(
-            "\nwhat-if (simulated plant): the core simulator's plant on its default ground, from the logged start pose ({:.2} m E, {:.2} m N, heading {:.1}°), {}, fed its true pose plus the logged GPS and compass noise ({} ticks) and the compass error {}",
+            "\nwhat-if (simulated plant): the core simulator's plant on {}, from the logged start pose ({:.2} m E, {:.2} m N, heading {:.1}°), {}, fed its true pose plus the logged GPS and compass noise ({} ticks) and the compass error {}",
+            ground_name(w.ground),
             w.start.position.east_m,
             w.start.position.north_m,
             w.start.heading_deg,
@@ -786,7 +791,12 @@ pub const WHAT_IF_SEED: u64 = 1;
 /// start when the what-if outlasts the log). With the logged AUTO mission it is driven as the
 /// run loop drove it, through the mission executor; else a fresh autopilot drives the logged
 /// legs. XTE is the plant's true track's.
-fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<(Report, Vec<En>)> {
+fn what_if(
+    run: &FieldRun,
+    config: AutopilotConfig,
+    seed: u64,
+    ground: Terrain,
+) -> Result<(Report, Vec<En>)> {
     let mut ap = match &run.auto {
         // As the vehicle starts: a placeholder leg until the executor sets the first one.
         Some(_) => {
@@ -807,6 +817,7 @@ fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<(Report
     sim.compass.deviation = run.compass_error.deviation;
     sim.compass.noise_sigma_deg = 0.0;
     sim.compass.warning_rate_per_s = 0.0;
+    sim.terrain.initial = ground;
     let mut plant = Plant::new(&sim, frame, run.start, seed)?;
     let mut exec = run.auto.as_ref().map(|a| {
         let mut x = Executor::default();
@@ -895,7 +906,7 @@ fn what_if(run: &FieldRun, config: AutopilotConfig, seed: u64) -> Result<(Report
             "autopilot": config,
             "plant": "tramline_core::sim::SimConfig::paper()",
             "seed": seed,
-            "ground": "the simulator's default (the paper's rough first lines)",
+            "ground": ground,
             "start": run.start,
             "logged_ticks": run.errors.len(),
             "executor": run.auto.is_some(),
@@ -932,6 +943,14 @@ fn sensed(plant: &mut Plant, e: &Errors) -> (Option<GpsFix>, Option<CompassReadi
         ..r
     });
     (gps, compass)
+}
+
+/// The ground, for the what-if's header.
+fn ground_name(t: Terrain) -> &'static str {
+    match t {
+        Terrain::Rough => "rough ground (the paper's lines 1–9)",
+        Terrain::Smooth => "smooth ground (the paper's lines 10–18)",
+    }
 }
 
 /// "the logged autopilot (paper at 1.08 m/s)".
@@ -1020,6 +1039,8 @@ pub struct FieldWhatIf {
     pub changed_config: AutopilotConfig,
     /// The compass error given to the plant's compass.
     pub compass_error: CompassError,
+    /// The simulated ground's roughness.
+    pub ground: Terrain,
     /// The picture's tracks and legs (local metres; not in the JSON).
     #[serde(skip)]
     pub plot: crate::plot::WhatIfPlot,
@@ -1036,6 +1057,7 @@ pub fn field_what_if(
     log: &LogFile,
     change: &dyn Fn(AutopilotConfig) -> AutopilotConfig,
     grounds: u32,
+    ground: Terrain,
 ) -> Result<FieldWhatIf> {
     let from = crate::commands::report::from_log(log)?;
     let run = field_run(log, &from)?;
@@ -1061,8 +1083,8 @@ pub fn field_what_if(
     );
     for g in 0..u64::from(grounds.max(1)) {
         let seed = WHAT_IF_SEED + g;
-        let (a, ta) = what_if(&run, run.config, seed)?;
-        let (b, tb) = what_if(&run, changed_config, seed)?;
+        let (a, ta) = what_if(&run, run.config, seed, ground)?;
+        let (b, tb) = what_if(&run, changed_config, seed, ground)?;
         all.push(Ground {
             seed,
             logged: figures(&a),
@@ -1110,6 +1132,7 @@ pub fn field_what_if(
         logged_config: run.config,
         changed_config,
         compass_error: run.compass_error,
+        ground,
     })
 }
 
@@ -1142,7 +1165,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (log, logged_mean_cm) = sim_log(dir.path());
         let stanley = |c: AutopilotConfig| changed(c, Some(GuidanceKind::Stanley), None);
-        let w = field_what_if(&log, &stanley, 3).unwrap();
+        let w = field_what_if(&log, &stanley, 3, Terrain::Rough).unwrap();
         assert!(w.logged_ticks > 100, "{} ticks", w.logged_ticks);
         // A sim log has no AUTO mission: the logged legs, on three grounds.
         assert!(!w.executor);
@@ -1177,6 +1200,13 @@ mod tests {
         assert_ne!(
             w.simulated_changed.summary.mean_of_means_cm, sim,
             "stanley drove the very same track"
+        );
+        // Another ground drives another track, and says so.
+        let smooth = field_what_if(&log, &stanley, 3, Terrain::Smooth).unwrap();
+        assert_eq!((w.ground, smooth.ground), (Terrain::Rough, Terrain::Smooth));
+        assert_ne!(
+            smooth.logged_spread.mean, w.logged_spread.mean,
+            "the same what-if on smooth ground"
         );
         // Lines of 10 m are not the paper's field: no paper columns.
         assert!(w.simulated_changed.summary.paper.is_none());
@@ -1274,7 +1304,7 @@ mod tests {
         let (mut log, _) = sim_log(dir.path());
         log.messages.retain(|m| m.topic != "/nav/estimate");
         let same = |c: AutopilotConfig| c;
-        let e = field_what_if(&log, &same, 1).unwrap_err();
+        let e = field_what_if(&log, &same, 1, Terrain::Rough).unwrap_err();
         assert!(format!("{e:#}").contains("no mission was driven"), "{e:#}");
     }
 }
