@@ -52,27 +52,28 @@ fn line_colour(i: usize, n: usize) -> HSLColor {
 
 /// Draws `lines` into the PNG at `path` (written to a temporary name, then renamed).
 pub fn render(path: &Path, title: &str, lines: &[PlotLine]) -> Result<()> {
+    write_png(path, ".tracks.tmp.png", |tmp| draw(tmp, title, lines))
+}
+
+/// Draws with `draw` into `tmp_name` beside `path`, then renames it to `path`; a failed
+/// drawing leaves no file.
+fn write_png(
+    path: &Path,
+    tmp_name: &str,
+    draw: impl FnOnce(&Path) -> Result<(), Box<dyn std::error::Error>>,
+) -> Result<()> {
     register_font()?;
-    let tmp = path.with_file_name(".tracks.tmp.png");
-    draw(&tmp, title, lines).map_err(|e| {
+    let tmp = path.with_file_name(tmp_name);
+    draw(&tmp).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         anyhow!("drawing {}: {e}", path.display())
     })?;
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
-fn draw(path: &Path, title: &str, lines: &[PlotLine]) -> Result<(), Box<dyn std::error::Error>> {
-    let root = BitMapBackend::new(path, (1800, 1100)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let root = root.titled(title, ("sans-serif", 28))?;
-    let (left, right) = root.split_horizontally(620);
-    let (top, bottom) = right.split_vertically(560);
-    let n = lines.len();
-
-    // Map: reference lines and tracks, equal scales.
-    let pts = lines
-        .iter()
-        .flat_map(|l| l.track.iter().copied().chain([l.start, l.end]));
+/// The centre (east, north) of `pts` and the half-size of a square that holds them with a
+/// margin, metres (a 2 m square about the origin without points).
+fn extent(pts: impl Iterator<Item = En>) -> (f64, f64, f64) {
     let (mut e0, mut e1, mut n0, mut n1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     for p in pts {
         e0 = e0.min(p.east_m);
@@ -84,7 +85,23 @@ fn draw(path: &Path, title: &str, lines: &[PlotLine]) -> Result<(), Box<dyn std:
         (e0, e1, n0, n1) = (-1.0, 1.0, -1.0, 1.0);
     }
     let span = (e1 - e0).max(n1 - n0) * 0.55 + 0.5;
-    let (ce, cn) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    ((e0 + e1) / 2.0, (n0 + n1) / 2.0, span)
+}
+
+fn draw(path: &Path, title: &str, lines: &[PlotLine]) -> Result<(), Box<dyn std::error::Error>> {
+    let root = BitMapBackend::new(path, (1800, 1100)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 28))?;
+    let (left, right) = root.split_horizontally(620);
+    let (top, bottom) = right.split_vertically(560);
+    let n = lines.len();
+
+    // Map: reference lines and tracks, equal scales.
+    let (ce, cn, span) = extent(
+        lines
+            .iter()
+            .flat_map(|l| l.track.iter().copied().chain([l.start, l.end])),
+    );
     let mut map = ChartBuilder::on(&left)
         .caption("Tracks over the reference lines", ("sans-serif", 22))
         .margin(15)
@@ -214,13 +231,7 @@ pub struct WhatIfPlot {
 ///
 /// The font or the file.
 pub fn render_what_if(path: &Path, title: &str, p: &WhatIfPlot) -> Result<()> {
-    register_font()?;
-    let tmp = path.with_file_name(".whatif.tmp.png");
-    draw_what_if(&tmp, title, p).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        anyhow!("drawing {}: {e}", path.display())
-    })?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    write_png(path, ".whatif.tmp.png", |tmp| draw_what_if(tmp, title, p))
 }
 
 fn draw_what_if(
@@ -237,25 +248,14 @@ fn draw_what_if(
     let orange = RGBColor(235, 130, 30);
 
     // Map: the legs, the logged fixes and the two what-if tracks, equal scales.
-    let pts = p
-        .legs
-        .iter()
-        .flat_map(|l| [l.0, l.1])
-        .chain(p.logged.iter().copied())
-        .chain(p.simulated_logged.iter().copied())
-        .chain(p.simulated_changed.iter().copied());
-    let (mut e0, mut e1, mut n0, mut n1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-    for q in pts {
-        e0 = e0.min(q.east_m);
-        e1 = e1.max(q.east_m);
-        n0 = n0.min(q.north_m);
-        n1 = n1.max(q.north_m);
-    }
-    if e0 > e1 {
-        (e0, e1, n0, n1) = (-1.0, 1.0, -1.0, 1.0);
-    }
-    let span = (e1 - e0).max(n1 - n0) * 0.55 + 0.5;
-    let (ce, cn) = ((e0 + e1) / 2.0, (n0 + n1) / 2.0);
+    let (ce, cn, span) = extent(
+        p.legs
+            .iter()
+            .flat_map(|l| [l.0, l.1])
+            .chain(p.logged.iter().copied())
+            .chain(p.simulated_logged.iter().copied())
+            .chain(p.simulated_changed.iter().copied()),
+    );
     let mut map = ChartBuilder::on(&left)
         .caption("Tracks over the legs (first ground)", ("sans-serif", 22))
         .margin(15)

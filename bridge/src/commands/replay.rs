@@ -479,8 +479,8 @@ const COURSE_MIN_SAMPLES: usize = 10;
 /// Half the window of the high-pass filter on the logged errors, ticks (±1 s at 10 Hz).
 const HIGH_PASS_HALF_TICKS: usize = 10;
 
-/// The compass's slow error: the readings against the GPS track's course over ±0.5 s
-/// wherever the robot drove straight for that long, fitted by [`fit_deviation`] (as many
+/// The compass's slow error: the readings against the GPS track's course over ±0.3 s
+/// ([`COURSE_HALF_TICKS`]) wherever the robot drove straight for that long, fitted by [`fit_deviation`] (as many
 /// terms of the 5-coefficient model as the driven directions determine). The logged estimate
 /// cannot give it: the estimate follows the compass, and its heading carries the same error
 /// (which is why the logged reading minus the estimate is about the calibration offset
@@ -549,9 +549,11 @@ fn high_pass(errors: &mut [Errors]) {
     let k = HIGH_PASS_HALF_TICKS;
     let n = errors.len();
     let mean = |f: &dyn Fn(&Errors) -> Option<f64>, i: usize| {
-        let w = &errors[i.saturating_sub(k)..(i + k + 1).min(n)];
-        let v: Vec<f64> = w.iter().filter_map(f).collect();
-        v.iter().sum::<f64>() / v.len().max(1) as f64
+        let (sum, count) = errors[i.saturating_sub(k)..(i + k + 1).min(n)]
+            .iter()
+            .filter_map(f)
+            .fold((0.0, 0usize), |(s, c), x| (s + x, c + 1));
+        sum / count.max(1) as f64
     };
     let fwd = |e: &Errors| e.gps.filter(|g| g.2.quality.is_measurement()).map(|g| g.0);
     let right = |e: &Errors| e.gps.filter(|g| g.2.quality.is_measurement()).map(|g| g.1);
@@ -829,12 +831,12 @@ fn what_if(
         };
         x.set_current(current);
         x.resume();
-        (x, a.home)
+        (x, a.home, a.items.as_slice())
     });
-    // Legs as the report numbers them: in the order driven, lines the long ones.
-    let mut legs: Vec<(En, En)> = Vec::new();
+    // Legs as the report numbers them: in the order driven, lines the long ones. The leg
+    // driven last, its index and its line number; lines so far.
+    let mut numbered: Option<((En, En), usize, Option<u32>)> = None;
     let mut lines = 0u32;
-    let mut numbered: Vec<Option<u32>> = Vec::new();
     // Twice the logged run and two minutes more: a slower law still finishes.
     let limit_s = 2.0 * run.duration_s + 120.0;
     let mut ticks = Vec::with_capacity(run.errors.len());
@@ -851,10 +853,9 @@ fn what_if(
         // The leg as of the step (the executor may set the next one now).
         let leg = ap.current_leg_local().map(|(a, b, _)| (a, b));
         let (wheels, done) = match exec.as_mut() {
-            Some((x, home)) => {
+            Some((x, home, items)) => {
                 let estimate = ap.estimate_lat_lon();
                 let mut events = Vec::new();
-                let items = run.auto.as_ref().map_or(&[][..], |a| a.items.as_slice());
                 let w = x.step(items, &mut ap, &out, t, estimate, home, &mut events);
                 ap.note_applied(w);
                 (w, x.complete())
@@ -863,16 +864,16 @@ fn what_if(
         };
         let (leg_index, line) = match (&run.auto, leg) {
             (Some(_), Some(l)) => {
-                if legs.last() != Some(&l) {
-                    legs.push(l);
-                    numbered.push(
+                if numbered.is_none_or(|(last, _, _)| last != l) {
+                    let index = numbered.map_or(0, |(_, i, _)| i + 1);
+                    let line =
                         (distance_m(l.0, l.1) >= crate::commands::report::MIN_LINE_M).then(|| {
                             lines += 1;
                             lines
-                        }),
-                    );
+                        });
+                    numbered = Some((l, index, line));
                 }
-                (legs.len() - 1, numbered.last().copied().flatten())
+                numbered.map_or((0, None), |(_, i, line)| (i, line))
             }
             _ => (out.leg_index, out.line),
         };

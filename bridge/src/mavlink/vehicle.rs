@@ -460,73 +460,41 @@ impl Vehicle {
                 }
             }
             MavMessage::PARAM_SET(s) => self.param_set(&text(&s.param_id), s.param_value, out),
-            MavMessage::MISSION_COUNT(d) if d.mission_type == FENCE => {
-                let c = self.fence_items.on_count(now.wall_s, peer, d, out);
-                self.fence_changed(c, out);
-            }
             MavMessage::MISSION_COUNT(d) => {
-                let c = self.mission.on_count(now.wall_s, peer, d, out);
-                self.mission_changed(c, out);
-            }
-            MavMessage::MISSION_ITEM_INT(d) if d.mission_type == FENCE => {
-                let c = self.fence_items.on_item(
-                    now.wall_s,
-                    peer,
-                    It::from_int(d),
-                    d.mission_type,
-                    out,
-                );
-                self.fence_changed(c, out);
+                let c = self.list(d.mission_type).on_count(now.wall_s, peer, d, out);
+                self.list_changed(d.mission_type, c, out);
             }
             MavMessage::MISSION_ITEM_INT(d) => {
+                let item = It::from_int(d);
                 let c =
-                    self.mission
-                        .on_item(now.wall_s, peer, It::from_int(d), d.mission_type, out);
-                self.mission_changed(c, out);
-            }
-            MavMessage::MISSION_ITEM(d) if d.mission_type == FENCE => {
-                let c = self.fence_items.on_item(
-                    now.wall_s,
-                    peer,
-                    It::from_float(d),
-                    d.mission_type,
-                    out,
-                );
-                self.fence_changed(c, out);
+                    self.list(d.mission_type)
+                        .on_item(now.wall_s, peer, item, d.mission_type, out);
+                self.list_changed(d.mission_type, c, out);
             }
             MavMessage::MISSION_ITEM(d) => {
+                let item = It::from_float(d);
                 let c =
-                    self.mission
-                        .on_item(now.wall_s, peer, It::from_float(d), d.mission_type, out);
-                self.mission_changed(c, out);
-            }
-            MavMessage::MISSION_REQUEST_LIST(d) if d.mission_type == FENCE => {
-                self.fence_items.on_request_list(peer, d.mission_type, out);
+                    self.list(d.mission_type)
+                        .on_item(now.wall_s, peer, item, d.mission_type, out);
+                self.list_changed(d.mission_type, c, out);
             }
             MavMessage::MISSION_REQUEST_LIST(d) => {
-                self.mission.on_request_list(peer, d.mission_type, out);
-            }
-            MavMessage::MISSION_REQUEST_INT(d) if d.mission_type == FENCE => {
-                self.fence_items
-                    .on_request(peer, d.seq, d.mission_type, out);
+                self.list(d.mission_type)
+                    .on_request_list(peer, d.mission_type, out);
             }
             MavMessage::MISSION_REQUEST_INT(d) => {
-                self.mission.on_request(peer, d.seq, d.mission_type, out);
-            }
-            MavMessage::MISSION_REQUEST(d) if d.mission_type == FENCE => {
-                self.fence_items
+                self.list(d.mission_type)
                     .on_request(peer, d.seq, d.mission_type, out);
             }
             MavMessage::MISSION_REQUEST(d) => {
-                self.mission.on_request(peer, d.seq, d.mission_type, out);
-            }
-            MavMessage::MISSION_CLEAR_ALL(d) if d.mission_type == FENCE => {
-                let c = self.fence_items.on_clear(peer, d.mission_type, out);
-                self.fence_changed(c, out);
+                self.list(d.mission_type)
+                    .on_request(peer, d.seq, d.mission_type, out);
             }
             MavMessage::MISSION_CLEAR_ALL(d) => {
-                let c = self.mission.on_clear(peer, d.mission_type, out);
-                self.mission_changed(c, out);
+                let c = self
+                    .list(d.mission_type)
+                    .on_clear(peer, d.mission_type, out);
+                self.list_changed(d.mission_type, c, out);
             }
             MavMessage::MISSION_SET_CURRENT(d) if self.set_current(d.seq) => {
                 out.push(out_all(self.mission_current()));
@@ -579,6 +547,29 @@ impl Vehicle {
                 target_component: peer.component,
             }),
         });
+    }
+
+    /// The list a mission-protocol message of `mission_type` is for: the geofence's items, or
+    /// the mission (which answers other types, e.g. rally points, as unsupported).
+    fn list(&mut self, mission_type: super::dialect::MavMissionType) -> &mut MissionProtocol {
+        if mission_type == FENCE {
+            &mut self.fence_items
+        } else {
+            &mut self.mission
+        }
+    }
+
+    fn list_changed(
+        &mut self,
+        mission_type: super::dialect::MavMissionType,
+        c: Change,
+        out: &mut Vec<Out>,
+    ) {
+        if mission_type == FENCE {
+            self.fence_changed(c, out);
+        } else {
+            self.mission_changed(c, out);
+        }
     }
 
     /// A fence upload or clear finished: the fence is its items' (checked whole by the
