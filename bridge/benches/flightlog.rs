@@ -21,31 +21,29 @@ use std::time::Duration;
 
 use tramline_bridge::flightlog::writer::Naming;
 use tramline_bridge::flightlog::{FlightLog, LogOptions, Topic, record_command, record_step};
-use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput};
+use tramline_core::autopilot::AutopilotOutput;
 use tramline_core::geo::{EnuFrame, LatLon};
 use tramline_core::mission::FieldPattern;
-use tramline_core::trial::{TrialConfig, run_trial};
+use tramline_core::runner::{Directive, MissionRunner, RunnerInput};
+use tramline_core::trial::{TrialConfig, initial_runner, run_trial};
 
-fn inputs() -> (Vec<AutopilotInput>, Vec<AutopilotOutput>, Autopilot) {
+fn inputs() -> (Vec<RunnerInput>, Vec<AutopilotOutput>, MissionRunner) {
     let home = LatLon::new(36.94, 30.84).expect("valid");
     let mut cfg = TrialConfig::new(FieldPattern::paper(home));
     cfg.pattern.lines = 2;
     let mut i = Vec::new();
     let mut o = Vec::new();
     run_trial(&cfg, |r| {
-        i.push(AutopilotInput {
+        i.push(RunnerInput {
             time_s: r.time_s,
             gps: Some(r.gps),
             compass: Some(r.compass),
+            directive: Directive::Mission,
         });
         o.push(r.output);
     })
     .expect("the trial runs");
-    let ap = Autopilot::new(
-        AutopilotConfig::default(),
-        cfg.pattern.mission().expect("ok"),
-    )
-    .expect("ok");
+    let ap = initial_runner(&cfg).expect("ok");
     (i, o, ap)
 }
 
@@ -81,7 +79,7 @@ fn bench(c: &mut Criterion) {
                     if n == 0 {
                         replica = ap.clone();
                     }
-                    let p = r.filter().covariance_row_major();
+                    let p = r.autopilot().filter().covariance_row_major();
                     record_step(&h, &frame, &ins[n], &outs[n], None, Some(&p));
                     record_command(&h, ins[n].time_s, &outs[n].wheels);
                 }
@@ -135,7 +133,7 @@ fn bench(c: &mut Criterion) {
             let path = dir.path().join(format!("m{file}.mcap"));
             let log = FlightLog::start(Naming::Single(path.clone()), opts).expect("log");
             let h = log.handle();
-            let p = ap.filter().covariance_row_major();
+            let p = ap.autopilot().filter().covariance_row_major();
             for &n in &ticks {
                 record_step(&h, &frame, &ins[n], &outs[n], None, Some(&p));
                 record_command(&h, ins[n].time_s, &outs[n].wheels);

@@ -340,9 +340,24 @@ pub struct RunArgs {
     #[arg(long = "mavlink", value_name = "URL")]
     pub mavlink: Vec<String>,
     /// Run the robot's clock this many times faster than real time (SITL; with --config only
-    /// for simulated devices: `[robot] simulated = true`, e.g. `tramline devices --speedup N`).
-    #[arg(long, default_value_t = 1.0)]
-    pub speedup: f64,
+    /// for simulated devices: `[robot] simulated = true`, e.g. `tramline devices --speedup N`),
+    /// or `max`: one control step per loop iteration, as fast as the CPU allows, so that a run
+    /// is the same on any machine (telemetry and protocol timeouts stay on the wall clock).
+    #[arg(long, default_value = "1")]
+    pub speedup: crate::clock::Speedup,
+    /// A parameter file (`NAME VALUE` lines, `#` comments; ArduPilot's .parm format) applied
+    /// at start over the stored parameters, like ArduPilot SITL's `--defaults`; an unknown name
+    /// or a value out of range is refused with its line.
+    #[arg(long, value_name = "FILE")]
+    pub defaults: Option<PathBuf>,
+    /// Arm and enter AUTO on the loaded mission at the first control step, with no ground
+    /// station (SITL runs and tests; the pre-arm checks of the first samples are the mission
+    /// runner's own wait for an estimate).
+    #[arg(long)]
+    pub auto_start: bool,
+    /// Stop (as on SIGINT: motors stopped, logs finished) once the mission is complete.
+    #[arg(long)]
+    pub exit_on_complete: bool,
     /// Where parameters (params.parm) and the mission (mission.plan) are kept across restarts.
     /// Default: $XDG_STATE_HOME/tramline, else ~/.local/state/tramline.
     #[arg(long, value_name = "DIR")]
@@ -351,13 +366,16 @@ pub struct RunArgs {
     /// QGC WPL 110 .waypoints file.
     #[arg(long, value_name = "FILE")]
     pub mission: Option<PathBuf>,
-    /// Where the simulated robot starts and home is, `LAT,LON` in degrees.
-    #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
-    pub home: String,
-    /// The simulated robot's initial true heading, degrees.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub heading: f64,
-    /// Seed of the simulator's random processes.
+    /// Where the simulated robot starts and home is, `LAT,LON` in degrees (default: the
+    /// --mission file's home, else 36.94,30.84, the paper's field).
+    #[arg(long, allow_hyphen_values = true)]
+    pub home: Option<String>,
+    /// The simulated robot's initial true heading, degrees (default 20, as the plant FMU's
+    /// and `tramline sim --mission`'s).
+    #[arg(long, allow_negative_numbers = true)]
+    pub heading: Option<f64>,
+    /// Seed of the simulator's random processes (the SITL world): the same seed, mission,
+    /// parameters and `--speedup max` give the same run.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Log more (debug level) to standard error.
@@ -444,6 +462,11 @@ pub enum TerrainArg {
 /// `tramline sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
+    /// Drive this mission instead of the paper's field: a QGroundControl .plan or a
+    /// QGC WPL 110 file. The robot starts at its home (item 0), facing 20°, as the plant FMU
+    /// starts, on one ground throughout (--terrain rough, the default, or smooth).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["lines", "length", "spacing", "bearing", "home"])]
+    pub mission: Option<PathBuf>,
     /// Number of parallel lines.
     #[arg(long, default_value_t = 18)]
     pub lines: u32,
@@ -462,9 +485,9 @@ pub struct SimArgs {
     /// Start of the first line, `LAT,LON` in degrees (default: the paper's field near Antalya).
     #[arg(long, default_value = "36.94,30.84", allow_hyphen_values = true)]
     pub home: String,
-    /// Terrain of the lines.
-    #[arg(long, value_enum, default_value_t = TerrainArg::Paper)]
-    pub terrain: TerrainArg,
+    /// Terrain of the lines (default: paper for the field, rough for a --mission).
+    #[arg(long, value_enum)]
+    pub terrain: Option<TerrainArg>,
     /// Seed of every random process: the same seed gives the same run, bit for bit.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

@@ -1,16 +1,66 @@
-//! The run loop's clock: real time, or simulated time `--speedup N` times faster. Both go
-//! through the same code: the control period on the wall clock is the robot's period / N.
+//! The run loop's clock: real time, simulated time `--speedup N` times faster, or `--speedup
+//! max`. All go through the same code: the control period on the wall clock is the robot's
+//! period / N; at `max` there is no period: the robot's clock advances one control step per
+//! loop iteration, as fast as the CPU allows, so the run is the same whatever the machine's
+//! load (telemetry rates and protocol timeouts stay on the wall clock).
 
+use std::str::FromStr;
 use std::time::{Duration, Instant};
 
 /// The robot's control period, seconds (10 Hz, as the paper's GPS and compass).
 pub const CONTROL_DT_S: f64 = 0.1;
 
+/// The largest finite speedup.
+pub const MAX_FINITE_SPEEDUP: f64 = 1000.0;
+
+/// How fast the robot's clock runs against the wall's: `--speedup N` or `--speedup max`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Speedup {
+    /// N times real time, N in (0, 1000].
+    Times(f64),
+    /// One control step per loop iteration, as fast as the CPU allows.
+    Max,
+}
+
+impl Default for Speedup {
+    fn default() -> Self {
+        Self::Times(1.0)
+    }
+}
+
+impl FromStr for Speedup {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        if s.eq_ignore_ascii_case("max") {
+            return Ok(Self::Max);
+        }
+        let n: f64 = s
+            .parse()
+            .map_err(|_| format!("'{s}' is neither a number nor 'max'"))?;
+        if !(n.is_finite() && n > 0.0 && n <= MAX_FINITE_SPEEDUP) {
+            return Err(format!(
+                "must be in (0, {MAX_FINITE_SPEEDUP}] or 'max', got {s}"
+            ));
+        }
+        Ok(Self::Times(n))
+    }
+}
+
+impl std::fmt::Display for Speedup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Times(n) => write!(f, "{n}"),
+            Self::Max => f.write_str("max"),
+        }
+    }
+}
+
 /// Wall and simulated time since start.
 #[derive(Debug, Clone, Copy)]
 pub struct Clock {
     start: Instant,
-    speedup: f64,
+    speedup: Speedup,
 }
 
 impl Clock {
@@ -20,18 +70,33 @@ impl Clock {
     ///
     /// A speedup that is not a positive finite number of at most 1000.
     pub fn new(speedup: f64) -> Result<Self, String> {
-        if !(speedup.is_finite() && speedup > 0.0 && speedup <= 1000.0) {
-            return Err(format!("--speedup must be in (0, 1000], got {speedup}"));
+        if !(speedup.is_finite() && speedup > 0.0 && speedup <= MAX_FINITE_SPEEDUP) {
+            return Err(format!(
+                "--speedup must be in (0, {MAX_FINITE_SPEEDUP}], got {speedup}"
+            ));
         }
-        Ok(Self {
-            start: Instant::now(),
-            speedup,
-        })
+        Ok(Self::with(Speedup::Times(speedup)))
     }
 
-    /// The wall-clock period between control steps.
+    /// A clock starting now at `speedup` (checked when it was parsed).
+    pub fn with(speedup: Speedup) -> Self {
+        Self {
+            start: Instant::now(),
+            speedup,
+        }
+    }
+
+    /// The wall-clock period between control steps (`None` at `max`: no wait).
+    pub fn period(&self) -> Option<Duration> {
+        match self.speedup {
+            Speedup::Times(n) => Some(Duration::from_secs_f64(CONTROL_DT_S / n)),
+            Speedup::Max => None,
+        }
+    }
+
+    /// The wall-clock period between control steps (the shortest tokio takes at `max`).
     pub fn control_period(&self) -> Duration {
-        Duration::from_secs_f64(CONTROL_DT_S / self.speedup)
+        self.period().unwrap_or(Duration::from_nanos(1))
     }
 
     /// Wall seconds since start.
@@ -39,8 +104,40 @@ impl Clock {
         self.start.elapsed().as_secs_f64()
     }
 
-    /// The speedup.
+    /// The speedup as a factor (`None` at `max`).
+    pub fn factor(&self) -> Option<f64> {
+        match self.speedup {
+            Speedup::Times(n) => Some(n),
+            Speedup::Max => None,
+        }
+    }
+
+    /// The speedup (1.0 for real time; at `max`, the largest finite one, for code that scales
+    /// waits by it).
     pub fn speedup(&self) -> f64 {
+        self.factor().unwrap_or(MAX_FINITE_SPEEDUP)
+    }
+
+    /// The speedup as given.
+    pub fn setting(&self) -> Speedup {
         self.speedup
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn speedups_parse_and_bad_ones_are_named() {
+        assert_eq!("max".parse::<Speedup>(), Ok(Speedup::Max));
+        assert_eq!("10".parse::<Speedup>(), Ok(Speedup::Times(10.0)));
+        let e = "0".parse::<Speedup>().unwrap_err();
+        assert!(e.contains("(0, 1000]"), "{e}");
+        let e = "fast".parse::<Speedup>().unwrap_err();
+        assert!(e.contains("'fast'"), "{e}");
+        assert_eq!(Clock::with(Speedup::Max).period(), None);
+        let p = Clock::with(Speedup::Times(10.0)).period();
+        assert_eq!(p, Some(Duration::from_millis(10)));
     }
 }

@@ -109,6 +109,24 @@ pub struct Summary {
     /// run was not on the paper's field).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub paper: Option<PaperSummary>,
+    /// The mission's wheel commands pinned in one number: the lowercase hex SHA-256 of, for
+    /// every control step from the one at which the mission (AUTO) started up to and including
+    /// the one at which it completed, the left then the right wheel command in m/s as IEEE-754
+    /// f64 little-endian ([`command_digest`]). Equal digests: the same commands, bit for bit.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub command_digest: Option<String>,
+}
+
+/// The digest of a mission's wheel commands (see [`Summary::command_digest`]): SHA-256 over
+/// 16 bytes a step, the left and then the right command, f64 little-endian.
+pub fn command_digest(commands: impl IntoIterator<Item = (f64, f64)>) -> String {
+    use sha2::Digest as _;
+    let mut h = sha2::Sha256::new();
+    for (l, r) in commands {
+        h.update(l.to_le_bytes());
+        h.update(r.to_le_bytes());
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// The paper's summary figures.
@@ -165,6 +183,7 @@ impl Report {
                 lines_completed: r.lines.len(),
                 final_distance_to_target_m: r.final_distance_to_target_m,
                 fault_ticks: r.fault_ticks,
+                command_digest: None,
                 paper: Some(PaperSummary {
                     mean_of_means_cm: paper::MEAN_OF_MEANS_CM,
                     mean_r2: paper::MEAN_R2,

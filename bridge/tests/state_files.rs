@@ -9,7 +9,7 @@ use std::path::Path;
 
 use tramline_bridge::mavlink::dialect::*;
 use tramline_bridge::mavlink::params::Params;
-use tramline_bridge::mavlink::plan::waypoint_items;
+use tramline_core::mission::item::waypoint_items;
 use tramline_bridge::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use tramline_bridge::mavlink::{LinkId, Peer};
 use tramline_bridge::persist::Outcome;

@@ -415,6 +415,29 @@ impl Autopilot {
         Ok(ap)
     }
 
+    /// An autopilot with no leg yet, its local frame centred on `origin` (the mission runner's
+    /// home); it estimates and waits until a leg is set.
+    pub fn at(config: AutopilotConfig, origin: LatLon) -> Result<Self, AutopilotError> {
+        let config = config.validate()?;
+        let frame = EnuFrame::new(origin.validate()?)?;
+        Ok(Self {
+            config,
+            drive: DiffDrive::new(config.track_width_m)?,
+            frame,
+            legs: Vec::new(),
+            sequencer: Sequencer::new(0),
+            mission: Mission::empty(),
+            guidance: config.guidance,
+            filter: KalmanFilter::new(config.filter)?,
+            bias: CompassBias::new(config.compass_bias)?,
+            speed_mps: None,
+            last_time_s: None,
+            last_gps_s: None,
+            last_compass_s: None,
+            last_command: WheelCommand::STOP,
+        })
+    }
+
     /// Replaces the mission and starts it from its first leg; the local frame and the filter
     /// are kept (the frame stays accurate to centimetres within tens of kilometres).
     pub fn set_mission(&mut self, mission: Mission) {
@@ -473,9 +496,15 @@ impl Autopilot {
     }
 
     /// Tells the autopilot which wheel command actually went to the motors when it was not its
-    /// own (manual driving, hold, disarmed), so the filter dead-reckons on what was applied.
-    pub fn note_applied(&mut self, wheels: WheelCommand) {
+    /// own (manual driving), so the filter dead-reckons on what was applied. Only the mission
+    /// runner does this, inside its step.
+    pub(crate) fn note_applied(&mut self, wheels: WheelCommand) {
         self.last_command = wheels;
+    }
+
+    /// The cruise-speed override in force (`None`: the law's own).
+    pub(crate) fn speed_override(&self) -> Option<f64> {
+        self.speed_mps
     }
 
     /// The configuration.
@@ -524,6 +553,14 @@ impl Autopilot {
 
     /// One step at `input.time_s`. See the module documentation for the safe behaviour.
     pub fn step(&mut self, input: &AutopilotInput) -> AutopilotOutput {
+        self.step_with(input, true)
+    }
+
+    /// The step with or without guidance: without, the filter, the calibration and the fault
+    /// checks run as in [`Autopilot::step`] but the leg is neither sequenced nor steered (the
+    /// robot is held, driven by hand, or paused), and the command is the stop. The mission
+    /// runner drives the robot's modes through this.
+    pub(crate) fn step_with(&mut self, input: &AutopilotInput, guide: bool) -> AutopilotOutput {
         let mut out = AutopilotOutput {
             time_s: input.time_s,
             wheels: WheelCommand::STOP,
@@ -644,6 +681,10 @@ impl Autopilot {
             return out;
         };
 
+        if !guide {
+            self.last_command = WheelCommand::STOP;
+            return out;
+        }
         // Sequencing: a fresh estimate starts the mission; an arrival last step moves on.
         self.sequencer.start();
         if self.sequencer.advance() {

@@ -17,7 +17,10 @@
 //! | [`estimate`] | §2.2, Fig. 4 | the Kalman filter fusing GPS and compass |
 //! | [`calibrate`] | §2.3, Eq. 7, Table 1 | compass calibration: the paper's mean offset and a 5-coefficient model |
 //! | [`guide`] | §2.5, Fig. 8 | the angular correction controller, and the guidance interface |
-//! | [`mission`] | §2.4 | waypoints, legs, the sequencer, the field pattern |
+//! | [`mission`] | §2.4 | waypoints, legs, the sequencer, the field pattern, mission items |
+//! | [`plan`] | | `.plan` and `QGC WPL 110` mission files, as text |
+//! | [`fence`] | | geofence zones and the clearance from their boundaries |
+//! | [`runner`] | §2.4 | the mission runner: what AUTO means, around the autopilot step |
 //! | [`autopilot`] | Fig. 3 | the one step: sensors and time in, wheel command and diagnostics out |
 //! | [`paper`] | Table 2 | the paper's published figures, embedded |
 //! | [`analysis`] | Eq. 8, Table 2 | cross-track error and per-line statistics |
@@ -34,11 +37,14 @@ pub mod calibrate;
 pub mod compare;
 pub mod error;
 pub mod estimate;
+pub mod fence;
 pub mod geo;
 pub mod guide;
 pub mod kinematics;
 pub mod mission;
 pub mod paper;
+pub mod plan;
+pub mod runner;
 pub mod sensors;
 pub mod sim;
 pub mod swing;

@@ -1,24 +1,34 @@
 //! The paper's field trial replayed in software: the simulated robot driven by the autopilot
 //! step through a field pattern, and the paper's Table 2 statistics of every line.
 //!
-//! The loop runs the autopilot at the control rate (10 Hz, as the paper's GPS and compass) and
-//! the plant at its finer step: at each control tick it samples the GPS and the compass, calls
-//! [`Autopilot::step`] — the same step the FMU and the bridge call — and lets the plant run
+//! The field is driven as a mission of waypoints ([`FieldPattern::items`], the same items
+//! `tramline mission field` writes), or any mission given as items. The loop runs the mission
+//! runner at the control rate (10 Hz, as the paper's GPS and compass) and the plant at its
+//! finer step: at each control tick it samples the GPS and the compass, calls
+//! [`MissionRunner::step`] — the same step the FMU and the bridge call — and lets the plant run
 //! with that command until the next tick. XTE is measured from the true position at every tick,
 //! as the paper measured it from RTK fixes, and also from the GPS fixes as the robot saw them.
+//!
+//! # Lines
+//!
+//! [`LineBook`] cuts the ticks into lines: a line's points are its leg's ticks from the in-place
+//! turn to the arrival, and the arrival tick closes it. The runner numbers a leg as a line when
+//! it is at least [`crate::runner::MIN_LINE_M`] long (the paper's 30 m lines, not the 0.7 m
+//! hops between them). The bridge's reports of flight logs cut their ticks with it too.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::analysis::{AnalysisError, LineStats, line_stats, signed_xte_m, xte_m};
-use crate::autopilot::{
-    Autopilot, AutopilotConfig, AutopilotError, AutopilotInput, AutopilotOutput, AutopilotState,
-    WheelCommand,
-};
+use crate::autopilot::{AutopilotConfig, AutopilotError, AutopilotOutput, AutopilotState, WheelCommand};
 use crate::error::{InvalidValue, in_range};
-use crate::geo::{En, EnuFrame, GeoError};
+use crate::geo::{En, EnuFrame, GeoError, LatLon};
 use crate::kinematics::{Pose, WheelSpeeds};
+use crate::mission::item::Item;
 use crate::mission::{FieldPattern, Mission, MissionError};
+use crate::runner::{
+    Directive, LegOfStep, MissionRunner, Route, RunnerConfig, RunnerError, RunnerInput,
+};
 use crate::sensors::{CompassReading, GpsFix};
 use crate::sim::{CompassStatus, Plant, SimConfig, SimError, Terrain};
 
@@ -34,6 +44,12 @@ pub enum TrialError {
     /// The autopilot configuration is wrong.
     #[error("autopilot: {0}")]
     Autopilot(#[from] AutopilotError),
+    /// The runner's configuration or the mission's home is wrong.
+    #[error("mission runner: {0}")]
+    Runner(#[from] RunnerError),
+    /// The mission has no home item with a valid position.
+    #[error("the mission has no home (item 0 with a latitude and longitude)")]
+    NoHome,
     /// The simulator configuration is wrong.
     #[error("simulator: {0}")]
     Sim(#[from] SimError),
@@ -76,10 +92,18 @@ impl TerrainPlan {
 /// A trial: the field, the autopilot, the simulator and the seed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrialConfig {
-    /// The lines to drive.
+    /// The lines to drive (as the mission of their waypoints), unless `mission` is given.
     pub pattern: FieldPattern,
+    /// A mission to drive instead of the pattern: items, item 0 home; the robot starts at
+    /// home. `None`: the pattern's items ([`FieldPattern::items`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mission: Option<Vec<Item>>,
     /// The autopilot under test.
     pub autopilot: AutopilotConfig,
+    /// The runner's approach: slow down over this distance before a stop, metres
+    /// (`TL_APPROACH`).
+    #[serde(default = "default_approach_m")]
+    pub approach_m: f64,
     /// The simulated robot and sensors.
     pub sim: SimConfig,
     /// Terrain per line.
@@ -88,9 +112,14 @@ pub struct TrialConfig {
     pub seed: u64,
     /// The control period, seconds (the paper: 100 ms).
     pub control_dt_s: f64,
-    /// The robot starts at the first line's start, turned this far from the line's bearing,
-    /// degrees, so that the first leg begins with the paper's in-place turn.
+    /// The robot starts at home (the first line's start), turned this far from the first
+    /// line's bearing, degrees, so that the first leg begins with the paper's in-place turn.
     pub start_heading_offset_deg: f64,
+    /// The robot's true heading at the start, degrees, instead of the first line's bearing
+    /// turned by `start_heading_offset_deg` (a mission starts as the plant FMU starts:
+    /// [`crate::sim::DEFAULT_START_HEADING_DEG`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_heading_deg: Option<f64>,
     /// Give up after this much simulated time, seconds.
     pub time_limit_s: f64,
 }
@@ -100,15 +129,62 @@ impl TrialConfig {
     pub fn new(pattern: FieldPattern) -> Self {
         Self {
             pattern,
+            mission: None,
             autopilot: AutopilotConfig::default(),
+            approach_m: crate::runner::DEFAULT_APPROACH_M,
             sim: SimConfig::default(),
             terrain: TerrainPlan::Paper,
             seed: 1,
             control_dt_s: 0.1,
             start_heading_offset_deg: 20.0,
+            start_heading_deg: None,
             time_limit_s: 7200.0,
         }
     }
+
+    /// A trial of `items` (item 0 home): the robot starts at home facing
+    /// [`crate::sim::DEFAULT_START_HEADING_DEG`], as the plant FMU does, on one terrain
+    /// throughout (`terrain`, rough by default as the plant's).
+    pub fn for_mission(items: Vec<Item>) -> Self {
+        let home = items
+            .first()
+            .and_then(Item::lat_lon)
+            .and_then(|(a, b)| LatLon::new(a, b).ok())
+            .unwrap_or(LatLon {
+                lat_deg: 0.0,
+                lon_deg: 0.0,
+            });
+        Self {
+            mission: Some(items),
+            terrain: TerrainPlan::Rough,
+            start_heading_deg: Some(crate::sim::DEFAULT_START_HEADING_DEG),
+            ..Self::new(FieldPattern::paper(home))
+        }
+    }
+
+    /// The runner's configuration.
+    pub fn runner(&self) -> RunnerConfig {
+        RunnerConfig {
+            autopilot: self.autopilot,
+            approach_m: self.approach_m,
+        }
+    }
+
+    /// The items driven: the mission, else the pattern's.
+    ///
+    /// # Errors
+    ///
+    /// A pattern that is not a valid mission.
+    pub fn items(&self) -> Result<Vec<Item>, TrialError> {
+        match &self.mission {
+            Some(m) => Ok(m.clone()),
+            None => Ok(self.pattern.items()?),
+        }
+    }
+}
+
+fn default_approach_m() -> f64 {
+    crate::runner::DEFAULT_APPROACH_M
 }
 
 /// One control tick of a trial: what was true, what was sensed, what was commanded.
@@ -124,17 +200,34 @@ pub struct TrialRecord {
     pub gps_local: En,
     /// The compass reading the autopilot received.
     pub compass: CompassReading,
-    /// Everything the autopilot step returned.
+    /// Everything the autopilot step returned, its wheel command the one the runner sent (the
+    /// leg index is the runner's leg number, 1…).
     pub output: AutopilotOutput,
-    /// Signed XTE of the true position to the current leg, metres.
+    /// The leg the step was driven on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub leg: Option<LegOfStep>,
+    /// The current mission item after the step.
+    #[serde(default)]
+    pub current: u16,
+    /// True at the step the mission completed.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub complete: bool,
+    /// Signed XTE of the true position to the current leg, metres (NaN before the first leg).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub xte_true_m: f64,
-    /// Signed XTE of the GPS fix to the current leg, metres (NaN without a fix).
+    /// Signed XTE of the GPS fix to the current leg, metres (NaN without a fix or a leg).
+    #[serde(deserialize_with = "f64_or_nan")]
     pub xte_gps_m: f64,
     /// The filter's covariance after the step, row by row over east (m), north (m), heading
     /// (rad), speed (m/s) and yaw rate (rad/s); `None` where it is not known (the records a
     /// field log's report makes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub covariance: Option<[f64; 25]>,
+}
+
+// JSON has no NaN: serde_json writes it as `null`, and this reads `null` back as NaN.
+fn f64_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// The statistics of one line.
@@ -203,17 +296,6 @@ fn mean(it: impl Iterator<Item = f64>) -> f64 {
     if n == 0 { 0.0 } else { s / f64::from(n) }
 }
 
-/// Points collected for the line being driven.
-struct OpenLine {
-    line: u32,
-    leg: usize,
-    start_s: f64,
-    truth: Vec<En>,
-    gps: Vec<En>,
-    start: En,
-    end: En,
-}
-
 /// The path between the plant and the autopilot in a trial: how the plant's sensor samples
 /// reach the autopilot, and how its wheel command reaches the plant. [`run_trial`] passes them
 /// as values ([`Direct`]); a face can put its device layer in between (the bridge's
@@ -254,6 +336,145 @@ impl TrialIo for Direct {
     }
 }
 
+/// One control tick as the line bookkeeping needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LineTick {
+    /// Time, seconds.
+    pub time_s: f64,
+    /// The position XTE is measured from (the truth in a simulation, the GPS fix in the
+    /// field), local frame.
+    pub position: En,
+    /// The GPS fix, when it was a measurement (the "as the GPS saw it" statistics).
+    pub gps: Option<En>,
+    /// The autopilot's state after the step.
+    pub state: AutopilotState,
+    /// The leg the step was driven on.
+    pub leg: Option<LegOfStep>,
+    /// True when the step reported a fault.
+    pub fault: bool,
+}
+
+/// Points collected for the line being driven.
+#[derive(Debug, Clone)]
+struct OpenLine {
+    line: u32,
+    leg: u32,
+    start_s: f64,
+    truth: Vec<En>,
+    gps: Vec<En>,
+    start: En,
+    end: En,
+}
+
+/// The lines of a run, cut tick by tick: a line's points are its leg's ticks from the in-place
+/// turn to the arrival; the arrival tick closes it. Shared by the trial and the reports of
+/// flight logs, so that the report of a log equals the run's own.
+#[derive(Debug, Clone)]
+pub struct LineBook {
+    strict: bool,
+    open: Option<OpenLine>,
+    result: TrialResult,
+}
+
+impl LineBook {
+    /// An empty book. `strict`: a line whose statistics cannot be computed (fewer than three
+    /// points) is an error; else it is left out (a field log's leg cut short).
+    pub fn new(strict: bool) -> Self {
+        Self {
+            strict,
+            open: None,
+            result: TrialResult {
+                lines: Vec::new(),
+                completed: false,
+                duration_s: 0.0,
+                final_position: En::default(),
+                final_distance_to_target_m: f64::NAN,
+                fault_ticks: 0,
+            },
+        }
+    }
+
+    /// Takes one tick; returns the number of a line that opened with it.
+    ///
+    /// # Errors
+    ///
+    /// When strict, a closing line whose statistics cannot be computed.
+    pub fn push(
+        &mut self,
+        t: &LineTick,
+        terrain_of: impl Fn(u32) -> Terrain,
+    ) -> Result<Option<u32>, TrialError> {
+        if t.fault {
+            self.result.fault_ticks += 1;
+        }
+        let mut opened = None;
+        let on_leg = !matches!(t.state, AutopilotState::Idle | AutopilotState::Done);
+        if let (Some(leg), true) = (t.leg, on_leg)
+            && let Some(line) = leg.line
+        {
+            if self.open.as_ref().is_none_or(|o| o.leg != leg.number) {
+                self.open = Some(OpenLine {
+                    line,
+                    leg: leg.number,
+                    start_s: t.time_s,
+                    truth: Vec::with_capacity(512),
+                    gps: Vec::with_capacity(512),
+                    start: leg.start,
+                    end: leg.end,
+                });
+                opened = Some(line);
+            }
+            if let Some(o) = self.open.as_mut() {
+                o.truth.push(t.position);
+                if let Some(g) = t.gps {
+                    o.gps.push(g);
+                }
+            }
+        }
+        let closes = matches!(t.state, AutopilotState::Arrived | AutopilotState::Done);
+        if closes && let Some(o) = self.open.take() {
+            let line = o.line;
+            match close_line(o, t.time_s, terrain_of(line)) {
+                Ok(l) => self.result.lines.push(l),
+                Err(e) if self.strict => return Err(e),
+                Err(_) => {}
+            }
+        }
+        self.result.duration_s = t.time_s;
+        self.result.final_position = t.position;
+        if let Some(l) = t.leg {
+            self.result.final_distance_to_target_m = crate::geo::distance_m(t.position, l.end);
+        }
+        Ok(opened)
+    }
+
+    /// Marks the run as completed (the mission's last item done).
+    pub fn complete(&mut self) {
+        self.result.completed = true;
+    }
+
+    /// The result so far.
+    pub fn result(&self) -> &TrialResult {
+        &self.result
+    }
+
+    /// The result.
+    pub fn finish(self) -> TrialResult {
+        self.result
+    }
+}
+
+/// The legs the records were driven on, each once, in the order they were started.
+pub fn driven_legs(records: &[TrialRecord]) -> Vec<LegOfStep> {
+    let mut legs: Vec<LegOfStep> = Vec::new();
+    for l in records.iter().filter_map(|r| r.leg) {
+        if legs.last().is_none_or(|last| last.number != l.number) {
+            legs.push(l);
+        }
+    }
+    legs
+}
+
 /// Runs a trial, calling `on_tick` with every control tick (for tracks, progress and logs).
 pub fn run_trial(
     cfg: &TrialConfig,
@@ -270,29 +491,64 @@ pub fn run_trial_with(
     io: &mut impl TrialIo,
     on_tick: impl FnMut(&TrialRecord),
 ) -> Result<TrialResult, TrialError> {
-    let mission = cfg.pattern.mission()?;
-    run(cfg, mission, cfg.pattern.bearing_deg, io, on_tick)
+    let runner = initial_runner(cfg)?;
+    let home = runner.home();
+    let heading = match cfg.start_heading_deg {
+        Some(h) => h,
+        None => cfg.pattern.bearing_deg + cfg.start_heading_offset_deg,
+    };
+    run(cfg, runner, None, home, heading, io, on_tick)
 }
 
-/// Runs a trial of any `mission` instead of `cfg.pattern` (which is then ignored): the robot
-/// starts at the mission's start turned `cfg.start_heading_offset_deg` from its first leg's
-/// bearing; every other setting of `cfg` applies as in [`run_trial`]. Lines are the mission's
-/// numbered legs.
+/// The mission runner a trial starts with: at the items' home, with the items stored (the
+/// flight log's first state).
+///
+/// # Errors
+///
+/// A pattern that is not a mission, items without a home, a configuration refused.
+pub fn initial_runner(cfg: &TrialConfig) -> Result<MissionRunner, TrialError> {
+    let items = cfg.items()?;
+    let home = items
+        .first()
+        .and_then(Item::lat_lon)
+        .and_then(|(a, b)| LatLon::new(a, b).ok())
+        .ok_or(TrialError::NoHome)?;
+    let mut runner = MissionRunner::new(cfg.runner(), home)?;
+    runner.set_items(items);
+    Ok(runner)
+}
+
+/// Runs a trial that drives the legs of `mission` in turn (not as waypoints: each leg as
+/// given, [`Directive::Leg`]) instead of `cfg`'s items: the robot starts at the first leg's
+/// start turned `cfg.start_heading_offset_deg` from its bearing; every other setting of `cfg`
+/// applies as in [`run_trial`]. Lines are the mission's numbered legs.
 pub fn run_mission_trial(
     cfg: &TrialConfig,
     mission: Mission,
     on_tick: impl FnMut(&TrialRecord),
 ) -> Result<TrialResult, TrialError> {
-    let first = mission.leg(0)?;
+    let first = *mission.leg(0)?;
     let frame = EnuFrame::new(first.from)?;
     let bearing_deg = crate::geo::azimuth_deg(frame.to_local(first.from), frame.to_local(first.to));
-    run(cfg, mission, bearing_deg, &mut Direct, on_tick)
+    let runner = MissionRunner::new(cfg.runner(), first.from)?;
+    let route = Route::new(mission.legs().to_vec());
+    run(
+        cfg,
+        runner,
+        Some(route),
+        first.from,
+        bearing_deg + cfg.start_heading_offset_deg,
+        &mut Direct,
+        on_tick,
+    )
 }
 
 fn run(
     cfg: &TrialConfig,
-    mission: Mission,
-    first_bearing_deg: f64,
+    mut runner: MissionRunner,
+    mut route: Option<Route>,
+    home: LatLon,
+    start_heading_deg: f64,
     io: &mut impl TrialIo,
     mut on_tick: impl FnMut(&TrialRecord),
 ) -> Result<TrialResult, TrialError> {
@@ -304,27 +560,17 @@ fn run(
         -180.0,
         180.0,
     )?;
-    let mut ap = Autopilot::new(cfg.autopilot, mission)?;
-    let frame: EnuFrame = *ap.frame();
-    let (first_start, _, _) = ap
-        .current_leg_local()
-        .ok_or(MissionError::TooFewWaypoints(0))?;
+    let frame: EnuFrame = *runner.autopilot().frame();
     let start = Pose {
-        position: first_start,
-        heading_deg: crate::angle::wrap_360(first_bearing_deg + cfg.start_heading_offset_deg),
+        position: frame.to_local(home),
+        heading_deg: crate::angle::wrap_360(crate::error::finite(
+            "start_heading_deg",
+            start_heading_deg,
+        )?),
     };
     let mut plant = Plant::new(&cfg.sim, frame, start, cfg.seed)?;
     plant.set_terrain(cfg.terrain.terrain_of(1));
-
-    let mut result = TrialResult {
-        lines: Vec::new(),
-        completed: false,
-        duration_s: 0.0,
-        final_position: start.position,
-        final_distance_to_target_m: f64::NAN,
-        fault_ticks: 0,
-    };
-    let mut open: Option<OpenLine> = None;
+    let mut book = LineBook::new(true);
     let mut tick: u64 = 0;
     loop {
         // Integer ticks, so the times do not accumulate rounding.
@@ -332,70 +578,62 @@ fn run(
         let gps = plant.gps();
         let compass = plant.compass();
         let (gps_in, compass_in) = io.sense(t, gps, compass, plant.compass_status());
-        let out = ap.step(&AutopilotInput {
+        let directive = match &route {
+            Some(r) => r.directive().unwrap_or(Directive::Stop),
+            None => Directive::Mission,
+        };
+        let out = runner.step(&RunnerInput {
             time_s: t,
             gps: gps_in,
             compass: compass_in,
+            directive,
         });
-        if out.fault.is_some() {
-            result.fault_ticks += 1;
+        if let Some(r) = route.as_mut() {
+            r.observe(&out);
         }
         let truth = plant.truth();
         let gps_local = frame.to_local(gps.position);
-        let (leg_start, leg_end, _) = ap.current_leg_local().unwrap_or_default();
+        let (leg_start, leg_end) = out.leg.map_or((En::default(), En::default()), |l| (l.start, l.end));
         let xte_true_m = signed_xte_m(truth.position, leg_start, leg_end).unwrap_or(f64::NAN);
         let xte_gps_m = if gps.quality.is_measurement() {
             signed_xte_m(gps_local, leg_start, leg_end).unwrap_or(f64::NAN)
         } else {
             f64::NAN
         };
-
-        // Line bookkeeping: a line's points are its leg's ticks from the in-place turn to the
-        // arrival; the arrival tick closes it.
-        let on_leg = !matches!(out.state, AutopilotState::Idle | AutopilotState::Done);
-        if let (Some(line), true) = (out.line, on_leg) {
-            let same = open.as_ref().is_some_and(|o| o.leg == out.leg_index);
-            if !same {
-                open = Some(OpenLine {
-                    line,
-                    leg: out.leg_index,
-                    start_s: t,
-                    truth: Vec::with_capacity(512),
-                    gps: Vec::with_capacity(512),
-                    start: leg_start,
-                    end: leg_end,
-                });
-                plant.set_terrain(cfg.terrain.terrain_of(line));
-            }
-            if let Some(o) = open.as_mut() {
-                o.truth.push(truth.position);
-                if gps.quality.is_measurement() {
-                    o.gps.push(gps_local);
-                }
-            }
+        let opened = book.push(
+            &LineTick {
+                time_s: t,
+                position: truth.position,
+                gps: gps.quality.is_measurement().then_some(gps_local),
+                state: out.autopilot.state,
+                leg: out.leg,
+                fault: out.autopilot.fault.is_some(),
+            },
+            |l| cfg.terrain.terrain_of(l),
+        )?;
+        if let Some(line) = opened {
+            plant.set_terrain(cfg.terrain.terrain_of(line));
         }
-        let closes = matches!(out.state, AutopilotState::Arrived | AutopilotState::Done);
-        if closes && let Some(o) = open.take() {
-            result.lines.push(close_line(cfg, o, t)?);
-        }
-
         on_tick(&TrialRecord {
             time_s: t,
             truth,
             gps,
             gps_local,
             compass,
-            output: out,
+            output: out.autopilot,
+            leg: out.leg,
+            current: out.current,
+            complete: out.complete,
             xte_true_m,
             xte_gps_m,
-            covariance: Some(ap.filter().covariance_row_major()),
+            covariance: Some(runner.autopilot().filter().covariance_row_major()),
         });
-
-        result.duration_s = t;
-        result.final_position = truth.position;
-        result.final_distance_to_target_m = crate::geo::distance_m(truth.position, leg_end);
-        if out.state == AutopilotState::Done {
-            result.completed = true;
+        let done = match &route {
+            Some(r) => r.done(),
+            None => out.complete,
+        };
+        if done {
+            book.complete();
             break;
         }
         if t >= cfg.time_limit_s {
@@ -405,10 +643,10 @@ fn run(
         let speeds = io.actuate(t, &out.wheels);
         plant.advance(tick as f64 * cfg.control_dt_s, speeds)?;
     }
-    Ok(result)
+    Ok(book.finish())
 }
 
-fn close_line(cfg: &TrialConfig, o: OpenLine, t: f64) -> Result<LineResult, TrialError> {
+fn close_line(o: OpenLine, t: f64, terrain: Terrain) -> Result<LineResult, TrialError> {
     let stats = line_stats(&o.truth, o.start, o.end).map_err(|source| TrialError::Analysis {
         line: o.line,
         source,
@@ -429,7 +667,7 @@ fn close_line(cfg: &TrialConfig, o: OpenLine, t: f64) -> Result<LineResult, Tria
         stats,
         gps_stats,
         duration_s: t - o.start_s,
-        terrain: cfg.terrain.terrain_of(o.line),
+        terrain,
     })
 }
 

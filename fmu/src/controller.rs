@@ -1,4 +1,6 @@
-//! The controller model: the core's [`Autopilot::step`] behind the controller's variable table.
+//! The controller model: the core's mission runner ([`MissionRunner::step`], the step
+//! `tramline run` and `tramline sim` call) behind the controller's variable table. It drives
+//! the leg its `line_*` inputs give ([`Directive::Leg`]).
 //!
 //! The controller is a sampled-data system with direct feedthrough: its outputs at a
 //! communication point are the autopilot step of the inputs at that point. The state before
@@ -9,12 +11,12 @@
 //! let the plant run with the command until the next tick.
 
 use serde::{Deserialize, Serialize};
-use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotInput, AutopilotState, Fault};
+use tramline_core::autopilot::{AutopilotConfig, AutopilotState, Fault};
 use tramline_core::calibrate::{Calibration, FiveCoefficient};
 use tramline_core::estimate::FilterParams;
 use tramline_core::geo::LatLon;
 use tramline_core::guide::{AngularCorrection, AngularCorrectionParams, Guidance, GuidanceKind};
-use tramline_core::mission::{Leg, Mission};
+use tramline_core::runner::{Directive, MissionRunner, RunnerConfig, RunnerInput};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 
 use crate::values::Values;
@@ -28,8 +30,8 @@ macro_rules! c {
 /// Everything the controller carries from one step to the next.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControllerState {
-    /// The autopilot (configuration, mission, filter, sequencer).
-    pub autopilot: Autopilot,
+    /// The mission runner (the autopilot's configuration and filter, the leg).
+    pub runner: MissionRunner,
     /// The leg it drives: start lat, lon, end lat, lon (degrees) and the line number.
     pub leg: ([f64; 4], i32),
 }
@@ -116,20 +118,26 @@ fn leg_inputs(v: &Values) -> ([f64; 4], i32) {
     )
 }
 
-fn mission(leg: ([f64; 4], i32)) -> Result<Mission, String> {
+/// The directive of the leg inputs: the leg from the start to the end, numbered as a line when
+/// `line_number` is positive. `check`: the autopilot's own check of a leg (a new leg), whose
+/// error names what is wrong.
+fn leg_directive(leg: ([f64; 4], i32), check: bool) -> Result<Directive, String> {
     let ([a, b, c, d], n) = leg;
-    Mission::from_legs(vec![Leg {
-        from: LatLon {
-            lat_deg: a,
-            lon_deg: b,
-        },
-        to: LatLon {
-            lat_deg: c,
-            lon_deg: d,
-        },
+    let from = LatLon::new(a, b).map_err(|e| format!("line_start_lat_deg / _lon_deg: {e}"))?;
+    let to = LatLon::new(c, d).map_err(|e| format!("line_end_lat_deg / _lon_deg: {e}"))?;
+    if check {
+        tramline_core::mission::Mission::from_legs(vec![tramline_core::mission::Leg {
+            from,
+            to,
+            line: None,
+        }])
+        .map_err(|e| format!("the leg (line_start_*, line_end_*): {e}"))?;
+    }
+    Ok(Directive::Leg {
+        from,
+        to,
         line: u32::try_from(n).ok().filter(|&n| n > 0),
-    }])
-    .map_err(|e| format!("the leg (line_start_*, line_end_*): {e}"))
+    })
 }
 
 /// A controller at rest for the parameters and the leg in `v`.
@@ -139,8 +147,12 @@ fn mission(leg: ([f64; 4], i32)) -> Result<Mission, String> {
 /// A message naming the bad parameter or leg.
 pub fn build(v: &Values) -> Result<ControllerState, String> {
     let leg = leg_inputs(v);
-    let autopilot = Autopilot::new(config(v)?, mission(leg)?).map_err(|e| e.to_string())?;
-    Ok(ControllerState { autopilot, leg })
+    let Directive::Leg { from, .. } = leg_directive(leg, true)? else {
+        return Err("internal: the leg inputs give no leg".into());
+    };
+    let runner = MissionRunner::new(RunnerConfig::with_autopilot(config(v)?), from)
+        .map_err(|e| e.to_string())?;
+    Ok(ControllerState { runner, leg })
 }
 
 fn fault_code(f: Option<Fault>) -> i32 {
@@ -168,16 +180,16 @@ pub fn evaluate(
 ) -> Result<ControllerState, String> {
     let mut next = committed.clone();
     let leg = leg_inputs(v);
-    if leg != next.leg {
-        next.autopilot.set_mission(mission(leg)?);
-        next.leg = leg;
-    }
+    // A changed leg replaces the one driven at this step (the runner keeps the filter).
+    let directive = leg_directive(leg, leg != committed.leg)?;
+    next.leg = leg;
     let quality = u8::try_from(v.int(c!("gps_fix_quality")))
         .ok()
         .and_then(FixQuality::from_gga)
         .unwrap_or(FixQuality::Invalid);
     let sigma = v.real(c!("gps_reported_sigma_m"));
-    let input = AutopilotInput {
+    let input = RunnerInput {
+        directive,
         time_s,
         gps: Some(GpsFix {
             position: LatLon {
@@ -194,13 +206,14 @@ pub fn evaluate(
             warning: v.boolean(c!("compass_warning")),
         }),
     };
-    let out = next.autopilot.step(&input);
+    let step = next.runner.step(&input);
+    let out = step.autopilot;
     let (lc, rc) = out.wheels.roboteq();
     v.set_real(c!("left_wheel_speed_mps"), out.wheels.left_mps);
     v.set_real(c!("right_wheel_speed_mps"), out.wheels.right_mps);
     v.set_int(c!("left_motor_cmd"), lc);
     v.set_int(c!("right_motor_cmd"), rc);
-    if let (Some(e), Some(ll)) = (out.estimate, next.autopilot.estimate_lat_lon()) {
+    if let (Some(e), Some(ll)) = (out.estimate, next.runner.position()) {
         v.set_real(c!("est_lat_deg"), ll.lat_deg);
         v.set_real(c!("est_lon_deg"), ll.lon_deg);
         v.set_real(c!("est_heading_deg"), e.heading_deg);

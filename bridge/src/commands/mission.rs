@@ -52,7 +52,7 @@ fn field(a: &FieldArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| (p.lat_deg, p.lon_deg))
         .collect();
-    let items = plan::waypoint_items((start.lat_deg, start.lon_deg), &pts);
+    let items = tramline_core::mission::item::waypoint_items((start.lat_deg, start.lon_deg), &pts);
     write_atomic(&a.out, plan::to_plan(&items).as_bytes())?;
     println!(
         "{}: {} lines of {} m, {} m apart, bearing {}°: {} waypoints (item 0 home)",
@@ -204,7 +204,7 @@ fn download(g: &mut Gcs, deadline: Instant) -> anyhow::Result<Vec<Item>> {
                     && d.seq == seq
                     && items.len() == usize::from(seq)
                 {
-                    items.push(Item::from_int(&d));
+                    items.push(crate::mavlink::mission::item_from_int(&d));
                 }
             }
         }

@@ -1,10 +1,10 @@
 //! `tramline replay LOG.mcap`: the autopilot step re-run on the logged inputs.
 //!
-//! A fresh autopilot takes the logged state (`/autopilot/state`: the whole state first, then
-//! the fields the run loop changed between steps), is stepped with every `/autopilot/input`,
-//! and each output is compared with the logged `/autopilot/output` as JSON (serde_json with
-//! `float_roundtrip`: equal text is equal bits). With `--guidance` (or `--speed`) the changed
-//! autopilot is stepped instead: a sim log is re-run closed loop, the plant seeded as logged,
+//! A fresh mission runner takes the logged state (`/autopilot/state`: the whole state first,
+//! then the fields the vehicle changed between steps), is stepped with every
+//! `/autopilot/input`, and each output is compared with the logged `/autopilot/output` as JSON
+//! (serde_json with `float_roundtrip`: equal text is equal bits). With `--guidance` (or
+//! `--speed`) the changed autopilot is stepped instead: a sim log is re-run closed loop, the plant seeded as logged,
 //! and the new XTE table printed beside the logged one. A field log's what-if drives the core
 //! simulator's plant instead of the field: from the logged start pose, on the logged legs, fed
 //! the plant's true pose plus the logged sensor errors (each fix's offset from the logged
@@ -16,7 +16,7 @@ use anyhow::{Context as _, Result};
 use serde::Serialize;
 use tramline_core::angle::{wrap_180, wrap_360};
 use tramline_core::autopilot::{
-    Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput, AutopilotState,
+    AutopilotConfig, AutopilotInput, AutopilotOutput, AutopilotState,
 };
 use tramline_core::calibrate::{FiveCoefficient, HeadingAzimuth, difference_deg, fit_deviation};
 use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
@@ -25,14 +25,13 @@ use tramline_core::kinematics::Pose;
 use tramline_core::mission::Mission;
 use tramline_core::sensors::{CompassReading, GpsFix};
 use tramline_core::sim::{Plant, SimConfig, Terrain};
-use tramline_core::trial::TrialConfig;
+use tramline_core::runner::{Directive, MissionRunner, Route, RunnerConfig, RunnerInput};
+use tramline_core::trial::{LineBook, LineTick, TrialConfig};
 
 use crate::cli::ReplayArgs;
 use crate::error::InputError;
 use crate::flightlog::Topic;
-use crate::flightlog::lines::Tick;
 use crate::flightlog::read::LogFile;
-use crate::mavlink::exec::Executor;
 use crate::mavlink::mission::Item;
 use crate::report::Report;
 
@@ -53,7 +52,7 @@ pub struct Replay {
     pub states: u64,
 }
 
-fn apply(ap: &mut Option<Autopilot>, msg: &serde_json::Value) -> Result<()> {
+fn apply(ap: &mut Option<MissionRunner>, msg: &serde_json::Value) -> Result<()> {
     let full = msg.get("full").and_then(serde_json::Value::as_bool) == Some(true);
     let fields = msg
         .get("fields")
@@ -84,7 +83,7 @@ pub fn replay(
     log: &LogFile,
     change: Option<&dyn Fn(AutopilotConfig) -> AutopilotConfig>,
 ) -> Result<Replay> {
-    let mut ap: Option<Autopilot> = None;
+    let mut ap: Option<MissionRunner> = None;
     let mut pending: Option<AutopilotOutput> = None;
     let mut r = Replay {
         steps: 0,
@@ -108,19 +107,22 @@ pub fn replay(
                             x.get("config").is_some() || x.get("guidance").is_some()
                         });
                     if touches {
-                        let c = f(*a.config());
-                        a.set_config(c)
-                            .map_err(|e| InputError::Arg(format!("the changed autopilot: {e}")))?;
+                        let c = *a.config();
+                        a.set_config(RunnerConfig {
+                            autopilot: f(c.autopilot),
+                            ..c
+                        })
+                        .map_err(|e| InputError::Arg(format!("the changed autopilot: {e}")))?;
                     }
                 }
             }
             Some(Topic::AutopilotInput) => {
-                let input: AutopilotInput = serde_json::from_slice(&m.data)
+                let input: RunnerInput = serde_json::from_slice(&m.data)
                     .with_context(|| format!("/autopilot/input #{}", m.sequence))?;
                 let a = ap
                     .as_mut()
                     .context("the log has an /autopilot/input before any /autopilot/state")?;
-                pending = Some(a.step(&input));
+                pending = Some(a.step(&input).autopilot);
             }
             Some(Topic::AutopilotOutput) => {
                 let Some(out) = pending.take() else { continue };
@@ -575,7 +577,7 @@ fn high_pass(errors: &mut [Errors]) {
 }
 
 /// What `tramline run` executed in AUTO, as logged when the vehicle entered it: the what-if
-/// runs the same executor ([`Executor`]) on the same items, so each waypoint is its own leg
+/// runs the same mission runner ([`MissionRunner`]) on the same items, so each waypoint is its own leg
 /// from the last target, with the run loop's arrival radii and final approach.
 #[derive(Debug, Clone)]
 struct AutoMission {
@@ -630,7 +632,7 @@ fn auto_mission(log: &LogFile) -> Result<Option<(f64, AutoMission)>> {
             .find(|p| p.time_s <= e.time_s)
             .and_then(|p| p.values.get("TL_APPROACH").copied())
             .filter(|v| v.is_finite() && *v >= 0.0)
-            .unwrap_or(Executor::default().approach_m);
+            .unwrap_or(tramline_core::runner::DEFAULT_APPROACH_M);
         return Ok(Some((
             e.time_s,
             AutoMission {
@@ -684,7 +686,7 @@ fn field_run(log: &LogFile, from: &crate::commands::report::FromLog) -> Result<F
         .position(|o| o.state == AutopilotState::Done)
         .map_or(outputs.len() - 1, |k| first + k);
     // The configuration in force at the start: the logged states up to it.
-    let mut ap: Option<Autopilot> = None;
+    let mut ap: Option<MissionRunner> = None;
     for m in log
         .messages
         .iter()
@@ -701,10 +703,11 @@ fn field_run(log: &LogFile, from: &crate::commands::report::FromLog) -> Result<F
         }
         apply(&mut ap, &v)?;
     }
-    let config = *ap
+    let config = ap
         .as_ref()
         .context("the log has no /autopilot/state before its mission started")?
-        .config();
+        .config()
+        .autopilot;
     let mut errors = Vec::with_capacity(end + 1 - first);
     let mut est: Option<(En, f64)> = None;
     let mut steps = Vec::with_capacity(end + 1 - first);
@@ -799,19 +802,31 @@ fn what_if(
     seed: u64,
     ground: Terrain,
 ) -> Result<(Report, Vec<En>)> {
-    let mut ap = match &run.auto {
-        // As the vehicle starts: a placeholder leg until the executor sets the first one.
-        Some(_) => {
-            let o = run.mission.start();
-            let placeholder = LatLon::new(o.lat_deg + 1e-5, o.lon_deg)?;
-            let m = crate::mavlink::exec::leg(o, placeholder)
-                .context("the log's first leg start is not a valid position")?;
-            Autopilot::new(config, m)
-        }
-        None => Autopilot::new(config, run.mission.clone()),
-    }
+    // As the vehicle starts: no leg until the runner takes the first item (or the first of
+    // the logged legs, driven as given, when the log has no AUTO mission).
+    let approach_m = run
+        .auto
+        .as_ref()
+        .map_or(tramline_core::runner::DEFAULT_APPROACH_M, |a| a.approach_m);
+    let mut runner = MissionRunner::new(
+        RunnerConfig {
+            autopilot: config,
+            approach_m,
+        },
+        run.mission.start(),
+    )
     .map_err(|e| InputError::Arg(format!("the changed autopilot: {e}")))?;
-    let frame = *ap.frame();
+    let mut route = match &run.auto {
+        Some(a) => {
+            runner.set_items(a.items.clone());
+            runner.set_home(a.home);
+            // The item AUTO started at (item 1 when the log's is not in the mission).
+            let _ = runner.set_current(a.current);
+            None
+        }
+        None => Some(Route::new(run.mission.legs().to_vec())),
+    };
+    let frame = *runner.autopilot().frame();
     // The plant's compass: the simulator's HMR3000 (its heading filter's lag, its resolution)
     // with the deviation fitted from the log; its noise is the log's, its episodes of
     // warnings and alarms the log's flags.
@@ -821,86 +836,54 @@ fn what_if(
     sim.compass.warning_rate_per_s = 0.0;
     sim.terrain.initial = ground;
     let mut plant = Plant::new(&sim, frame, run.start, seed)?;
-    let mut exec = run.auto.as_ref().map(|a| {
-        let mut x = Executor::default();
-        x.approach_m = a.approach_m;
-        let current = if usize::from(a.current) < a.items.len() {
-            a.current
-        } else {
-            1
-        };
-        x.set_current(current);
-        x.resume();
-        (x, a.home, a.items.as_slice())
-    });
-    // Legs as the report numbers them: in the order driven, lines the long ones. The leg
-    // driven last, its index and its line number; lines so far.
-    let mut numbered: Option<((En, En), usize, Option<u32>)> = None;
-    let mut lines = 0u32;
     // Twice the logged run and two minutes more: a slower law still finishes.
     let limit_s = 2.0 * run.duration_s + 120.0;
-    let mut ticks = Vec::with_capacity(run.errors.len());
+    let mut book = LineBook::new(false);
+    let mut track = Vec::with_capacity(run.errors.len());
     let mut k: u64 = 0;
     loop {
         let t = k as f64 * run.dt_s;
         let e = run.errors[usize::try_from(k).unwrap_or(0) % run.errors.len()];
         let (gps, compass) = sensed(&mut plant, &e);
-        let out = ap.step(&AutopilotInput {
+        let directive = match &route {
+            Some(r) => r.directive().unwrap_or(Directive::Stop),
+            None => Directive::Mission,
+        };
+        let out = runner.step(&RunnerInput {
             time_s: t,
             gps,
             compass,
+            directive,
         });
-        // The leg as of the step (the executor may set the next one now).
-        let leg = ap.current_leg_local().map(|(a, b, _)| (a, b));
-        let (wheels, done) = match exec.as_mut() {
-            Some((x, home, items)) => {
-                let estimate = ap.estimate_lat_lon();
-                let mut events = Vec::new();
-                let w = x.step(items, &mut ap, &out, t, estimate, home, &mut events);
-                ap.note_applied(w);
-                (w, x.complete())
-            }
-            None => (out.wheels, out.state == AutopilotState::Done),
-        };
-        let (leg_index, line) = match (&run.auto, leg) {
-            (Some(_), Some(l)) => {
-                if numbered.is_none_or(|(last, _, _)| last != l) {
-                    let index = numbered.map_or(0, |(_, i, _)| i + 1);
-                    let line =
-                        (distance_m(l.0, l.1) >= crate::commands::report::MIN_LINE_M).then(|| {
-                            lines += 1;
-                            lines
-                        });
-                    numbered = Some((l, index, line));
-                }
-                numbered.map_or((0, None), |(_, i, line)| (i, line))
-            }
-            _ => (out.leg_index, out.line),
-        };
-        ticks.push(Tick {
-            time_s: t,
-            position: plant.truth().position,
-            gps: gps
-                .filter(|f| f.quality.is_measurement())
-                .map(|f| frame.to_local(f.position)),
-            // The executor's mission is complete: the run is done.
-            state: if done {
-                AutopilotState::Done
-            } else {
-                out.state
+        if let Some(r) = route.as_mut() {
+            r.observe(&out);
+        }
+        let done = route.as_ref().map_or(out.complete, Route::done);
+        let position = plant.truth().position;
+        track.push(position);
+        book.push(
+            &LineTick {
+                time_s: t,
+                position,
+                gps: gps
+                    .filter(|f| f.quality.is_measurement())
+                    .map(|f| frame.to_local(f.position)),
+                state: out.autopilot.state,
+                leg: out.leg,
+                fault: out.autopilot.fault.is_some(),
             },
-            leg_index,
-            line,
-            leg,
-            fault: out.fault.is_some(),
-        });
+            |_| Terrain::Smooth,
+        )?;
+        if done {
+            book.complete();
+        }
         if done || t >= limit_s {
             break;
         }
         k += 1;
-        plant.advance(k as f64 * run.dt_s, wheels.speeds())?;
+        plant.advance(k as f64 * run.dt_s, out.wheels.speeds())?;
     }
-    let result = crate::flightlog::lines::result_with(&ticks, |_| Terrain::Smooth, false)?;
+    let result = book.finish();
     let mut report = Report::from_trial(
         serde_json::json!({
             "kind": "what-if",
@@ -920,7 +903,7 @@ fn what_if(
         l.gps = None;
     }
     report.summary.gps_mean_of_means_cm = None;
-    Ok((report, ticks.iter().map(|t| t.position).collect()))
+    Ok((report, track))
 }
 
 /// What the sensors report of the plant's true pose with the logged errors `e`: the fix

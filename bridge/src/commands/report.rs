@@ -14,10 +14,13 @@ use tramline_core::kinematics::Pose;
 use tramline_core::mission::{FieldPattern, Leg, Mission};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 use tramline_core::sim::Terrain;
-use tramline_core::trial::{TrialConfig, TrialRecord, TrialResult};
+use tramline_core::autopilot::AutopilotState;
+use tramline_core::runner::LegOfStep;
+use tramline_core::trial::{
+    LineBook, LineTick, TrialConfig, TrialRecord, TrialResult, driven_legs,
+};
 
 use crate::cli::ReportArgs;
-use crate::flightlog::lines::{self, Tick};
 use crate::flightlog::read::LogFile;
 use crate::report::Report;
 
@@ -36,8 +39,32 @@ pub struct FromLog {
     pub records: Vec<TrialRecord>,
 }
 
-/// Shortest leg of a field log counted as a line, metres.
-pub const MIN_LINE_M: f64 = 3.0;
+/// Shortest leg of a field log counted as a line, metres (the mission runner's rule).
+pub const MIN_LINE_M: f64 = tramline_core::runner::MIN_LINE_M;
+
+/// The legs a sim's records were driven on, as a mission (for the pictures): its frame is the
+/// trial's home.
+///
+/// # Errors
+///
+/// A trial whose items have no home, or no leg driven.
+pub fn driven_mission(cfg: &TrialConfig, records: &[TrialRecord]) -> Result<Mission> {
+    let items = cfg.items()?;
+    let home = items
+        .first()
+        .and_then(tramline_core::mission::item::Item::lat_lon)
+        .context("the trial's mission has no home")?;
+    let frame = EnuFrame::new(LatLon::new(home.0, home.1)?)?;
+    let legs: Vec<Leg> = driven_legs(records)
+        .iter()
+        .map(|l| Leg {
+            from: frame.to_geodetic(l.start),
+            to: frame.to_geodetic(l.end),
+            line: l.line,
+        })
+        .collect();
+    Mission::from_legs(legs).context("the legs driven")
+}
 
 /// True when `lines` (local ends, in driving order) are the paper's field, so that its
 /// Table 2 is the comparison: at most its 18 lines, each of its length (30 m, within 1 m),
@@ -100,31 +127,30 @@ fn sim(log: &LogFile, conf: &serde_json::Value) -> Result<FromLog> {
             .context("the sim log's configuration has no trial")?,
     )
     .context("the sim log's trial configuration")?;
-    let mission = cfg.pattern.mission()?;
-    let frame = EnuFrame::new(mission.start())?;
-    let legs: Vec<(En, En)> = mission
-        .legs()
-        .iter()
-        .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
-        .collect();
     let records: Vec<TrialRecord> = log.decode("/sim/record")?;
     if records.is_empty() {
         anyhow::bail!("the sim log has no /sim/record messages");
     }
-    let ticks: Vec<Tick> = records
-        .iter()
-        .map(|r| Tick {
-            time_s: r.time_s,
-            position: r.truth.position,
-            gps: r.gps.quality.is_measurement().then_some(r.gps_local),
-            state: r.output.state,
-            leg_index: r.output.leg_index,
-            line: r.output.line,
-            leg: legs.get(r.output.leg_index).copied(),
-            fault: r.output.fault.is_some(),
-        })
-        .collect();
-    let result = lines::result(&ticks, |l| cfg.terrain.terrain_of(l))?;
+    let mut book = LineBook::new(true);
+    for r in &records {
+        book.push(
+            &LineTick {
+                time_s: r.time_s,
+                position: r.truth.position,
+                gps: r.gps.quality.is_measurement().then_some(r.gps_local),
+                state: r.output.state,
+                leg: r.leg,
+                fault: r.output.fault.is_some(),
+            },
+            |l| cfg.terrain.terrain_of(l),
+        )?;
+    }
+    // The trial ends at the step its mission completes: the last record's.
+    if records.last().is_some_and(|r| r.complete) {
+        book.complete();
+    }
+    let result = book.finish();
+    let mission = driven_mission(&cfg, &records)?;
     let config = match log
         .metadata
         .get("report_config")
@@ -133,7 +159,8 @@ fn sim(log: &LogFile, conf: &serde_json::Value) -> Result<FromLog> {
         Some(j) => serde_json::from_str(j).context("the log's report_config metadata")?,
         None => serde_json::to_value(&cfg)?,
     };
-    let report = Report::from_trial(config, &result);
+    let mut report = Report::from_trial(config, &result);
+    report.summary.command_digest = Some(crate::commands::sim::command_digest(&records));
     let title = crate::commands::sim::title(&cfg, &report);
     Ok(FromLog {
         report,
@@ -238,14 +265,18 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
         let xte = leg
             .and_then(|(a, b)| signed_xte_m(position, a, b).ok())
             .unwrap_or(f64::NAN);
-        ticks.push(Tick {
+        ticks.push(LineTick {
             time_s: o.time_s,
             position,
             gps: fix.map(|f| frame.to_local(f.position)),
             state: o.state,
-            leg_index: output.leg_index,
-            line,
-            leg,
+            leg: k.zip(leg).map(|(k, (start, end))| LegOfStep {
+                number: u32::try_from(k + 1).unwrap_or(u32::MAX),
+                start,
+                end,
+                line,
+                item: None,
+            }),
             fault: o.fault.is_some(),
         });
         let gps = last_fix.unwrap_or(GpsFix {
@@ -264,12 +295,28 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
             gps_local: frame.to_local(gps.position),
             compass: last_compass.unwrap_or(CompassReading::alarm()),
             output,
+            leg: k.zip(leg).map(|(k, (start, end))| LegOfStep {
+                number: u32::try_from(k + 1).unwrap_or(u32::MAX),
+                start,
+                end,
+                line,
+                item: None,
+            }),
+            current: 0,
+            complete: false,
             xte_true_m: xte,
             xte_gps_m: if fix.is_some() { xte } else { f64::NAN },
             covariance: None,
         });
     }
-    let result = lines::result_with(&ticks, |_| Terrain::Smooth, false)?;
+    let mut book = LineBook::new(false);
+    for t in &ticks {
+        book.push(t, |_| Terrain::Smooth)?;
+    }
+    if ticks.last().is_some_and(|t| t.state == AutopilotState::Done) {
+        book.complete();
+    }
+    let result = book.finish();
     let driven: Vec<(En, En)> = numbered
         .iter()
         .zip(&local)
@@ -278,6 +325,7 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
         .collect();
     let paper_field = is_paper_field(&driven);
     let mut report = Report::from_trial(log.configuration()?, &result).field_log(paper_field);
+    report.summary.command_digest = run_digest(log, &outputs)?;
     for l in &mut report.lines {
         // The field's terrain is not known; what the robot's GPS saw is the measure itself.
         l.terrain = None;
@@ -304,6 +352,41 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
         result,
         records,
     })
+}
+
+#[derive(serde::Deserialize)]
+struct EventMsg {
+    time_s: f64,
+    kind: String,
+    #[serde(default)]
+    from: String,
+    to: String,
+}
+
+/// The command digest of a `tramline run` log's mission: the steps from the first in AUTO to
+/// the one at which the mission completed (`None` when the log has no completed mission).
+fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<Option<String>> {
+    let events: Vec<EventMsg> = log.decode("/vehicle/event")?;
+    let Some(start) = events
+        .iter()
+        .find(|e| e.kind == "mode" && e.to == "AUTO")
+        .map(|e| e.time_s)
+    else {
+        return Ok(None);
+    };
+    let Some(end) = events
+        .iter()
+        .find(|e| e.kind == "mission" && e.from == "active" && e.to == "complete" && e.time_s >= start)
+        .map(|e| e.time_s)
+    else {
+        return Ok(None);
+    };
+    Ok(Some(crate::report::command_digest(
+        outputs
+            .iter()
+            .filter(|o| (start..=end).contains(&o.time_s))
+            .map(|o| (o.wheels.left_mps, o.wheels.right_mps)),
+    )))
 }
 
 /// `tramline report`.

@@ -38,7 +38,6 @@ use crate::mavlink::signing::Signing;
 use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use crate::mavlink::{Dest, Out, dialect};
 use crate::sitl::{SimFeeder, Sitl};
-use tramline_core::autopilot::AutopilotInput;
 
 /// The links used when none is given: QGroundControl and MAVSDK on this machine.
 pub const DEFAULT_LINKS: [&str; 2] = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"];
@@ -82,13 +81,40 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
             .collect::<Result<Vec<LinkSpec>, String>>()
     }
     .map_err(|e: String| InputError::Arg(format!("--mavlink {e}")))?;
-    let clock = Clock::new(a.speedup).map_err(InputError::Arg)?;
-    let [lat, lon] = parse_numbers::<2>("--home", &a.home)?;
-    let home = LatLon::new(lat, lon).map_err(|e| InputError::Arg(format!("--home: {e}")))?;
-    if !a.heading.is_finite() {
+    let clock = Clock::with(a.speedup);
+    let items = a.mission.as_deref().map(plan::load).transpose()?;
+    // The robot starts at --home, else at the mission's home (as the plant FMU and `tramline
+    // sim --mission` start), else on the paper's field.
+    let home = match &a.home {
+        Some(h) => {
+            let [lat, lon] = parse_numbers::<2>("--home", h)?;
+            LatLon::new(lat, lon).map_err(|e| InputError::Arg(format!("--home: {e}")))?
+        }
+        None => items
+            .as_ref()
+            .and_then(|i| i.first())
+            .and_then(crate::mavlink::mission::Item::lat_lon)
+            .and_then(|(lat, lon)| LatLon::new(lat, lon).ok())
+            .unwrap_or(LatLon {
+                lat_deg: DEFAULT_HOME.0,
+                lon_deg: DEFAULT_HOME.1,
+            }),
+    };
+    let heading = a
+        .heading
+        .unwrap_or(tramline_core::sim::DEFAULT_START_HEADING_DEG);
+    if !heading.is_finite() {
         return Err(InputError::Arg("--heading must be a finite number".into()).into());
     }
-    let items = a.mission.as_deref().map(plan::load).transpose()?;
+    let defaults = a
+        .defaults
+        .as_deref()
+        .map(|p| {
+            std::fs::read_to_string(p)
+                .map(|t| (p.to_path_buf(), t))
+                .map_err(|e| InputError::file(p, e.to_string()))
+        })
+        .transpose()?;
     let state_dir = a.state_dir.clone().unwrap_or_else(default_state_dir);
     let robot = a
         .config
@@ -97,7 +123,7 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         .transpose()
         .map_err(|e| InputError::Arg(e.to_string()))?;
     if let (Some(r), Some(path)) = (&robot, &a.config)
-        && clock.speedup() != 1.0
+        && clock.factor() != Some(1.0)
         && !r.robot.simulated
     {
         return Err(InputError::Arg(format!(
@@ -124,11 +150,14 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         robot,
         (specs, trusted, signing),
         clock,
-        home,
-        items,
+        (home, heading),
+        (items, defaults),
         state_dir,
     ))
 }
+
+/// Where SITL starts without `--home` or a `--mission`: the paper's field near Antalya.
+pub const DEFAULT_HOME: (f64, f64) = (36.94, 30.84);
 
 /// How long a SITL tick waits for the drivers to hand over the samples just fed to the
 /// simulators (wall time; bytes over in-memory streams take microseconds).
@@ -172,7 +201,7 @@ fn start_log(
     robot: Option<&RobotToml>,
     state_dir: &std::path::Path,
     base: &AutopilotConfig,
-    home: LatLon,
+    (home, heading): (LatLon, f64),
 ) -> anyhow::Result<Option<FlightLog>> {
     if a.no_log {
         return Ok(None);
@@ -199,9 +228,9 @@ fn start_log(
             "kind": "run",
             "autopilot": base,
             "home": home,
-            "heading_deg": a.heading,
+            "heading_deg": heading,
             "seed": a.seed,
-            "speedup": a.speedup,
+            "speedup": a.speedup.to_string(),
             "sitl": robot.is_none().then(|| format!("{:?}", a.sitl).to_lowercase()),
             "robot": robot,
             "mavlink": a.mavlink,
@@ -250,17 +279,30 @@ async fn run(
     robot: Option<RobotToml>,
     (specs, trusted, signing): (Vec<LinkSpec>, Vec<bool>, Signing),
     clock: Clock,
-    home: LatLon,
-    items: Option<Vec<crate::mavlink::mission::Item>>,
+    (home, heading): (LatLon, f64),
+    (items, defaults): (Option<Vec<crate::mavlink::mission::Item>>, Option<(PathBuf, String)>),
     state_dir: PathBuf,
 ) -> anyhow::Result<()> {
     let base = autopilot_for(robot.as_ref());
     base.validate()
         .map_err(|e| InputError::Arg(format!("robot.toml: {e}")))?;
     let store = ParamStore::new(&state_dir);
-    let loaded = store
+    let mut loaded = store
         .load(&base)
         .with_context(|| format!("reading {}", store.path().display()))?;
+    if let Some((path, text)) = &defaults {
+        let n = loaded
+            .params
+            .apply_text(text, &base)
+            .map_err(|(line, m)| InputError::file(path, format!("line {line}: {m}")))?;
+        store
+            .save(&loaded.params)
+            .with_context(|| format!("saving {}", store.path().display()))?;
+        eprintln!(
+            "tramline run: {n} parameters set from {} (--defaults)",
+            path.display()
+        );
+    }
     if let Some(w) = &loaded.warning {
         tracing::error!("{w}");
         eprintln!("tramline: warning: {w}");
@@ -280,7 +322,7 @@ async fn run(
     };
     let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store))?;
     // A log that cannot be started does not keep the robot from running.
-    let flight = start_log(a, robot.as_ref(), &state_dir, &base, home).unwrap_or_else(|e| {
+    let flight = start_log(a, robot.as_ref(), &state_dir, &base, (home, heading)).unwrap_or_else(|e| {
         tracing::error!("no flight log: {e:#}");
         eprintln!("tramline run: warning: no flight log: {e:#}");
         None
@@ -289,7 +331,16 @@ async fn run(
         .as_ref()
         .map_or_else(LogHandle::disabled, FlightLog::handle);
     let mut recorder = RunRecorder::new(log.clone());
-    let log_now: TimeFn = Arc::new(move || clock.wall_s() * clock.speedup());
+    // The robot's time for the raw device bytes: the wall × the speedup; at `max`, the time of
+    // the step in progress (the loop stores it).
+    let robot_now = Arc::new(std::sync::atomic::AtomicU64::new(0f64.to_bits()));
+    let log_now: TimeFn = {
+        let robot_now = robot_now.clone();
+        Arc::new(move || match clock.factor() {
+            Some(n) => clock.wall_s() * n,
+            None => f64::from_bits(robot_now.load(Ordering::Relaxed)),
+        })
+    };
     // The mission: --mission, else the one stored by the last run (moved aside if it does
     // not load, like a refused parameter file).
     let mission_file = state_dir.join("mission.plan");
@@ -382,7 +433,7 @@ async fn run(
             (Rig::Wired(dev, None), what)
         }
         (None, SitlArg::Drivers) => {
-            let (feeder, ends) = SimFeeder::new(&SimConfig::paper(), home, a.heading, a.seed)?;
+            let (feeder, ends) = SimFeeder::new(&SimConfig::paper(), home, heading, a.seed)?;
             let mut dev = spawn_drivers(
                 TapConnector::new(ends.gps, Topic::RawGps, log.clone(), log_now.clone()),
                 TapConnector::new(
@@ -406,7 +457,7 @@ async fn run(
             Rig::Direct(Box::new(Sitl::new(
                 &SimConfig::paper(),
                 home,
-                a.heading,
+                heading,
                 a.seed,
             )?)),
             "SITL robot (direct)".to_string(),
@@ -449,8 +500,11 @@ async fn run(
         home.lon_deg,
         links.join(", "),
         state_dir.display(),
-        clock.speedup()
+        clock.setting()
     );
+    if a.auto_start {
+        vehicle.auto_start();
+    }
 
     let mut out: Vec<Out> = Vec::with_capacity(64);
     if let Some(w) = &loaded.warning {
@@ -480,9 +534,15 @@ async fn run(
             }),
         });
     }
-    let mut interval = tokio::time::interval(clock.control_period());
-    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // At `--speedup max` there is no interval: the loop steps as soon as it has handled what
+    // is ready (a yield lets the link tasks and the drivers run between steps).
+    let mut interval = clock.period().map(|p| {
+        let mut i = tokio::time::interval(p);
+        i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        i
+    });
     let mut step: u64 = 0;
+    let mut complete = false;
     use tokio::signal::unix::{SignalKind, signal};
     let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
     let mut sigint = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
@@ -497,8 +557,16 @@ async fn run(
         tokio::select! {
             _ = sigint.recv() => { tracing::info!("SIGINT: stopping"); break; }
             _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break; }
-            _ = interval.tick() => {
+            _ = async {
+                match interval.as_mut() {
+                    Some(i) => {
+                        i.tick().await;
+                    }
+                    None => tokio::task::yield_now().await,
+                }
+            } => {
                 let t = now(step);
+                robot_now.store(t.sim_s.to_bits(), Ordering::Relaxed);
                 if let Rig::Wired(dev, Some(feeder)) = &mut rig {
                     feeder.feed(t.sim_s).await;
                     dev.wait_samples(SAMPLE_WAIT).await;
@@ -513,16 +581,18 @@ async fn run(
                 vehicle.comm_errors = router.stats.skipped.load(Ordering::Relaxed);
                 let before = recorder.before_step(&vehicle, t.sim_s);
                 let w = vehicle.control(t, gps, compass, ok, &mut out);
-                recorder.after_step(
-                    &vehicle,
-                    before,
-                    &AutopilotInput { time_s: t.sim_s, gps, compass },
-                    &w,
-                );
+                recorder.after_step(&vehicle, before, &w);
                 if let Err(e) = devices.send(t.sim_s, w) {
                     tracing::error!("{e}");
                 }
+                if let (Rig::Wired(_, Some(feeder)), None) = (&mut rig, clock.factor()) {
+                    // At `max` the next step comes at once: the simulated controller takes this
+                    // command first, as it would within the 100 ms of a real step.
+                    let (l, r) = w.roboteq();
+                    feeder.wait_applied(l, r, SAMPLE_WAIT).await;
+                }
                 vehicle.tick(t, &mut out);
+                complete = a.exit_on_complete && vehicle.mission_complete();
                 if let Rig::Wired(dev, _) = &mut rig {
                     for n in dev.take_notes() {
                         if n.is_routine() {
@@ -566,6 +636,10 @@ async fn run(
             }
             recorder.mavlink_out(t_s, &o);
             router.send(&o);
+        }
+        if complete {
+            tracing::info!("mission complete: stopping (--exit-on-complete)");
+            break;
         }
     }
     match &mut rig {

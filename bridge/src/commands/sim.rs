@@ -6,9 +6,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use tramline_core::analysis::along_track_m;
-use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotInput, WheelCommand};
+use tramline_core::autopilot::{AutopilotConfig, WheelCommand};
+use tramline_core::runner::{Directive, MissionRunner, RunnerInput};
 use tramline_core::calibrate::{Calibration, fit_five_coefficient, paper_table1};
-use tramline_core::geo::En;
 use tramline_core::geo::LatLon;
 use tramline_core::guide::GuidanceKind;
 use tramline_core::kinematics::WheelSpeeds;
@@ -48,25 +48,47 @@ pub fn trial_config(a: &SimArgs) -> Result<TrialConfig> {
         .guidance
         .parse()
         .map_err(|e: String| InputError::Arg(format!("--guidance: {e}")))?;
-    let pattern = FieldPattern {
-        start: home,
-        bearing_deg: a.bearing,
-        lines: a.lines,
-        length_m: a.length,
-        spacing_m: a.spacing,
-        side: Side::Right,
+    let mut cfg = match &a.mission {
+        Some(path) => {
+            let items = crate::mavlink::plan::load(path)?;
+            if items.first().and_then(|h| h.lat_lon()).is_none() {
+                return Err(InputError::file(path, "item 0 (home) has no position").into());
+            }
+            if items.len() < 2 {
+                return Err(InputError::file(path, "the mission has no items after home").into());
+            }
+            TrialConfig::for_mission(items)
+        }
+        None => {
+            let pattern = FieldPattern {
+                start: home,
+                bearing_deg: a.bearing,
+                lines: a.lines,
+                length_m: a.length,
+                spacing_m: a.spacing,
+                side: Side::Right,
+            };
+            pattern.mission().map_err(|e| {
+                InputError::Arg(format!(
+                    "field pattern (--lines/--length/--spacing/--bearing): {e}"
+                ))
+            })?;
+            TrialConfig::new(pattern)
+        }
     };
-    pattern.mission().map_err(|e| {
-        InputError::Arg(format!(
-            "field pattern (--lines/--length/--spacing/--bearing): {e}"
-        ))
-    })?;
-    let mut cfg = TrialConfig::new(pattern);
     cfg.seed = a.seed;
-    cfg.terrain = match a.terrain {
-        TerrainArg::Paper => TerrainPlan::Paper,
-        TerrainArg::Rough => TerrainPlan::Rough,
-        TerrainArg::Smooth => TerrainPlan::Smooth,
+    cfg.terrain = match (a.terrain, a.mission.is_some()) {
+        (Some(TerrainArg::Paper), true) => {
+            return Err(InputError::Arg(
+                "--terrain paper is the paper's field's (lines 1-9 rough, the rest smooth); a \
+                 --mission is driven on one ground: rough (the default) or smooth"
+                    .into(),
+            )
+            .into());
+        }
+        (None, false) | (Some(TerrainArg::Paper), false) => TerrainPlan::Paper,
+        (None, true) | (Some(TerrainArg::Rough), _) => TerrainPlan::Rough,
+        (Some(TerrainArg::Smooth), _) => TerrainPlan::Smooth,
     };
     cfg.autopilot = AutopilotConfig::for_guidance(kind);
     cfg.autopilot.guidance = cfg.autopilot.guidance.with_cruise_speed(a.speed);
@@ -125,9 +147,10 @@ impl<I: TrialIo> TrialIo for Recording<'_, I> {
     }
 }
 
-/// The autopilot a trial starts with (as `run_trial` builds it), for the log's first state.
-pub fn initial_autopilot(cfg: &TrialConfig) -> Result<Autopilot> {
-    Ok(Autopilot::new(cfg.autopilot, cfg.pattern.mission()?)?)
+/// The mission runner a trial starts with (as `run_trial` builds it), for the log's first
+/// state.
+pub fn initial_runner(cfg: &TrialConfig) -> Result<MissionRunner> {
+    Ok(tramline_core::trial::initial_runner(cfg)?)
 }
 
 /// [`run_with`], every tick recorded to `log`.
@@ -137,15 +160,10 @@ pub fn run_logged(
     show_progress: bool,
     log: &LogHandle,
 ) -> Result<(TrialResult, Vec<TrialRecord>)> {
-    let mission = cfg.pattern.mission()?;
-    let frame = tramline_core::geo::EnuFrame::new(mission.start())?;
-    let legs: Vec<(En, En)> = mission
-        .legs()
-        .iter()
-        .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
-        .collect();
+    let first = initial_runner(cfg)?;
+    let frame = *first.autopilot().frame();
     if log.enabled() {
-        let ap = initial_autopilot(cfg)?;
+        let ap = first;
         log.log(
             Topic::AutopilotState,
             0.0,
@@ -159,46 +177,39 @@ pub fn run_logged(
         sensed: &sensed,
         log,
     };
-    let lines = u64::from(cfg.pattern.lines);
+    let last_item = u64::try_from(cfg.items()?.len().saturating_sub(1)).unwrap_or(u64::MAX);
     let bar = if show_progress {
-        ProgressBar::new(lines)
+        ProgressBar::new(last_item)
     } else {
         ProgressBar::hidden()
     };
     bar.set_style(
-        ProgressStyle::with_template("{spinner} line {pos}/{len} [{bar:30}] {msg}")
+        ProgressStyle::with_template("{spinner} item {pos}/{len} [{bar:30}] {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
     let mut records = Vec::with_capacity(8192);
-    let mut done = 0u64;
     let result = run_trial_with(cfg, &mut io, |r| {
         if log.enabled() {
             let (gps, compass) = sensed.get();
-            let input = AutopilotInput {
+            let input = RunnerInput {
                 time_s: r.time_s,
                 gps,
                 compass,
+                directive: Directive::Mission,
             };
             flightlog::record_step(
                 log,
                 &frame,
                 &input,
                 &r.output,
-                legs.get(r.output.leg_index).copied(),
+                r.leg.map(|l| (l.start, l.end)),
                 r.covariance.as_ref(),
             );
             log.log(Topic::SimRecord, r.time_s, r);
         }
-        if matches!(
-            r.output.state,
-            tramline_core::autopilot::AutopilotState::Arrived
-                | tramline_core::autopilot::AutopilotState::Done
-        ) && r.output.line.is_some()
-        {
-            done += 1;
-            bar.set_position(done.min(lines));
-        }
+        // The items done so far.
+        bar.set_position(u64::from(r.current.saturating_sub(1)).min(last_item));
         if records.len() % 600 == 0 {
             bar.set_message(format!("{:.0} s simulated", r.time_s));
         }
@@ -214,7 +225,11 @@ pub fn plot_lines(
     result: &TrialResult,
     records: &[TrialRecord],
 ) -> Result<Vec<PlotLine>> {
-    plot_lines_of(&cfg.pattern.mission()?, result, records)
+    plot_lines_of(
+        &crate::commands::report::driven_mission(cfg, records)?,
+        result,
+        records,
+    )
 }
 
 /// [`plot_lines`] of any mission (the legs a field log drove).
@@ -229,7 +244,11 @@ pub fn plot_lines_of(
     for (leg_index, leg) in mission.legs().iter().enumerate() {
         let Some(line) = leg.line else { continue };
         let (start, end) = (frame.to_local(leg.from), frame.to_local(leg.to));
-        let ticks = records.iter().filter(|r| r.output.leg_index == leg_index);
+        // The legs are in the order driven, numbered from 1.
+        let number = u32::try_from(leg_index + 1).unwrap_or(u32::MAX);
+        let ticks = records
+            .iter()
+            .filter(|r| r.leg.is_some_and(|l| l.number == number));
         let mut track = Vec::new();
         let mut xte = Vec::new();
         for r in ticks {
@@ -266,7 +285,7 @@ pub fn write_outputs(
 ) -> Result<()> {
     write_outputs_of(
         dir,
-        &cfg.pattern.mission()?,
+        &crate::commands::report::driven_mission(cfg, records)?,
         &title(cfg, report),
         report,
         result,
@@ -276,6 +295,15 @@ pub fn write_outputs(
 
 /// The picture's title for trial `cfg`.
 pub fn title(cfg: &TrialConfig, report: &Report) -> String {
+    if let Some(items) = &cfg.mission {
+        return format!(
+            "Tramline sim: a mission of {} items, {} guidance, seed {} — mean of means {:.2} cm",
+            items.len().saturating_sub(1),
+            cfg.autopilot.guidance.kind().name(),
+            cfg.seed,
+            report.summary.mean_of_means_cm
+        );
+    }
     format!(
         "Tramline sim: {} lines of {} m, bearing {}°, {} guidance, seed {} — mean of means {:.2} cm (paper 4.14 cm)",
         cfg.pattern.lines,
@@ -318,6 +346,16 @@ pub fn write_outputs_of(
     Ok(())
 }
 
+/// The digest of a trial's wheel commands ([`crate::report::command_digest`]): every record is
+/// a step of the mission, from t = 0 to the step that completed it.
+pub fn command_digest(records: &[TrialRecord]) -> String {
+    crate::report::command_digest(
+        records
+            .iter()
+            .map(|r| (r.output.wheels.left_mps, r.output.wheels.right_mps)),
+    )
+}
+
 /// The flight log's name in `--out`.
 pub const LOG_NAME: &str = "flight.mcap";
 
@@ -335,9 +373,9 @@ pub fn start_log(path: &Path, cfg: &TrialConfig) -> Result<FlightLog> {
         serde_json::to_vec_pretty(cfg)?,
     ));
     opts.attachments.push((
-        "mission.json".into(),
+        "mission.plan".into(),
         "application/json".into(),
-        serde_json::to_vec_pretty(&cfg.pattern.mission()?)?,
+        tramline_core::plan::to_plan(&cfg.items()?).into_bytes(),
     ));
     FlightLog::start(flightlog::writer::Naming::Single(path.to_path_buf()), opts)
 }
@@ -378,7 +416,8 @@ pub fn main(a: &SimArgs) -> Result<()> {
     }
     log.metadata_json("report_config", &config);
     flightlog::record_text(&log, result.duration_s, 2, "sim", "trial ended");
-    let report = Report::from_trial(config, &result);
+    let mut report = Report::from_trial(config, &result);
+    report.summary.command_digest = Some(command_digest(&records));
     let logged = flight.map(FlightLog::finish).transpose()?;
     write_outputs(&a.out, &cfg, &report, &result, &records)?;
     if a.json {

@@ -6,7 +6,6 @@
 //! chunks and flushes and fsyncs them at least once a second, so after a `kill -9` the file
 //! holds everything up to the last flush, which [`recover`] re-indexes. See docs/flightlog.md.
 
-pub mod lines;
 pub mod read;
 pub mod recorder;
 pub mod recover;
@@ -505,7 +504,7 @@ struct CommandMsg<'a> {
 pub fn record_step(
     log: &LogHandle,
     frame: &tramline_core::geo::EnuFrame,
-    input: &tramline_core::autopilot::AutopilotInput,
+    input: &tramline_core::runner::RunnerInput,
     out: &tramline_core::autopilot::AutopilotOutput,
     leg: Option<(tramline_core::geo::En, tramline_core::geo::En)>,
     covariance: Option<&[f64; 25]>,

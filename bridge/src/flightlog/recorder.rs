@@ -1,13 +1,13 @@
 //! What `tramline run` records around its vehicle, from the run loop only: the vehicle is
-//! asked, never hooked (the one accessor is [`crate::mavlink::vehicle::Vehicle::autopilot`]).
+//! asked, never hooked (the one accessor is [`crate::mavlink::vehicle::Vehicle::runner`]).
 //!
-//! Replay needs the autopilot's state wherever the run loop changed it between steps (a new
-//! leg, a parameter change, the command actually applied in HOLD or MANUAL): the recorder keeps
-//! a replica stepped with the same inputs, and before each step logs the fields in which the
-//! vehicle's autopilot differs from it (`/autopilot/state`; the first is the whole state).
+//! Replay needs the mission runner's state wherever the vehicle changed it between steps (a
+//! mission uploaded, a current item set, a parameter change): the recorder keeps a replica
+//! stepped with the same inputs, and before each step logs the fields in which the vehicle's
+//! runner differs from it (`/autopilot/state`; the first is the whole state).
 
 use serde_json::Value;
-use tramline_core::autopilot::{Autopilot, AutopilotInput};
+use tramline_core::runner::MissionRunner;
 
 use super::{LogHandle, Topic};
 use crate::mavlink::vehicle::Vehicle;
@@ -16,10 +16,12 @@ use crate::mavlink::vehicle::Vehicle;
 #[derive(Debug)]
 pub struct RunRecorder {
     log: LogHandle,
-    replica: Option<Autopilot>,
+    replica: Option<MissionRunner>,
     mode: String,
     armed: bool,
     items: usize,
+    /// The stored mission was complete at the last call.
+    complete: bool,
     /// The mission last recorded on `/mission`: items, home, current item.
     mission: Option<(
         Vec<crate::mavlink::mission::Item>,
@@ -55,6 +57,7 @@ impl RunRecorder {
             mode: String::new(),
             armed: false,
             items: 0,
+            complete: false,
             mission: None,
             params: None,
             step: 0,
@@ -68,13 +71,13 @@ impl RunRecorder {
         &self.log
     }
 
-    /// Before `vehicle.control`: records the autopilot's state where it is not what the
-    /// replica predicts. Returns the autopilot as it is now, to step the replica with after.
-    pub fn before_step(&mut self, vehicle: &Vehicle, t_s: f64) -> Option<Autopilot> {
+    /// Before `vehicle.control`: records the runner's state where it is not what the replica
+    /// predicts. Returns the runner as it is now, to step the replica with after.
+    pub fn before_step(&mut self, vehicle: &Vehicle, t_s: f64) -> Option<MissionRunner> {
         if !self.log.enabled() {
             return None;
         }
-        let ap = vehicle.autopilot().clone();
+        let ap = vehicle.runner().clone();
         if self.replica.as_ref() != Some(&ap) {
             let now = serde_json::to_value(&ap).unwrap_or(Value::Null);
             let (full, fields) = match &self.replica {
@@ -98,23 +101,23 @@ impl RunRecorder {
     pub fn after_step(
         &mut self,
         vehicle: &Vehicle,
-        before: Option<Autopilot>,
-        input: &AutopilotInput,
+        before: Option<MissionRunner>,
         sent: &tramline_core::autopilot::WheelCommand,
     ) {
         let Some(mut replica) = before else { return };
-        let _ = replica.step(input);
+        let Some(input) = vehicle.last_input().copied() else {
+            return;
+        };
+        let stepped = replica.step(&input);
         self.step += 1;
-        // The leg as of the step: the replica's (the run loop may already have moved the
-        // vehicle's autopilot on to the next waypoint's leg).
         if let Some(o) = vehicle.last_output() {
             super::record_step(
                 &self.log,
-                replica.frame(),
-                input,
+                replica.autopilot().frame(),
+                &input,
                 o,
-                replica.current_leg_local().map(|(a, b, _)| (a, b)),
-                Some(&replica.filter().covariance_row_major()),
+                stepped.leg.map(|l| (l.start, l.end)),
+                Some(&replica.autopilot().filter().covariance_row_major()),
             );
         }
         self.replica = Some(replica);
@@ -156,6 +159,15 @@ impl RunRecorder {
             };
             self.event(t_s, "arming", from, to);
             self.armed = vehicle.armed();
+        }
+        if vehicle.mission_complete() != self.complete {
+            self.complete = vehicle.mission_complete();
+            let (from, to) = if self.complete {
+                ("active", "complete")
+            } else {
+                ("complete", "reset")
+            };
+            self.event(t_s, "mission", from, to);
         }
         let items = vehicle.items().len();
         if items != self.items {

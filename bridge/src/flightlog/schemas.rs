@@ -102,7 +102,8 @@ fn outcome() -> Value {
 
 fn autopilot_input() -> Value {
     object(
-        json!({"time_s": number(), "gps": opt(gps_fix()), "compass": opt(compass_reading())}),
+        json!({"time_s": number(), "gps": opt(gps_fix()), "compass": opt(compass_reading()),
+               "directive": object(json!({"kind": {"type": "string"}}), &["kind"])}),
         &["time_s"],
     )
 }

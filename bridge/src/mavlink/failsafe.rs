@@ -18,6 +18,7 @@
 
 use std::collections::VecDeque;
 
+use tramline_core::fence::{FENCE_LOOKAHEAD_S, Zone, breach};
 use tramline_core::geo::{En, EnuFrame, LatLon};
 
 /// The failsafes.
@@ -206,125 +207,10 @@ impl Failsafes {
     }
 }
 
-/// One zone of a geofence.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Zone {
-    /// A polygon (at least 3 vertices, not closed: the last vertex joins the first).
-    Polygon {
-        /// True: the robot must stay inside; false: it must stay out.
-        inclusion: bool,
-        /// The vertices.
-        points: Vec<LatLon>,
-    },
-    /// A circle.
-    Circle {
-        /// True: the robot must stay inside; false: it must stay out.
-        inclusion: bool,
-        /// The centre.
-        centre: LatLon,
-        /// The radius, metres.
-        radius_m: f64,
-    },
-}
-
-/// A geofence: the zones of a `.plan`'s `geoFence`.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Fence {
-    /// The zones.
-    pub zones: Vec<Zone>,
-}
-
-/// Distance from the origin to the segment `a`–`b`, metres.
-fn segment_distance(a: En, b: En) -> f64 {
-    let (dx, dy) = (b.east_m - a.east_m, b.north_m - a.north_m);
-    let len2 = dx * dx + dy * dy;
-    let t = if len2 > 0.0 {
-        (-(a.east_m * dx + a.north_m * dy) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (x, y) = (a.east_m + t * dx, a.north_m + t * dy);
-    x.hypot(y)
-}
-
-/// True when the origin is inside the polygon `pts` (even-odd rule).
-fn contains_origin(pts: &[En]) -> bool {
-    let mut inside = false;
-    let n = pts.len();
-    for i in 0..n {
-        let (a, b) = (pts[i], pts[(i + 1) % n]);
-        if (a.north_m > 0.0) != (b.north_m > 0.0) {
-            let x = a.east_m + (0.0 - a.north_m) * (b.east_m - a.east_m) / (b.north_m - a.north_m);
-            if x > 0.0 {
-                inside = !inside;
-            }
-        }
-    }
-    inside
-}
-
-impl Fence {
-    /// True when there are no zones.
-    pub fn is_empty(&self) -> bool {
-        self.zones.is_empty()
-    }
-
-    /// How far `p` is from leaving the allowed area, metres (negative: outside it), over the
-    /// zones and `extra` (e.g. the `FENCE_RADIUS` circle around home); `None` without any
-    /// zone (or when `p` is not a valid position).
-    pub fn clearance(&self, p: LatLon, extra: Option<&Zone>) -> Option<f64> {
-        let frame = EnuFrame::new(p).ok()?;
-        let mut best: Option<f64> = None;
-        for z in self.zones.iter().chain(extra) {
-            let c = match z {
-                Zone::Polygon { inclusion, points } if points.len() >= 3 => {
-                    let local: Vec<En> = points.iter().map(|q| frame.to_local(*q)).collect();
-                    let n = local.len();
-                    let d = (0..n)
-                        .map(|i| segment_distance(local[i], local[(i + 1) % n]))
-                        .fold(f64::INFINITY, f64::min);
-                    let inside = contains_origin(&local);
-                    if inside == *inclusion { d } else { -d }
-                }
-                Zone::Circle {
-                    inclusion,
-                    centre,
-                    radius_m,
-                } => {
-                    let c = frame.to_local(*centre);
-                    let r = c.east_m.hypot(c.north_m);
-                    if *inclusion {
-                        radius_m - r
-                    } else {
-                        r - radius_m
-                    }
-                }
-                Zone::Polygon { .. } => continue,
-            };
-            if c.is_finite() {
-                best = Some(best.map_or(c, |b: f64| b.min(c)));
-            }
-        }
-        best
-    }
-}
-
-/// How far ahead the fence looks, seconds of travel at the present speed: a control step, the
-/// robot's stop and the estimate's lag, with room to spare.
-pub const FENCE_LOOKAHEAD_S: f64 = 1.0;
-
-/// True when driving from `now` (clearance, metres) to `predicted` (the clearance of the
-/// point [`FENCE_LOOKAHEAD_S`] ahead) comes within `margin_m` of the boundary, or beyond it,
-/// while getting closer to it. Moving away from the boundary (back inside) is never a breach.
-pub fn breach(now: f64, predicted: f64, margin_m: f64) -> bool {
-    predicted < margin_m && predicted < now - 1e-3
-}
-
 // ----- the vehicle's failsafes ------------------------------------------------------------------
 
 use super::Out;
 use super::dialect::MavSeverity;
-use super::exec;
 use super::params::wide;
 use super::vehicle::{
     MOTOR_RECOVERY_S, Mode, Vehicle, out_all, quality_name, rank, required_rank, statustext,
@@ -356,9 +242,11 @@ impl Vehicle {
     /// while AUTO, RTL or GUIDED is driving, the vehicle switches to HOLD with a CRITICAL
     /// STATUSTEXT and reports system_status CRITICAL. When the sensors are good again and the
     /// vehicle is still in that HOLD (the operator has not chosen another mode, and no latched
-    /// failsafe holds it), AUTO resumes the mission at its current item and RTL resumes going
-    /// home, each with a STATUSTEXT; GUIDED stays in HOLD (its target is not kept), for the
-    /// operator to send again.
+    /// failsafe holds it), AUTO goes on with the leg it was driving (the runner paused it:
+    /// [`tramline_core::runner::Directive::Pause`]) and RTL resumes going home, each with a
+    /// STATUSTEXT; GUIDED stays in HOLD (its target is not kept), for the operator to send
+    /// again. The failsafes look at the samples of the step and the estimate of the step
+    /// before, so a HOLD they choose stops the motors at the step it is chosen.
     pub(super) fn sensor_failsafe(
         &mut self,
         o: &AutopilotOutput,
@@ -389,7 +277,9 @@ impl Vehicle {
             Some(Fault::GpsLost) => Some((Which::Gps, "GPS lost".into(), 0.0)),
             Some(Fault::CompassLost) => Some((Which::Compass, "compass lost".into(), 0.0)),
             Some(Fault::Diverged) => Some((Which::Estimator, "estimator diverged".into(), 0.0)),
-            Some(Fault::NoEstimate) => Some((Which::Estimator, "no estimate".into(), 0.0)),
+            Some(Fault::NoEstimate) if self.had_estimate => {
+                Some((Which::Estimator, "no estimate".into(), 0.0))
+            }
             _ if over(gps_s, gps_limit) => Some((
                 Which::Gps,
                 format!("GPS below {}", quality_name(need)),
@@ -640,7 +530,7 @@ impl Vehicle {
         let r = wide(self.params.get("FENCE_RADIUS"));
         (r > 0.0).then_some(Zone::Circle {
             inclusion: true,
-            centre: self.home,
+            centre: self.home(),
             radius_m: r,
         })
     }
@@ -667,7 +557,7 @@ impl Vehicle {
             return Some("robot outside the fence".into());
         }
         for it in self.mission.items().iter().skip(1) {
-            if !it.is_nav() || it.command == exec::NAV_RETURN_TO_LAUNCH || (it.x, it.y) == (0, 0) {
+            if !it.is_nav() || it.command == tramline_core::mission::item::NAV_RETURN_TO_LAUNCH || (it.x, it.y) == (0, 0) {
                 continue;
             }
             if let Some((a, b)) = it.lat_lon()
@@ -691,9 +581,23 @@ impl Vehicle {
         if !self.fence_enabled() || !self.armed {
             return;
         }
-        let (Some(e), Some(pos)) = (o.estimate, self.position()) else {
+        let (Some(e), Some(at)) = (o.estimate, self.position()) else {
             return;
         };
+        // The estimate is the step before's: where the robot is now, moved on by its speed.
+        // Going home from the fence, the braking that follows the trigger is expected: only
+        // what RTL commands counts.
+        let cmd = (self.wheels.left_mps + self.wheels.right_mps) / 2.0;
+        let v = if e.speed_mps.abs() > cmd.abs() && !self.fs.is_active(Which::Fence) {
+            e.speed_mps
+        } else {
+            cmd
+        };
+        let since = (self.now.sim_s - o.time_s).clamp(0.0, 1.0);
+        let Ok(frame) = EnuFrame::new(at) else {
+            return;
+        };
+        let pos = frame.to_geodetic(En::new(0.0, 0.0).offset(e.heading_deg, v * since));
         let Some(now_c) = self.fence_clearance(pos) else {
             return;
         };
@@ -715,17 +619,9 @@ impl Vehicle {
         if self.mode == Mode::Hold {
             return;
         }
-        let cmd = (self.wheels.left_mps + self.wheels.right_mps) / 2.0;
-        let v = if e.speed_mps.abs() > cmd.abs() {
-            e.speed_mps
-        } else {
-            cmd
-        };
-        let Ok(frame) = EnuFrame::new(pos) else {
-            return;
-        };
-        let ahead =
-            frame.to_geodetic(En::new(0.0, 0.0).offset(e.heading_deg, v * FENCE_LOOKAHEAD_S));
+        let ahead = frame.to_geodetic(
+            En::new(0.0, 0.0).offset(e.heading_deg, v * (since + FENCE_LOOKAHEAD_S)),
+        );
         let Some(pred_c) = self.fence_clearance(ahead) else {
             return;
         };
@@ -746,55 +642,8 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
 
-    pub(super) fn square(frame: &EnuFrame, half: f64) -> Vec<LatLon> {
-        [(-half, -half), (half, -half), (half, half), (-half, half)]
-            .iter()
-            .map(|&(e, n)| frame.to_geodetic(En::new(e, n)))
-            .collect()
-    }
-
     #[test]
-    pub(super) fn clearance_of_polygons_and_circles() {
-        let home = LatLon::new(36.94, 30.84).unwrap();
-        let f = EnuFrame::new(home).unwrap();
-        let fence = Fence {
-            zones: vec![Zone::Polygon {
-                inclusion: true,
-                points: square(&f, 10.0),
-            }],
-        };
-        let at = |e: f64, n: f64| f.to_geodetic(En::new(e, n));
-        let c = fence.clearance(at(0.0, 0.0), None).unwrap();
-        assert!((c - 10.0).abs() < 0.01, "{c}");
-        let c = fence.clearance(at(7.0, 0.0), None).unwrap();
-        assert!((c - 3.0).abs() < 0.01, "{c}");
-        let c = fence.clearance(at(0.0, 12.5), None).unwrap();
-        assert!((c + 2.5).abs() < 0.01, "{c}");
-        // An exclusion circle of 2 m at (5, 0): 1 m away from it at (2, 0).
-        let hole = Zone::Circle {
-            inclusion: false,
-            centre: at(5.0, 0.0),
-            radius_m: 2.0,
-        };
-        let c = fence.clearance(at(2.0, 0.0), Some(&hole)).unwrap();
-        assert!((c - 1.0).abs() < 0.01, "{c}");
-        let c = fence.clearance(at(5.0, 0.0), Some(&hole)).unwrap();
-        assert!((c + 2.0).abs() < 0.01, "{c}");
-        assert!(Fence::default().clearance(home, None).is_none());
-    }
-
-    #[test]
-    pub(super) fn breach_only_when_closing_in() {
-        assert!(breach(3.0, 1.5, 2.0));
-        assert!(breach(1.0, -0.5, 2.0));
-        // Going back in from outside, or along the edge: no breach.
-        assert!(!breach(-1.0, -0.2, 2.0));
-        assert!(!breach(1.0, 1.0, 2.0));
-        assert!(!breach(5.0, 4.0, 2.0));
-    }
-
-    #[test]
-    pub(super) fn debounce_and_record() {
+    fn debounce_and_record() {
         let mut fs = Failsafes::default();
         assert_eq!(fs.lasted(Which::Gps, true, 1.0), Some(0.0));
         assert_eq!(fs.lasted(Which::Gps, true, 3.5), Some(2.5));

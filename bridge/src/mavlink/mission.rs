@@ -37,105 +37,68 @@ pub const MAX_RETRIES: u32 = 10;
 /// The largest mission accepted, items.
 pub const MAX_ITEMS: u16 = 10_000;
 
-/// One stored mission item, every field as the ground station sent it (the flight log's
-/// `/mission` carries them as JSON).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Item {
-    /// Position in the mission (0 is home).
-    pub seq: u16,
-    /// `MAV_FRAME` number.
-    pub frame: u8,
-    /// `MAV_CMD` number.
-    pub command: u16,
-    /// The current-item flag as sent.
-    pub current: u8,
-    /// The autocontinue flag as sent.
-    pub autocontinue: u8,
-    /// param1 … param4.
-    #[serde(deserialize_with = "params_or_nan")]
-    pub params: [f32; 4],
-    /// Latitude ×1e7 (global frames) or local x.
-    pub x: i32,
-    /// Longitude ×1e7 or local y.
-    pub y: i32,
-    /// Altitude or local z.
-    #[serde(deserialize_with = "f32_or_nan")]
-    pub z: f32,
-}
+pub use tramline_core::mission::item::{
+    FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_RETURN_POINT, FENCE_VERTEX_EXCLUSION,
+    FENCE_VERTEX_INCLUSION, FRAME_MISSION, GLOBAL_FRAMES, Item, NAV_WAYPOINT,
+};
 
-// JSON has no NaN: serde_json writes it as `null` (ground stations send NaN params, e.g. a
-// waypoint's yaw), and these read `null` back as NaN.
-fn f32_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    Ok(<Option<f32> as serde::Deserialize>::deserialize(d)?.unwrap_or(f32::NAN))
-}
-
-fn params_or_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[f32; 4], D::Error> {
-    let p = <[Option<f32>; 4] as serde::Deserialize>::deserialize(d)?;
-    Ok(p.map(|x| x.unwrap_or(f32::NAN)))
-}
-
-/// `MAV_CMD_NAV_FENCE_RETURN_POINT`.
-pub const FENCE_RETURN_POINT: u16 = 5000;
-/// `MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION`.
-pub const FENCE_VERTEX_INCLUSION: u16 = 5001;
-/// `MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION`.
-pub const FENCE_VERTEX_EXCLUSION: u16 = 5002;
-/// `MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION`.
-pub const FENCE_CIRCLE_INCLUSION: u16 = 5003;
-/// `MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION`.
-pub const FENCE_CIRCLE_EXCLUSION: u16 = 5004;
-
-/// Frames whose x and y are latitude and longitude ×1e7.
-pub const GLOBAL_FRAMES: [u8; 5] = [0, 3, 5, 6, 10];
-/// `MAV_FRAME_MISSION`: for commands without a position.
-pub const FRAME_MISSION: u8 = 2;
-
-impl Item {
-    /// The item of a `MISSION_ITEM_INT`.
-    pub fn from_int(d: &MISSION_ITEM_INT_DATA) -> Self {
-        Self {
-            seq: d.seq,
-            frame: d.frame.to_u8().unwrap_or(u8::MAX),
-            command: d.command.to_u16().unwrap_or(u16::MAX),
-            current: d.current,
-            autocontinue: d.autocontinue,
-            params: [d.param1, d.param2, d.param3, d.param4],
-            x: d.x,
-            y: d.y,
-            z: d.z,
-        }
+/// The item of a `MISSION_ITEM_INT`.
+pub fn item_from_int(d: &MISSION_ITEM_INT_DATA) -> Item {
+    Item {
+        seq: d.seq,
+        frame: d.frame.to_u8().unwrap_or(u8::MAX),
+        command: d.command.to_u16().unwrap_or(u16::MAX),
+        current: d.current,
+        autocontinue: d.autocontinue,
+        params: [d.param1, d.param2, d.param3, d.param4],
+        x: d.x,
+        y: d.y,
+        z: d.z,
     }
+}
 
-    /// The item of a legacy float `MISSION_ITEM` (degrees converted to ×1e7 in global frames).
-    pub fn from_float(d: &MISSION_ITEM_DATA) -> Self {
-        let frame = d.frame.to_u8().unwrap_or(u8::MAX);
-        let conv = |v: f32| {
-            if GLOBAL_FRAMES.contains(&frame) {
-                let e7 = (f64::from(v) * 1e7).round();
-                if e7.is_finite() && e7.abs() < 2.1e9 {
-                    e7 as i32
-                } else {
-                    i32::MAX
-                }
+/// The item of a legacy float `MISSION_ITEM` (degrees converted to ×1e7 in global frames).
+pub fn item_from_float(d: &MISSION_ITEM_DATA) -> Item {
+    let frame = d.frame.to_u8().unwrap_or(u8::MAX);
+    let conv = |v: f32| {
+        if GLOBAL_FRAMES.contains(&frame) {
+            let e7 = (f64::from(v) * 1e7).round();
+            if e7.is_finite() && e7.abs() < 2.1e9 {
+                e7 as i32
             } else {
-                v as i32
+                i32::MAX
             }
-        };
-        Self {
-            seq: d.seq,
-            frame,
-            command: d.command.to_u16().unwrap_or(u16::MAX),
-            current: d.current,
-            autocontinue: d.autocontinue,
-            params: [d.param1, d.param2, d.param3, d.param4],
-            x: conv(d.x),
-            y: conv(d.y),
-            z: d.z,
+        } else {
+            v as i32
         }
+    };
+    Item {
+        seq: d.seq,
+        frame,
+        command: d.command.to_u16().unwrap_or(u16::MAX),
+        current: d.current,
+        autocontinue: d.autocontinue,
+        params: [d.param1, d.param2, d.param3, d.param4],
+        x: conv(d.x),
+        y: conv(d.y),
+        z: d.z,
     }
+}
 
+/// What the MAVLink side needs of an [`Item`]: the message that carries it, and the checks an
+/// arriving item gets, answered as `MAV_MISSION_RESULT`s.
+pub trait MavItem {
     /// The `MISSION_ITEM_INT` that carries this item to `peer`.
-    pub fn to_int(&self, peer: Peer) -> MISSION_ITEM_INT_DATA {
+    fn to_int(&self, peer: Peer) -> MISSION_ITEM_INT_DATA;
+    /// Checks one geofence item as it arrives (`MAV_MISSION_TYPE_FENCE`).
+    fn validate_fence(&self) -> Result<(), MavMissionResult>;
+    /// Checks one item as it arrives; the error is the `MAV_MISSION_RESULT` to answer.
+    fn validate(&self) -> Result<(), MavMissionResult>;
+}
+
+impl MavItem for Item {
+    /// The `MISSION_ITEM_INT` that carries this item to `peer`.
+    fn to_int(&self, peer: Peer) -> MISSION_ITEM_INT_DATA {
         MISSION_ITEM_INT_DATA {
             param1: self.params[0],
             param2: self.params[1],
@@ -155,24 +118,12 @@ impl Item {
         }
     }
 
-    /// Latitude and longitude in degrees, for items in a global frame.
-    pub fn lat_lon(&self) -> Option<(f64, f64)> {
-        GLOBAL_FRAMES
-            .contains(&self.frame)
-            .then(|| (f64::from(self.x) * 1e-7, f64::from(self.y) * 1e-7))
-    }
-
-    /// True for the commands that carry a position (`MAV_CMD_NAV_*` below 100).
-    pub fn is_nav(&self) -> bool {
-        self.command < 100
-    }
-
     /// Checks one geofence item as it arrives (`MAV_MISSION_TYPE_FENCE`): a polygon vertex
     /// (`MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION`/`_EXCLUSION`, param1 the polygon's
     /// vertex count, at least 3) or a circle (`MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION`/
     /// `_EXCLUSION`, param1 its radius in metres), at a latitude and longitude; a return
     /// point (`MAV_CMD_NAV_FENCE_RETURN_POINT`) is taken and kept, not used.
-    pub fn validate_fence(&self) -> Result<(), MavMissionResult> {
+    fn validate_fence(&self) -> Result<(), MavMissionResult> {
         if !GLOBAL_FRAMES.contains(&self.frame) {
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
         }
@@ -190,7 +141,7 @@ impl Item {
                 Err(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
             }
             FENCE_CIRCLE_INCLUSION | FENCE_CIRCLE_EXCLUSION
-                if !super::plan::fence_radius_ok(p1) =>
+                if !tramline_core::plan::fence_radius_ok(p1) =>
             {
                 Err(MavMissionResult::MAV_MISSION_INVALID_PARAM1)
             }
@@ -204,11 +155,11 @@ impl Item {
     }
 
     /// Checks one item as it arrives; the error is the `MAV_MISSION_RESULT` to answer.
-    pub fn validate(&self) -> Result<(), MavMissionResult> {
+    fn validate(&self) -> Result<(), MavMissionResult> {
         if !GLOBAL_FRAMES.contains(&self.frame) && self.frame != FRAME_MISSION {
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
         }
-        if self.command == super::exec::NAV_WAYPOINT && self.frame == FRAME_MISSION && self.seq != 0
+        if self.command == NAV_WAYPOINT && self.frame == FRAME_MISSION && self.seq != 0
         {
             // A waypoint needs a position (RTL and the DO_ commands do not).
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);

@@ -8,11 +8,10 @@
 //! | [`link`] | the transports: `udpout`, `udpin`, `tcpin` (several clients), `tcpout`, `serial` |
 //! | [`vehicle`] | the vehicle state machine: a message and the time in, messages out (sans-IO) |
 //! | [`mission`] | the mission protocol (upload with re-requests, download, clear, set current) |
-//! | [`exec`] | executing the stored mission: waypoints, holds, speed changes, RTL, delays |
-//! | [`failsafe`] | the failsafes' state, event record and the geofence's geometry |
+//! | [`failsafe`] | the failsafes' state and event record (the geofence is `tramline_core::fence`) |
 //! | [`params`] | the parameters and their file |
 //! | [`telemetry`] | the streamed messages and their rates (`SET_MESSAGE_INTERVAL`) |
-//! | [`plan`] | QGroundControl `.plan` and `QGC WPL 110` mission files |
+//! | [`plan`] | mission files on disk (the formats are `tramline_core::plan`'s) |
 //! | [`signing`] | MAVLink 2 message signing: the key file, signing out, checking in, SETUP_SIGNING |
 //!
 //! The vehicle never touches a socket: [`link`] tasks decode frames and pass them, tagged with
@@ -20,7 +19,6 @@
 //! back to that link and its telemetry to every link.
 
 pub mod codec;
-pub mod exec;
 pub mod failsafe;
 pub mod link;
 pub mod mission;

@@ -22,6 +22,7 @@ use crate::persist;
 use tramline_core::autopilot::AutopilotConfig;
 use tramline_core::calibrate::{Calibration, FiveCoefficient, fit_five_coefficient, paper_table1};
 use tramline_core::guide::{Guidance, GuidanceKind};
+use tramline_core::runner::RunnerConfig;
 
 /// How a parameter's value is typed on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -549,6 +550,18 @@ impl Params {
             .map_err(|e| ParamError::Refused(format!("autopilot refused it: {e}")))
     }
 
+    /// The mission runner's configuration: [`Params::to_config`] and `TL_APPROACH`.
+    ///
+    /// # Errors
+    ///
+    /// As [`Params::to_config`].
+    pub fn to_runner_config(&self, base: &AutopilotConfig) -> Result<RunnerConfig, ParamError> {
+        Ok(RunnerConfig {
+            autopilot: self.to_config(base)?,
+            approach_m: wide(self.get("TL_APPROACH")),
+        })
+    }
+
     /// Checks `value` against `name`'s definition.
     fn check(index: usize, value: f32) -> Result<f32, ParamError> {
         let d = &PARAMS[index];
@@ -573,12 +586,12 @@ impl Params {
         name: &str,
         value: f32,
         base: &AutopilotConfig,
-    ) -> Result<(usize, AutopilotConfig), ParamError> {
+    ) -> Result<(usize, RunnerConfig), ParamError> {
         let i = index_of(name).ok_or_else(|| ParamError::Unknown(name.to_string()))?;
         let value = Self::check(i, value)?;
         let mut next = self.clone();
         next.values[i] = value;
-        let cfg = next.to_config(base)?;
+        let cfg = next.to_runner_config(base)?;
         *self = next;
         Ok((i, cfg))
     }
@@ -590,6 +603,41 @@ impl Params {
             let _ = writeln!(s, "{} {}", d.name, v);
         }
         s
+    }
+
+    /// Sets every `NAME VALUE` line of `text` (a `.parm` file, as `tramline run --defaults`
+    /// takes) over these parameters, each checked as a PARAM_SET is; returns how many were
+    /// set. Unchanged on error.
+    ///
+    /// # Errors
+    ///
+    /// `(line, message)` of the first line that is wrong (1-based).
+    pub fn apply_text(
+        &mut self,
+        text: &str,
+        base: &AutopilotConfig,
+    ) -> Result<usize, (usize, String)> {
+        let mut next = self.clone();
+        let mut n = 0;
+        for (k, raw) in text.lines().enumerate() {
+            let line = raw.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            let mut it = line
+                .split(|c: char| c == ',' || c.is_whitespace())
+                .filter(|t| !t.is_empty());
+            let (Some(name), Some(value), None) = (it.next(), it.next(), it.next()) else {
+                return Err((k + 1, format!("expected 'NAME VALUE', got '{line}'")));
+            };
+            let v: f32 = value
+                .parse()
+                .map_err(|_| (k + 1, format!("{name}: '{value}' is not a number")))?;
+            next.set(name, v, base).map_err(|e| (k + 1, e.to_string()))?;
+            n += 1;
+        }
+        *self = next;
+        Ok(n)
     }
 
     /// Parameters from a file's text: the defaults, overridden by every line.
@@ -716,7 +764,7 @@ mod tests {
         let base = AutopilotConfig::default();
         let mut p = Params::default();
         let (_, cfg) = p.set("TL_DEADBAND", 5.0, &base).unwrap();
-        let Guidance::Paper(a) = cfg.guidance else {
+        let Guidance::Paper(a) = cfg.autopilot.guidance else {
             panic!("the paper's law")
         };
         assert_eq!(a.params.deadband_deg, 5.0);
@@ -732,6 +780,7 @@ mod tests {
         for kind in GuidanceKind::ALL {
             let mut p = Params::default();
             let (_, cfg) = p.set("TL_GUIDANCE", kind.number() as f32, &base).unwrap();
+            let cfg = cfg.autopilot;
             assert_eq!(cfg.guidance.kind(), kind);
             let preset = AutopilotConfig::for_guidance(kind);
             assert_eq!(cfg.compass_bias, preset.compass_bias, "{kind:?}");

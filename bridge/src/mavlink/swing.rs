@@ -11,9 +11,10 @@
 //! parameter set), reports the coefficients and the residual by STATUSTEXT, and goes to HOLD.
 //! If the fit is refused (too few headings covered) the parameters are left as they were.
 
-use tramline_core::geo::{En, EnuFrame};
+use tramline_core::geo::{En, EnuFrame, LatLon};
+use tramline_core::runner::Route;
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
-use tramline_core::swing::{SwingFit, SwingParams, SwingPattern, feed};
+use tramline_core::swing::{SwingError, SwingFit, SwingParams, SwingPattern, feed};
 
 /// A sample older than this is not fed to the fit, seconds (robot time).
 pub const FRESH_S: f64 = 0.25;
@@ -25,14 +26,23 @@ pub struct SwingRun {
     pub pattern: SwingPattern,
     /// The accumulator.
     pub fit: SwingFit,
+    /// The legs being driven, one after the other.
+    pub route: Route,
 }
 
 impl SwingRun {
-    /// A swing with the default pattern and fit settings.
-    pub fn new() -> Result<Self, tramline_core::swing::SwingError> {
+    /// A swing from `start` with the default pattern and fit settings.
+    ///
+    /// # Errors
+    ///
+    /// The pattern's or the fit's settings refused, or a start that is not a position.
+    pub fn new(start: LatLon) -> Result<Self, SwingError> {
+        let pattern = SwingPattern::default();
+        let route = Route::new(pattern.mission(start)?.legs().to_vec());
         Ok(Self {
-            pattern: SwingPattern::default(),
+            pattern,
             fit: SwingFit::new(SwingParams::default())?,
+            route,
         })
     }
 

@@ -10,7 +10,8 @@ use tramline_core::sim::SimConfig;
 use super::dialect::*;
 use super::mission::Item;
 use super::params::Params;
-use super::plan::waypoint_items;
+use tramline_core::mission::item::waypoint_items;
+use super::mission::MavItem as _;
 use super::vehicle::{Mode, Now, Vehicle, VehicleConfig};
 use super::{Dest, LinkId, Out, Peer};
 use crate::devices::{CompassSource, GpsSource, MotorSink};
@@ -1491,7 +1492,7 @@ fn battery_low_then_critical_after_the_timer_latched_until_disarmed() {
 
 /// A U-shaped inclusion fence around home (local metres): arms x ∈ [−5, 5] and [15, 25], the
 /// notch between them from y = 5 up to y = 20.
-fn u_fence() -> super::failsafe::Fence {
+fn u_fence() -> tramline_core::fence::Fence {
     let f = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap()).unwrap();
     let pts = [
         (-5.0, -5.0),
@@ -1503,8 +1504,8 @@ fn u_fence() -> super::failsafe::Fence {
         (5.0, 20.0),
         (-5.0, 20.0),
     ];
-    super::failsafe::Fence {
-        zones: vec![super::failsafe::Zone::Polygon {
+    tramline_core::fence::Fence {
+        zones: vec![tramline_core::fence::Zone::Polygon {
             inclusion: true,
             points: pts
                 .iter()
@@ -1589,7 +1590,7 @@ fn a_fence_uploaded_as_fence_items_is_stored_downloaded_saved_and_cleared() {
     let centre = EnuFrame::new(LatLon::new(HOME.0, HOME.1).unwrap())
         .unwrap()
         .to_geodetic(tramline_core::geo::En::new(20.0, 10.0));
-    fence.zones.push(super::failsafe::Zone::Circle {
+    fence.zones.push(tramline_core::fence::Zone::Circle {
         inclusion: false,
         centre,
         radius_m: 2.5,
@@ -1617,8 +1618,8 @@ fn a_fence_uploaded_as_fence_items_is_stored_downloaded_saved_and_cleared() {
     };
     match (&v.fence().zones[0], &fence.zones[0]) {
         (
-            super::failsafe::Zone::Polygon { inclusion, points },
-            super::failsafe::Zone::Polygon { points: want, .. },
+            tramline_core::fence::Zone::Polygon { inclusion, points },
+            tramline_core::fence::Zone::Polygon { points: want, .. },
         ) => {
             assert!(*inclusion);
             assert!(points.iter().zip(want).all(|(a, b)| close(a, b)) && points.len() == 8);

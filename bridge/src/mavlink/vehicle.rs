@@ -14,12 +14,15 @@
 // MISSION_SET_CURRENT): they are answered, so their deprecation is allowed here.
 #![allow(deprecated)]
 
-use tramline_core::autopilot::{
-    Autopilot, AutopilotConfig, AutopilotInput, AutopilotOutput, WheelCommand,
-};
+use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotOutput, WheelCommand};
+use tramline_core::fence::Fence;
 use tramline_core::geo::LatLon;
 use tramline_core::kinematics::WheelSpeeds;
 use tramline_core::mission::Mission;
+use tramline_core::mission::item::NAV_WAYPOINT;
+use tramline_core::runner::{
+    Directive, MissionRunner, RunnerEvent, RunnerInput, RunnerOutput,
+};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 
 use super::dialect::{
@@ -30,8 +33,7 @@ use super::dialect::{
     MissionState, NAV_CONTROLLER_OUTPUT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
     VFR_HUD_DATA,
 };
-use super::exec::{self, Event, Executor};
-use super::failsafe::{Action, Failsafes, Fence, Which};
+use super::failsafe::{Action, Failsafes, Which};
 use super::mission::{Change, FENCE, Item, MissionProtocol};
 use super::params::{PARAMS, ParamKind, ParamStore, Params, wide};
 use super::telemetry::{self, Rates};
@@ -135,22 +137,26 @@ pub struct Vehicle {
     pub(super) params: Params,
     store: Option<ParamStore>,
     base: AutopilotConfig,
-    ap: Autopilot,
+    /// The one step: the autopilot, the mission's execution, home.
+    runner: MissionRunner,
     pub(super) mission: MissionProtocol,
-    exec: Executor,
     pub(super) mode: Mode,
     pub(super) armed: bool,
-    pub(super) home: LatLon,
     version: (u8, u8, u8),
     pub(super) last_fix: Option<(GpsFix, f64)>,
     pub(super) last_compass: Option<(CompassReading, f64)>,
     pub(super) motors_ok: bool,
     last_out: Option<AutopilotOutput>,
+    last_input: Option<RunnerInput>,
+    /// The estimate has been there once (before it, "no estimate" is the runner's wait for
+    /// the first samples, not a sensor failsafe).
+    pub(super) had_estimate: bool,
     pub(super) wheels: WheelCommand,
     sticks: Option<Sticks>,
     guided: Option<LatLon>,
-    /// The target the autopilot's leg was last set to in GUIDED or RTL.
-    leg_for: Option<LatLon>,
+    /// `--auto-start`: arm and enter AUTO at the first control step (see
+    /// [`Vehicle::auto_start`]).
+    auto_start: bool,
     rates: Rates,
     gcs_heartbeat_wall_s: Option<f64>,
     /// The failsafes (see [`super::failsafe`] and `docs/run.md`).
@@ -234,32 +240,28 @@ impl Vehicle {
         params: Params,
         store: Option<ParamStore>,
     ) -> anyhow::Result<Self> {
-        let config = params.to_config(&cfg.autopilot)?;
-        let placeholder = LatLon::new(cfg.home.lat_deg + 1e-5, cfg.home.lon_deg)?;
-        let mission = exec::leg(cfg.home, placeholder)
-            .ok_or_else(|| anyhow::anyhow!("home {:?} is not a valid position", cfg.home))?;
-        let mut ap = Autopilot::new(config, mission)?;
-        // Nothing to drive until a mode asks for it.
-        ap.note_applied(WheelCommand::STOP);
+        let config = params.to_runner_config(&cfg.autopilot)?;
+        let runner = MissionRunner::new(config, cfg.home)
+            .map_err(|e| anyhow::anyhow!("home {:?}: {e}", cfg.home))?;
         Ok(Self {
             params,
             store,
             base: cfg.autopilot,
-            ap,
+            runner,
             mission: MissionProtocol::default(),
-            exec: Executor::default(),
             mode: Mode::Hold,
             armed: false,
-            home: cfg.home,
             version: cfg.version,
             last_fix: None,
             last_compass: None,
             motors_ok: false,
             last_out: None,
+            last_input: None,
+            had_estimate: false,
             wheels: WheelCommand::STOP,
             sticks: None,
             guided: None,
-            leg_for: None,
+            auto_start: false,
             rates: Rates::default(),
             gcs_heartbeat_wall_s: None,
             fs: Failsafes::default(),
@@ -300,12 +302,25 @@ impl Vehicle {
 
     /// Home.
     pub fn home(&self) -> LatLon {
-        self.home
+        self.runner.home()
     }
 
-    /// The autopilot (read-only: the flight log records its state).
+    /// The mission runner (read-only: the flight log records its state).
+    pub fn runner(&self) -> &MissionRunner {
+        &self.runner
+    }
+
+    /// The autopilot (read-only).
     pub fn autopilot(&self) -> &Autopilot {
-        &self.ap
+        self.runner.autopilot()
+    }
+
+    /// `--auto-start`: at the first control step the vehicle arms (without the pre-arm checks
+    /// of the first samples: the mission runner waits for the first estimate itself, as
+    /// `tramline sim` does, so that the worlds line up step for step) and enters AUTO on the
+    /// loaded mission, with no ground station.
+    pub fn auto_start(&mut self) {
+        self.auto_start = true;
     }
 
     /// The last autopilot output.
@@ -320,17 +335,17 @@ impl Vehicle {
 
     /// The current mission item (MISSION_CURRENT's `seq`).
     pub fn current_item(&self) -> u16 {
-        self.exec.current()
+        self.runner.current()
     }
 
     /// True once the mission's last item is done.
     pub fn mission_complete(&self) -> bool {
-        self.exec.complete()
+        self.runner.complete()
     }
 
     /// The estimated position.
     pub fn position(&self) -> Option<LatLon> {
-        self.ap.estimate_lat_lon()
+        self.runner.position()
     }
 
     /// The failsafes: which are active, and their event record (the flight log reads it).
@@ -360,18 +375,18 @@ impl Vehicle {
         self.mission
             .load(items)
             .map_err(|(i, r)| anyhow::anyhow!("mission item {i}: refused ({r:?})"))?;
-        self.exec.reset();
+        self.runner.set_items(self.mission.items().to_vec());
         Ok(())
     }
 
     fn mission_state(&self) -> MissionState {
         if self.mission.items().len() <= 1 {
             MissionState::MISSION_STATE_NO_MISSION
-        } else if self.exec.complete() {
+        } else if self.runner.complete() {
             MissionState::MISSION_STATE_COMPLETE
         } else if self.mode == Mode::Auto && self.armed {
             MissionState::MISSION_STATE_ACTIVE
-        } else if self.exec.started() {
+        } else if self.runner.started() {
             MissionState::MISSION_STATE_PAUSED
         } else {
             MissionState::MISSION_STATE_NOT_STARTED
@@ -392,7 +407,6 @@ impl Vehicle {
 
     fn handle_inner(&mut self, now: Now, peer: Peer, msg: &MavMessage, out: &mut Vec<Out>) {
         self.now = now;
-        use super::mission::Item as It;
         use ::mavlink::Message as _;
         if let Some(sys) = msg.target_system_id()
             && sys != 0
@@ -465,14 +479,14 @@ impl Vehicle {
                 self.list_changed(d.mission_type, c, out);
             }
             MavMessage::MISSION_ITEM_INT(d) => {
-                let item = It::from_int(d);
+                let item = super::mission::item_from_int(d);
                 let c =
                     self.list(d.mission_type)
                         .on_item(now.wall_s, peer, item, d.mission_type, out);
                 self.list_changed(d.mission_type, c, out);
             }
             MavMessage::MISSION_ITEM(d) => {
-                let item = It::from_float(d);
+                let item = super::mission::item_from_float(d);
                 let c =
                     self.list(d.mission_type)
                         .on_item(now.wall_s, peer, item, d.mission_type, out);
@@ -611,10 +625,8 @@ impl Vehicle {
                     ));
                 }
             }
-            self.exec.reset();
-            if self.mode == Mode::Auto {
-                self.exec.resume();
-            }
+            // In AUTO the new mission starts at once, from where the robot is.
+            self.runner.set_items(self.mission.items().to_vec());
             out.push(out_all(self.mission_current()));
         }
     }
@@ -638,8 +650,11 @@ impl Vehicle {
             // A fence without a mission is kept in a plan of home alone.
             let home_only;
             let items = if self.mission.items().is_empty() {
-                home_only =
-                    super::plan::waypoint_items((self.home.lat_deg, self.home.lon_deg), &[]);
+                let home = self.home();
+                home_only = tramline_core::mission::item::waypoint_items(
+                    (home.lat_deg, home.lon_deg),
+                    &[],
+                );
                 &home_only[..]
             } else {
                 self.mission.items()
@@ -663,7 +678,9 @@ impl Vehicle {
     pub fn read_mission_file(
         path: &std::path::Path,
     ) -> std::io::Result<crate::persist::Outcome<Vec<Item>>> {
-        crate::persist::load(path, crate::persist::Format::Json, super::plan::parse_plan)
+        crate::persist::load(path, crate::persist::Format::Json, |t| {
+            super::plan::parse_plan(t).map_err(|e| e.to_string())
+        })
     }
 
     /// The stored mission's identity in the state file: the CRC-32 of its `.plan` text.
@@ -676,9 +693,9 @@ impl Vehicle {
 
     fn state_key(&self) -> StateKey {
         StateKey {
-            current: self.exec.current(),
-            done: self.exec.complete(),
-            home: (self.home != self.cfg_home).then_some(self.home),
+            current: self.runner.current(),
+            done: self.runner.complete(),
+            home: (self.home() != self.cfg_home).then_some(self.home()),
         }
     }
 
@@ -735,7 +752,7 @@ impl Vehicle {
         let warning = outcome.warning().map(|w| (w.to_string(), refused));
         if let Some(st) = outcome.value() {
             if let Some(h) = st.home {
-                self.home = h;
+                self.runner.set_home(h);
             }
             let n = self.mission.items().len();
             if st.mission_id.as_deref() == Some(self.mission_id().as_str())
@@ -743,8 +760,8 @@ impl Vehicle {
                 && let Some(c) = st.current
                 && c >= 1
                 && usize::from(c) < n
+                && self.runner.set_current(c).is_ok()
             {
-                self.exec.set_current(c);
                 tracing::info!("resuming the stored mission at item {c}");
             }
         }
@@ -753,15 +770,8 @@ impl Vehicle {
     }
 
     fn set_current(&mut self, seq: u16) -> bool {
-        let n = self.mission.items().len();
-        if usize::from(seq) >= n || n <= 1 {
-            return false;
-        }
-        self.exec.set_current(seq);
-        if self.mode == Mode::Auto {
-            self.exec.resume();
-        }
-        true
+        // In AUTO the leg to the item starts at the next step, from where the robot is.
+        self.runner.set_current(seq).is_ok()
     }
 
     /// The commands this vehicle does; everything else is `MAV_RESULT_UNSUPPORTED`.
@@ -876,8 +886,15 @@ impl Vehicle {
                 } else {
                     return R::MAV_RESULT_DENIED;
                 };
-                match self.ap.set_speed(speed) {
-                    Ok(()) => R::MAV_RESULT_ACCEPTED,
+                match self.runner.set_speed(speed) {
+                    Ok(Some(used)) if used < v => {
+                        out.push(statustext(
+                            MavSeverity::MAV_SEVERITY_WARNING,
+                            &format!("Speed {v:.2} m/s capped to {used:.2} m/s"),
+                        ));
+                        R::MAV_RESULT_ACCEPTED
+                    }
+                    Ok(_) => R::MAV_RESULT_ACCEPTED,
                     Err(_) => R::MAV_RESULT_DENIED,
                 }
             }
@@ -889,7 +906,7 @@ impl Vehicle {
                 };
                 match p {
                     Some(h) => {
-                        self.home = h;
+                        self.runner.set_home(h);
                         out.push(out_all(self.home_position()));
                         R::MAV_RESULT_ACCEPTED
                     }
@@ -941,11 +958,9 @@ impl Vehicle {
 
     /// GUIDED: drive to `target` (the leg is set at the next control step).
     fn go_to(&mut self, target: LatLon) {
-        // A ground station streaming the same target does not restart the leg.
-        if self.guided != Some(target) {
-            self.guided = Some(target);
-            self.leg_for = None;
-        }
+        // A ground station streaming the same target does not restart the leg (the runner
+        // starts a leg only when the target changes).
+        self.guided = Some(target);
     }
 
     fn prearm_failure(&self) -> Option<String> {
@@ -957,7 +972,7 @@ impl Vehicle {
 
     fn sensor_prearm_failure(&self) -> Option<&'static str> {
         let t = self.now.sim_s;
-        let cfg = self.ap.config();
+        let cfg = &self.runner.config().autopilot;
         let need = required_rank(self.params.get("TL_ARM_FIX"));
         match self.last_fix {
             Some((f, at)) if t - at <= cfg.gps_timeout_s && rank(f.quality) >= need => {}
@@ -1017,17 +1032,15 @@ impl Vehicle {
             return MavResult::MAV_RESULT_ACCEPTED;
         }
         self.cancel_swing(out);
-        match mode {
-            Mode::Auto => self.exec.resume(),
-            Mode::Guided => {
-                // Stay where we are until a target comes.
-                self.guided = None;
-            }
-            Mode::Rtl | Mode::Hold | Mode::Manual => {}
+        if mode == Mode::Guided {
+            // Stay where we are until a target comes.
+            self.guided = None;
         }
-        self.leg_for = None;
-        if mode != Mode::Auto {
-            let _ = self.ap.set_speed(None);
+        // A speed set by a command lasts until the mode changes; resuming a mission after a
+        // sensor hold keeps the mission's own.
+        let sensor_resume = self.mode == Mode::Hold && self.sensor_hold.is_some();
+        if !(mode == Mode::Auto && sensor_resume) {
+            let _ = self.runner.set_speed(None);
         }
         self.mode = mode;
         out.push(statustext(
@@ -1060,7 +1073,7 @@ impl Vehicle {
     fn param_set(&mut self, name: &str, value: f32, out: &mut Vec<Out>) {
         match self.params.set(name, value, &self.base) {
             Ok((i, cfg)) => {
-                if let Err(e) = self.ap.set_config(cfg) {
+                if let Err(e) = self.runner.set_config(cfg) {
                     out.push(statustext(
                         MavSeverity::MAV_SEVERITY_ERROR,
                         &format!("{name}: {e}"),
@@ -1092,7 +1105,10 @@ impl Vehicle {
     // ----- control -----------------------------------------------------------------------------
 
     /// The 10 Hz step: the samples that arrived since the last one, whether the motor
-    /// controller answers, and the time. Returns the wheel command to send.
+    /// controller answers, and the time. The failsafes look first, at these samples, the
+    /// devices and the last step's estimate (a mode they change applies to this step); then the
+    /// mission runner steps with the directive the mode gives ([`Vehicle::directive`]), and
+    /// its wheel command is returned, to be sent as it is.
     pub fn control(
         &mut self,
         now: Now,
@@ -1109,111 +1125,136 @@ impl Vehicle {
         if let Some(c) = compass {
             self.last_compass = Some((c, now.sim_s));
         }
-        let o = self.ap.step(&AutopilotInput {
+        if std::mem::take(&mut self.auto_start) {
+            self.start_automatically(out);
+        }
+        if let Some(o) = self.last_out {
+            self.sensor_failsafe(&o, compass, out);
+            self.fence_failsafe(&o, out);
+        }
+        self.device_failsafes(out);
+        let input = RunnerInput {
             time_s: now.sim_s,
             gps,
             compass,
-        });
-        self.last_out = Some(o);
-        self.sensor_failsafe(&o, compass, out);
-        self.device_failsafes(out);
-        self.fence_failsafe(&o, out);
-        let mut events = Vec::new();
-        let wheels = match self.mode {
-            _ if !self.armed => WheelCommand::STOP,
-            _ if self.swing.is_some() => self.swing_step(&o, out),
-            Mode::Hold => WheelCommand::STOP,
-            Mode::Manual => self.manual_wheels(now),
-            Mode::Auto => {
-                self.exec.approach_m = wide(self.params.get("TL_APPROACH"));
-                let est = self.position();
-                let mut home = self.home;
-                let w = self.exec.step(
-                    self.mission.items(),
-                    &mut self.ap,
-                    &o,
-                    now.sim_s,
-                    est,
-                    &mut home,
-                    &mut events,
-                );
-                self.home = home;
-                w
-            }
-            Mode::Guided | Mode::Rtl => {
-                let arrived = matches!(
-                    o.state,
-                    tramline_core::autopilot::AutopilotState::Arrived
-                        | tramline_core::autopilot::AutopilotState::Done
-                );
-                let target = if self.mode == Mode::Rtl {
-                    Some(self.home)
-                } else {
-                    self.guided
-                };
-                if let Some(target) = target
-                    && self.leg_for != Some(target)
-                {
-                    // A new target: the leg from here starts at the next step (this step's
-                    // output was for the old one). Without a position yet, wait.
-                    if let Some(from) = self.position() {
-                        match exec::leg(from, target) {
-                            Some(m) => {
-                                self.ap.set_mission(m);
-                                self.leg_for = Some(target);
-                            }
-                            None => {
-                                // Already there.
-                                self.leg_for = Some(target);
-                                self.guided = None;
-                                if self.mode == Mode::Rtl {
-                                    let _ = self.set_mode(Mode::Hold, out);
-                                }
-                            }
-                        }
-                    }
-                    WheelCommand::STOP
-                } else if target.is_none() {
-                    WheelCommand::STOP
-                } else if arrived {
-                    if self.mode == Mode::Rtl {
-                        out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Reached home"));
-                        let _ = self.set_mode(Mode::Hold, out);
-                    } else {
-                        self.guided = None;
-                    }
-                    WheelCommand::STOP
-                } else {
-                    o.wheels
-                }
-            }
+            directive: self.directive(now),
         };
-        for e in events {
-            match e {
-                Event::Reached(seq) => {
-                    out.push(out_all(MavMessage::MISSION_ITEM_REACHED(
-                        MISSION_ITEM_REACHED_DATA { seq },
-                    )));
-                    out.push(statustext(
-                        MavSeverity::MAV_SEVERITY_INFO,
-                        &format!("Reached waypoint #{seq}"),
-                    ));
-                    out.push(out_all(self.mission_current()));
+        let step = self.runner.step(&input);
+        self.had_estimate |= step.autopilot.estimate.is_some();
+        self.last_out = Some(step.autopilot);
+        self.last_input = Some(input);
+        if self.swing.is_some() {
+            self.swing_step(&step, out);
+        }
+        for e in &step.events {
+            self.runner_event(e, out);
+        }
+        self.wheels = step.wheels;
+        step.wheels
+    }
+
+    /// The input of the last control step (the flight log records it).
+    pub fn last_input(&self) -> Option<&RunnerInput> {
+        self.last_input.as_ref()
+    }
+
+    /// `--auto-start`: arms and enters AUTO on the loaded mission.
+    fn start_automatically(&mut self, out: &mut Vec<Out>) {
+        if self.mission.items().len() <= 1 {
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_WARNING,
+                "Auto-start: no mission",
+            ));
+            return;
+        }
+        if let Some(why) = self.fence_refusal() {
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                &format!("Auto-start: {why}"),
+            ));
+            return;
+        }
+        self.armed = true;
+        out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Armed"));
+        let _ = self.set_mode(Mode::Auto, out);
+    }
+
+    /// What the mode asks of the mission runner this step.
+    fn directive(&self, now: Now) -> Directive {
+        if !self.armed {
+            return Directive::Stop;
+        }
+        if let Some(sw) = &self.swing {
+            return sw.route.directive().unwrap_or(Directive::Stop);
+        }
+        match self.mode {
+            // A sensor hold keeps the mission as it is, to go on when the sensors are back.
+            Mode::Hold if self.sensor_hold == Some(Mode::Auto) => Directive::Pause,
+            Mode::Hold => Directive::Stop,
+            Mode::Manual => match self.manual_wheels(now) {
+                Some(w) => Directive::Manual {
+                    left_mps: w.left_mps,
+                    right_mps: w.right_mps,
+                },
+                None => Directive::Stop,
+            },
+            Mode::Auto => Directive::Mission,
+            Mode::Rtl => Directive::GoTo {
+                target: self.home(),
+            },
+            Mode::Guided => self
+                .guided
+                .map_or(Directive::Stop, |target| Directive::GoTo { target }),
+        }
+    }
+
+    /// What the ground station hears of a step's event.
+    fn runner_event(&mut self, e: &RunnerEvent, out: &mut Vec<Out>) {
+        let warn = |t: String| statustext(MavSeverity::MAV_SEVERITY_WARNING, &t);
+        match *e {
+            RunnerEvent::Reached { seq } => {
+                out.push(out_all(MavMessage::MISSION_ITEM_REACHED(
+                    MISSION_ITEM_REACHED_DATA { seq },
+                )));
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    &format!("Reached waypoint #{seq}"),
+                ));
+                out.push(out_all(self.mission_current()));
+            }
+            RunnerEvent::Complete => {
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_INFO,
+                    "Mission complete",
+                ));
+                out.push(out_all(self.mission_current()));
+            }
+            RunnerEvent::HomeChanged { .. } => out.push(out_all(self.home_position())),
+            RunnerEvent::NoPosition { seq } => {
+                out.push(warn(format!("Skipping item #{seq}: no position")));
+            }
+            RunnerEvent::Unsupported { seq, command } => {
+                out.push(warn(format!(
+                    "Skipping item #{seq}: command {command} not supported"
+                )));
+            }
+            RunnerEvent::SpeedCapped {
+                seq,
+                asked_mps,
+                used_mps,
+            } => out.push(warn(format!(
+                "Item #{seq}: speed {asked_mps:.2} m/s capped to {used_mps:.2}"
+            ))),
+            RunnerEvent::Arrived if self.swing.is_some() => {}
+            RunnerEvent::Arrived => {
+                if self.mode == Mode::Rtl {
+                    out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, "Reached home"));
+                    let _ = self.set_mode(Mode::Hold, out);
+                } else if self.mode == Mode::Guided {
+                    self.guided = None;
                 }
-                Event::Complete => {
-                    out.push(statustext(
-                        MavSeverity::MAV_SEVERITY_INFO,
-                        "Mission complete",
-                    ));
-                    out.push(out_all(self.mission_current()));
-                }
-                Event::Text(t) => out.push(statustext(MavSeverity::MAV_SEVERITY_WARNING, &t)),
-                Event::HomeChanged => out.push(out_all(self.home_position())),
             }
         }
-        self.ap.note_applied(wheels);
-        self.wheels = wheels;
-        wheels
     }
 
     // ----- the compass swing --------------------------------------------------------------------
@@ -1230,9 +1271,9 @@ impl Vehicle {
             ));
             return MavResult::MAV_RESULT_DENIED;
         }
+        let timeout = self.runner.config().autopilot.gps_timeout_s;
         let rtk = self.last_fix.is_some_and(|(f, at)| {
-            f.quality == FixQuality::RtkFixed
-                && self.now.sim_s - at <= self.ap.config().gps_timeout_s
+            f.quality == FixQuality::RtkFixed && self.now.sim_s - at <= timeout
         });
         let Some(start) = self.position().filter(|_| rtk) else {
             out.push(statustext(
@@ -1241,18 +1282,8 @@ impl Vehicle {
             ));
             return MavResult::MAV_RESULT_FAILED;
         };
-        let run = match super::swing::SwingRun::new() {
+        let run = match super::swing::SwingRun::new(start) {
             Ok(r) => r,
-            Err(e) => {
-                out.push(statustext(
-                    MavSeverity::MAV_SEVERITY_ERROR,
-                    &format!("MagCal: {e}"),
-                ));
-                return MavResult::MAV_RESULT_FAILED;
-            }
-        };
-        let mission = match run.pattern.mission(start) {
-            Ok(m) => m,
             Err(e) => {
                 out.push(statustext(
                     MavSeverity::MAV_SEVERITY_ERROR,
@@ -1263,8 +1294,6 @@ impl Vehicle {
         };
         let _ = self.set_mode(Mode::Guided, out);
         self.guided = None;
-        self.leg_for = None;
-        self.ap.set_mission(mission);
         out.push(statustext(
             MavSeverity::MAV_SEVERITY_INFO,
             &format!("MagCal: swing, 8 legs of {:.0} m", run.pattern.leg_length_m),
@@ -1275,7 +1304,6 @@ impl Vehicle {
 
     fn cancel_swing(&mut self, out: &mut Vec<Out>) {
         if self.swing.take().is_some() {
-            self.leg_for = None;
             out.push(statustext(
                 MavSeverity::MAV_SEVERITY_WARNING,
                 "MagCal: cancelled",
@@ -1283,25 +1311,29 @@ impl Vehicle {
         }
     }
 
-    /// One control step of the swing: feed the fit, drive, and at the end fit and report.
-    fn swing_step(&mut self, o: &AutopilotOutput, out: &mut Vec<Out>) -> WheelCommand {
-        let cfg = *self.ap.config();
-        let frame = *self.ap.frame();
+    /// After a control step of the swing: feed the fit, move on along the octagon, and at the
+    /// end fit and report.
+    fn swing_step(&mut self, step: &RunnerOutput, out: &mut Vec<Out>) {
+        let cfg = self.runner.config().autopilot;
+        let frame = *self.runner.autopilot().frame();
+        let (fix, compass, now_s) = (self.last_fix, self.last_compass, self.now.sim_s);
         let Some(run) = self.swing.as_mut() else {
-            return WheelCommand::STOP;
+            return;
         };
         run.observe(
-            self.now.sim_s,
-            self.last_fix,
-            self.last_compass,
-            o.estimate
+            now_s,
+            fix,
+            compass,
+            step.autopilot
+                .estimate
                 .map(|e| (e.heading_deg, e.speed_mps, e.yaw_rate_dps)),
             &frame,
             cfg.gps_lever_forward_m,
             cfg.gps_lever_right_m,
         );
-        if o.state != tramline_core::autopilot::AutopilotState::Done {
-            return o.wheels;
+        run.route.observe(step);
+        if !run.route.done() {
+            return;
         }
         let result = run.fit.fit();
         self.swing = None;
@@ -1339,24 +1371,20 @@ impl Vehicle {
             )),
         }
         let _ = self.set_mode(Mode::Hold, out);
-        WheelCommand::STOP
     }
 
-    fn manual_wheels(&self, now: Now) -> WheelCommand {
-        let max = self.ap.config().max_wheel_speed_mps;
-        let Some(s) = self
+    /// The wheel speeds the sticks ask for, while they are fresh.
+    fn manual_wheels(&self, now: Now) -> Option<WheelSpeeds> {
+        let max = self.runner.config().autopilot.max_wheel_speed_mps;
+        let s = self
             .sticks
-            .filter(|s| now.wall_s - s.wall_s <= STICK_TIMEOUT_S)
-        else {
-            return WheelCommand::STOP;
-        };
+            .filter(|s| now.wall_s - s.wall_s <= STICK_TIMEOUT_S)?;
         let v = wide(self.params.get("TL_MAN_SPEED"));
         let clamp = |x: f64| x.clamp(-max, max);
-        let speeds = WheelSpeeds {
+        Some(WheelSpeeds {
             left_mps: clamp((s.forward + s.turn) * v),
             right_mps: clamp((s.forward - s.turn) * v),
-        };
-        WheelCommand::from_speeds(speeds, max)
+        })
     }
 
     // ----- the devices ---------------------------------------------------------------------------
@@ -1631,7 +1659,7 @@ impl Vehicle {
     fn attitude(&self) -> Option<MavMessage> {
         let h = self.heading_deg()?;
         let yaw = if h > 180.0 { h - 360.0 } else { h };
-        let track = self.ap.config().track_width_m;
+        let track = self.runner.config().autopilot.track_width_m;
         let w = self.wheels;
         Some(MavMessage::ATTITUDE(ATTITUDE_DATA {
             time_boot_ms: self.time_boot_ms(),
@@ -1663,7 +1691,7 @@ impl Vehicle {
     }
 
     fn vfr_hud(&self) -> MavMessage {
-        let max = self.ap.config().max_wheel_speed_mps;
+        let max = self.runner.config().autopilot.max_wheel_speed_mps;
         MavMessage::VFR_HUD(VFR_HUD_DATA {
             airspeed: 0.0,
             groundspeed: self.speed_mps() as f32,
@@ -1680,7 +1708,7 @@ impl Vehicle {
             seq: if n == 0 {
                 0
             } else {
-                self.exec.current().min((n - 1) as u16)
+                self.runner.current().min((n - 1) as u16)
             },
             total: if n == 0 { u16::MAX } else { (n - 1) as u16 },
             mission_state: self.mission_state(),
@@ -1720,8 +1748,8 @@ impl Vehicle {
 
     fn home_position(&self) -> MavMessage {
         MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-            latitude: (self.home.lat_deg * 1e7).round() as i32,
-            longitude: (self.home.lon_deg * 1e7).round() as i32,
+            latitude: (self.home().lat_deg * 1e7).round() as i32,
+            longitude: (self.home().lon_deg * 1e7).round() as i32,
             altitude: 0,
             q: [1.0, 0.0, 0.0, 0.0],
             time_usec: (self.now.sim_s * 1e6) as u64,
@@ -1735,7 +1763,7 @@ pub fn waypoints_mission(items: &[Item]) -> Option<Mission> {
     let pts: Vec<LatLon> = items
         .iter()
         .skip(1)
-        .filter(|i| i.command == exec::NAV_WAYPOINT)
+        .filter(|i| i.command == NAV_WAYPOINT)
         .filter_map(|i| i.lat_lon())
         .filter_map(|(a, b)| LatLon::new(a, b).ok())
         .collect();

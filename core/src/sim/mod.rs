@@ -43,6 +43,11 @@ pub mod terrain;
 #[cfg(test)]
 mod tests;
 
+/// The robot's true heading when a simulation starts without one given (the plant FMU's
+/// `initial_heading_deg`, `tramline run`'s SITL, `tramline sim --mission`), degrees: 20° off
+/// the paper's north–south lines, so the first leg starts with the paper's in-place turn.
+pub const DEFAULT_START_HEADING_DEG: f64 = 20.0;
+
 pub use compass::{CompassConfig, CompassStatus, PAPER_TABLE1_DEVIATION};
 pub use config::SimConfig;
 pub use gps::{GpsConfig, GpsMode};

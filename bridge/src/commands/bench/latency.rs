@@ -38,7 +38,7 @@ use crate::devices::{CompassSource, GpsSource, MotorSink};
 use crate::mavlink::dialect::MavCmd;
 use crate::mavlink::link::Router;
 use crate::mavlink::params::Params;
-use crate::mavlink::plan::waypoint_items;
+use tramline_core::mission::item::waypoint_items;
 use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use crate::mavlink::{Dest, Out};
 

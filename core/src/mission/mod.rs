@@ -5,6 +5,12 @@
 //! paper's trial (Section 2.4) drove 18 parallel lines about 30 m long and 0.70 m apart;
 //! [`FieldPattern`] generates that serpentine, with the hop between line ends as a leg of its
 //! own (not counted as a line).
+//!
+//! [`item`] has the mission items ground stations store (MAVLink's `MISSION_ITEM_INT` without the
+//! wire); [`FieldPattern::items`] writes the field as such items, the form every face drives it
+//! in (`tramline mission field`, `tramline sim`, the FMU's `mission_file`).
+
+pub mod item;
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -125,6 +131,11 @@ impl Mission {
             }
         }
         Ok(Self { legs })
+    }
+
+    /// A mission of no legs (an autopilot that has not been given one yet).
+    pub(crate) fn empty() -> Self {
+        Self { legs: Vec::new() }
     }
 
     /// The legs, in order.
@@ -266,6 +277,30 @@ impl FieldPattern {
             });
         }
         Mission::from_legs(legs)
+    }
+
+    /// The field as mission items: item 0 home at the first line's start, then a
+    /// `NAV_WAYPOINT` at every line end in driving order (the first line's start included, so
+    /// a robot parked elsewhere drives to it first). The waypoints are carried as items carry
+    /// them, to 1e-7°.
+    ///
+    /// ```
+    /// use tramline_core::geo::LatLon;
+    /// use tramline_core::mission::FieldPattern;
+    /// let items = FieldPattern::paper(LatLon::new(36.94, 30.84).unwrap()).items().unwrap();
+    /// assert_eq!(items.len(), 1 + 2 * 18);
+    /// ```
+    pub fn items(&self) -> Result<Vec<item::Item>, MissionError> {
+        let pts: Vec<(f64, f64)> = self
+            .mission()?
+            .waypoints()
+            .iter()
+            .map(|p| (p.lat_deg, p.lon_deg))
+            .collect();
+        Ok(item::waypoint_items(
+            (self.start.lat_deg, self.start.lon_deg),
+            &pts,
+        ))
     }
 }
 

@@ -1,0 +1,621 @@
+//! Mission files: QGroundControl's `.plan` (JSON) and the `QGC WPL 110` text format, read into
+//! mission [`Item`]s and written back; text in, text out (the faces read and write the files).
+//!
+//! * `.plan`: `mission.plannedHomePosition` becomes item 0; `mission.items[]` of type
+//!   `SimpleItem` (`command`, `frame`, `params[7]` with `null` for NaN, `autoContinue`) are taken
+//!   as they are, and `ComplexItem`s (surveys, corridor scans) are expanded from the simple
+//!   items QGC stores in their `TransectStyleComplexItem.Items`.
+//! * `.waypoints`: `QGC WPL 110`, then one tab-separated row per item
+//!   `INDEX CURRENT FRAME COMMAND P1 P2 P3 P4 LAT LON ALT AUTOCONTINUE`, row 0 home.
+//! * `.plan` `geoFence`: `polygons[]` (`inclusion`, `polygon` of `[lat, lon]`) and `circles[]`
+//!   (`inclusion`, `circle.center` `[lat, lon]`, `circle.radius` metres) become a
+//!   [`Fence`] ([`parse_fence`]); [`to_plan_with_fence`] writes them back.
+//!
+//! Errors name the item (JSON) or the line (text).
+
+use serde_json::{Value, json};
+use thiserror::Error;
+
+use crate::fence::{Fence, Zone};
+use crate::geo::LatLon;
+use crate::mission::item::{
+    FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_RETURN_POINT, FENCE_VERTEX_EXCLUSION,
+    FENCE_VERTEX_INCLUSION, Item, renumber,
+};
+
+/// Why a mission file's text was refused.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum PlanError {
+    /// The text is not JSON (a `.plan`).
+    #[error("line {line}: {message}")]
+    Json {
+        /// The line of the text, 1-based.
+        line: usize,
+        /// What the JSON parser said.
+        message: String,
+    },
+    /// A `.plan`'s content is wrong; the message names the item or zone.
+    #[error("{0}")]
+    Plan(String),
+    /// A line of a `QGC WPL 110` file is wrong.
+    #[error("line {line}: {message}")]
+    Line {
+        /// The line, 1-based.
+        line: usize,
+        /// What is wrong with it.
+        message: String,
+    },
+}
+
+impl PlanError {
+    /// The line the error is on, when it is about one line of the text.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            Self::Json { line, .. } | Self::Line { line, .. } => Some(*line),
+            Self::Plan(_) => None,
+        }
+    }
+}
+
+fn json_text(text: &str) -> Result<Value, PlanError> {
+    serde_json::from_str(text).map_err(|e| PlanError::Json {
+        line: e.line(),
+        message: e.to_string(),
+    })
+}
+
+/// The items of a mission file's text: a `.plan` when it starts with `{`, else `QGC WPL 110`.
+///
+/// # Errors
+///
+/// As [`parse_plan`] and [`parse_waypoints`].
+pub fn parse(text: &str) -> Result<Vec<Item>, PlanError> {
+    if text.trim_start().starts_with('{') {
+        parse_plan(text)
+    } else {
+        parse_waypoints(text)
+    }
+}
+
+/// The text of a `QGC WPL 110` file of `items` (row 0 home).
+pub fn to_waypoints(items: &[Item]) -> String {
+    let mut s = String::from("QGC WPL 110\n");
+    for it in items {
+        let (lat, lon) = it.lat_lon().unwrap_or((f64::from(it.x), f64::from(it.y)));
+        s.push_str(&format!(
+            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{:.7}\t{:.7}\t{}\t{}\n",
+            it.seq,
+            u8::from(it.seq == 0),
+            it.frame,
+            it.command,
+            it.params[0],
+            it.params[1],
+            it.params[2],
+            it.params[3],
+            lat,
+            lon,
+            it.z,
+            it.autocontinue
+        ));
+    }
+    s
+}
+
+fn num(v: &Value) -> f32 {
+    v.as_f64().map_or(f32::NAN, |x| x as f32)
+}
+
+fn simple(v: &Value, at: &str) -> Result<Item, String> {
+    let command = v
+        .get("command")
+        .and_then(Value::as_u64)
+        .and_then(|c| u16::try_from(c).ok())
+        .ok_or_else(|| format!("{at}: 'command' missing or not a MAV_CMD number"))?;
+    let frame = v
+        .get("frame")
+        .and_then(Value::as_u64)
+        .and_then(|c| u8::try_from(c).ok())
+        .ok_or_else(|| format!("{at}: 'frame' missing or not a MAV_FRAME number"))?;
+    let params = v
+        .get("params")
+        .and_then(Value::as_array)
+        .filter(|a| a.len() == 7)
+        .ok_or_else(|| format!("{at}: 'params' must be an array of 7 (null for unused)"))?;
+    let mut p = [f64::NAN; 7];
+    for (d, s) in p.iter_mut().zip(params) {
+        *d = f64::from(num(s));
+        if let Some(x) = s.as_f64() {
+            *d = x;
+        }
+    }
+    let ac = v
+        .get("autoContinue")
+        .and_then(Value::as_bool)
+        .unwrap_or(true);
+    Item::from_params(command, frame, p, u8::from(ac))
+        .ok_or_else(|| format!("{at}: latitude or longitude out of range"))
+}
+
+/// The items of a `.plan` file's text (item 0 home).
+///
+/// # Errors
+///
+/// What is wrong, naming the item.
+pub fn parse_plan(text: &str) -> Result<Vec<Item>, PlanError> {
+    plan_items(&json_text(text)?).map_err(PlanError::Plan)
+}
+
+// The private readers build the message; the public functions type it.
+fn plan_items(v: &Value) -> Result<Vec<Item>, String> {
+    if v.get("fileType").and_then(Value::as_str) != Some("Plan") {
+        return Err("not a QGroundControl plan (fileType is not \"Plan\")".into());
+    }
+    let m = v.get("mission").ok_or("no 'mission'")?;
+    let home = m
+        .get("plannedHomePosition")
+        .and_then(Value::as_array)
+        .filter(|a| a.len() >= 2)
+        .ok_or("mission.plannedHomePosition must be [lat, lon, alt]")?;
+    let (lat, lon) = (
+        home[0].as_f64().unwrap_or(f64::NAN),
+        home[1].as_f64().unwrap_or(f64::NAN),
+    );
+    let alt = home.get(2).and_then(Value::as_f64).unwrap_or(0.0);
+    let mut items = vec![Item::home(lat, lon, alt).ok_or("plannedHomePosition out of range")?];
+    let list = m
+        .get("items")
+        .and_then(Value::as_array)
+        .ok_or("mission.items must be an array")?;
+    for (i, it) in list.iter().enumerate() {
+        let at = format!("mission.items[{i}]");
+        match it.get("type").and_then(Value::as_str) {
+            Some("SimpleItem") => items.push(simple(it, &at)?),
+            Some("ComplexItem") => {
+                let inner = it
+                    .pointer("/TransectStyleComplexItem/Items")
+                    .and_then(Value::as_array)
+                    .ok_or_else(|| {
+                        format!("{at}: complex item without TransectStyleComplexItem.Items (QGroundControl stores the survey's waypoints there; re-export the plan from the QGroundControl that made it, or send the mission to tramline run over MAVLink from QGroundControl)")
+                    })?;
+                for (j, s) in inner.iter().enumerate() {
+                    items.push(simple(
+                        s,
+                        &format!("{at}.TransectStyleComplexItem.Items[{j}]"),
+                    )?);
+                }
+            }
+            other => return Err(format!("{at}: unknown item type {other:?}")),
+        }
+    }
+    Ok(renumber(items))
+}
+
+/// The items of a `QGC WPL 110` file's text.
+///
+/// # Errors
+///
+/// The first bad line and what is wrong with it.
+pub fn parse_waypoints(text: &str) -> Result<Vec<Item>, PlanError> {
+    waypoint_rows(text).map_err(|(line, message)| PlanError::Line { line, message })
+}
+
+fn waypoint_rows(text: &str) -> Result<Vec<Item>, (usize, String)> {
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, l)) if l.trim().starts_with("QGC WPL 110") => {}
+        _ => return Err((1, "the first line must be 'QGC WPL 110'".into())),
+    }
+    let mut items = Vec::new();
+    for (n, l) in lines {
+        let l = l.trim();
+        if l.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = l.split('\t').map(str::trim).collect();
+        let f: Vec<&str> = if f.len() == 12 {
+            f
+        } else {
+            l.split_whitespace().collect()
+        };
+        if f.len() != 12 {
+            return Err((n + 1, format!("expected 12 fields, got {}", f.len())));
+        }
+        let int = |k: usize, what: &str| -> Result<u64, (usize, String)> {
+            f[k].parse::<u64>()
+                .map_err(|_| (n + 1, format!("{what}: '{}' is not a whole number", f[k])))
+        };
+        let fl = |k: usize| -> Result<f64, (usize, String)> {
+            f[k].parse::<f64>().map_err(|_| {
+                (
+                    n + 1,
+                    format!("field {}: '{}' is not a number", k + 1, f[k]),
+                )
+            })
+        };
+        let frame =
+            u8::try_from(int(2, "FRAME")?).map_err(|_| (n + 1, "FRAME too large".into()))?;
+        let command =
+            u16::try_from(int(3, "COMMAND")?).map_err(|_| (n + 1, "COMMAND too large".into()))?;
+        let p = [fl(4)?, fl(5)?, fl(6)?, fl(7)?, fl(8)?, fl(9)?, fl(10)?];
+        let ac = u8::from(int(11, "AUTOCONTINUE")? != 0);
+        let mut it = Item::from_params(command, frame, p, ac)
+            .ok_or((n + 1, "latitude or longitude out of range".to_string()))?;
+        it.current = u8::from(int(1, "CURRENT")? != 0);
+        items.push(it);
+    }
+    if items.is_empty() {
+        return Err((1, "no items (row 0, home, is needed)".into()));
+    }
+    Ok(renumber(items))
+}
+
+fn params_json(it: &Item) -> Value {
+    let f = |v: f32| if v.is_finite() { json!(v) } else { Value::Null };
+    let (a, b) = it.lat_lon().unwrap_or((f64::from(it.x), f64::from(it.y)));
+    json!([
+        f(it.params[0]),
+        f(it.params[1]),
+        f(it.params[2]),
+        f(it.params[3]),
+        a,
+        b,
+        f(it.z)
+    ])
+}
+
+fn lat_lon_of(v: &Value, at: &str) -> Result<LatLon, String> {
+    let a = v
+        .as_array()
+        .filter(|a| a.len() >= 2)
+        .ok_or_else(|| format!("{at}: expected [lat, lon]"))?;
+    let (lat, lon) = (
+        a[0].as_f64()
+            .ok_or_else(|| format!("{at}: latitude not a number"))?,
+        a[1].as_f64()
+            .ok_or_else(|| format!("{at}: longitude not a number"))?,
+    );
+    LatLon::new(lat, lon).map_err(|e| format!("{at}: {e}"))
+}
+
+/// The largest fence circle, metres (a quarter of the Earth's circumference; the mission
+/// protocol carries a radius as a 32-bit float).
+pub const MAX_FENCE_RADIUS_M: f64 = 1.0e7;
+/// The smallest fence circle, metres.
+pub const MIN_FENCE_RADIUS_M: f64 = 0.01;
+
+/// True when a fence item's param1 is a circle radius in range (compared as the 32-bit float
+/// the item carries, so that a `.plan`'s radius at either end passes as an item too).
+pub fn fence_radius_ok(param1: f32) -> bool {
+    (MIN_FENCE_RADIUS_M as f32..=MAX_FENCE_RADIUS_M as f32).contains(&param1)
+}
+
+/// The geofence of a `.plan` file's text: its `geoFence` polygons and circles (none when the
+/// plan has no `geoFence`).
+///
+/// # Errors
+///
+/// What is wrong, naming the zone (`geoFence.polygons[1].polygon[3]: latitude not a number`).
+pub fn parse_fence(text: &str) -> Result<Fence, PlanError> {
+    plan_fence(&json_text(text)?).map_err(PlanError::Plan)
+}
+
+fn plan_fence(v: &Value) -> Result<Fence, String> {
+    let Some(g) = v.get("geoFence") else {
+        return Ok(Fence::default());
+    };
+    let mut zones = Vec::new();
+    let list = |key: &str| g.get(key).and_then(Value::as_array).cloned();
+    for (i, p) in list("polygons").unwrap_or_default().iter().enumerate() {
+        let at = format!("geoFence.polygons[{i}]");
+        let inclusion = p.get("inclusion").and_then(Value::as_bool).unwrap_or(true);
+        let pts = p
+            .get("polygon")
+            .and_then(Value::as_array)
+            .ok_or_else(|| format!("{at}: 'polygon' must be an array of [lat, lon]"))?;
+        let points = pts
+            .iter()
+            .enumerate()
+            .map(|(j, q)| lat_lon_of(q, &format!("{at}.polygon[{j}]")))
+            .collect::<Result<Vec<_>, _>>()?;
+        if points.len() < 3 {
+            return Err(format!(
+                "{at}: a polygon needs at least 3 vertices, got {}",
+                points.len()
+            ));
+        }
+        zones.push(Zone::Polygon { inclusion, points });
+    }
+    for (i, c) in list("circles").unwrap_or_default().iter().enumerate() {
+        let at = format!("geoFence.circles[{i}]");
+        let inclusion = c.get("inclusion").and_then(Value::as_bool).unwrap_or(true);
+        let centre = lat_lon_of(
+            c.pointer("/circle/center").unwrap_or(&Value::Null),
+            &format!("{at}.circle.center"),
+        )?;
+        let radius_m = c
+            .pointer("/circle/radius")
+            .and_then(Value::as_f64)
+            .filter(|r| (MIN_FENCE_RADIUS_M..=MAX_FENCE_RADIUS_M).contains(r))
+            .ok_or_else(|| {
+                format!(
+                    "{at}: circle.radius must be a number of metres from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M}"
+                )
+            })?;
+        zones.push(Zone::Circle {
+            inclusion,
+            centre,
+            radius_m,
+        });
+    }
+    Ok(Fence { zones })
+}
+
+/// The geofence of the items a ground station uploaded with `MAV_MISSION_TYPE_FENCE`: each
+/// polygon its vertices in order (as many consecutive items of one vertex command as their
+/// param1 says), each circle one item (param1 the radius); return points are skipped.
+///
+/// # Errors
+///
+/// What is wrong, naming the item (`fence item 4: polygon of 4 vertices cut short after 2`).
+pub fn fence_from_items(items: &[Item]) -> Result<Fence, PlanError> {
+    fence_zones(items).map_err(PlanError::Plan)
+}
+
+fn fence_zones(items: &[Item]) -> Result<Fence, String> {
+    let pos = |i: usize, it: &Item| {
+        LatLon::new(f64::from(it.x) * 1e-7, f64::from(it.y) * 1e-7)
+            .map_err(|e| format!("fence item {i}: {e}"))
+    };
+    let mut zones = Vec::new();
+    let mut i = 0;
+    while i < items.len() {
+        let it = &items[i];
+        match it.command {
+            FENCE_VERTEX_INCLUSION | FENCE_VERTEX_EXCLUSION => {
+                let p1 = it.params[0];
+                if !(p1.is_finite() && p1 >= 3.0 && p1.fract() == 0.0) {
+                    return Err(format!(
+                        "fence item {i}: a polygon needs a vertex count of at least 3 in param1, got {p1}"
+                    ));
+                }
+                let n = p1 as usize;
+                let mut points = Vec::with_capacity(n);
+                for k in 0..n {
+                    let v = items
+                        .get(i + k)
+                        .filter(|v| v.command == it.command && v.params[0] == it.params[0]);
+                    let Some(v) = v else {
+                        return Err(format!(
+                            "fence item {}: polygon of {n} vertices cut short after {k}",
+                            i + k
+                        ));
+                    };
+                    points.push(pos(i + k, v)?);
+                }
+                zones.push(Zone::Polygon {
+                    inclusion: it.command == FENCE_VERTEX_INCLUSION,
+                    points,
+                });
+                i += n;
+            }
+            FENCE_CIRCLE_INCLUSION | FENCE_CIRCLE_EXCLUSION => {
+                let r = f64::from(it.params[0]);
+                if !fence_radius_ok(it.params[0]) {
+                    return Err(format!(
+                        "fence item {i}: a circle needs a radius from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M} m in param1, got {r}"
+                    ));
+                }
+                zones.push(Zone::Circle {
+                    inclusion: it.command == FENCE_CIRCLE_INCLUSION,
+                    centre: pos(i, it)?,
+                    radius_m: r,
+                });
+                i += 1;
+            }
+            FENCE_RETURN_POINT => i += 1,
+            other => {
+                return Err(format!(
+                    "fence item {i}: command {other} is not a fence item"
+                ));
+            }
+        }
+    }
+    Ok(Fence { zones })
+}
+
+/// The items of `fence` as a ground station downloads them with `MAV_MISSION_TYPE_FENCE`
+/// (the inverse of [`fence_from_items`]; frame `MAV_FRAME_GLOBAL`).
+pub fn fence_to_items(fence: &Fence) -> Vec<Item> {
+    let mut out = Vec::new();
+    let mut push = |command: u16, p1: f64, at: &LatLon| {
+        if let Some(it) = Item::from_params(
+            command,
+            0,
+            [p1, 0.0, 0.0, 0.0, at.lat_deg, at.lon_deg, 0.0],
+            1,
+        ) {
+            out.push(it);
+        }
+    };
+    for z in &fence.zones {
+        match z {
+            Zone::Polygon { inclusion, points } => {
+                let c = if *inclusion {
+                    FENCE_VERTEX_INCLUSION
+                } else {
+                    FENCE_VERTEX_EXCLUSION
+                };
+                for q in points {
+                    push(c, points.len() as f64, q);
+                }
+            }
+            Zone::Circle {
+                inclusion,
+                centre,
+                radius_m,
+            } => {
+                let c = if *inclusion {
+                    FENCE_CIRCLE_INCLUSION
+                } else {
+                    FENCE_CIRCLE_EXCLUSION
+                };
+                push(c, *radius_m, centre);
+            }
+        }
+    }
+    renumber(out)
+}
+
+fn fence_json(fence: &Fence) -> Value {
+    let ll = |p: &LatLon| json!([p.lat_deg, p.lon_deg]);
+    let mut polygons = Vec::new();
+    let mut circles = Vec::new();
+    for z in &fence.zones {
+        match z {
+            Zone::Polygon { inclusion, points } => polygons.push(json!({
+                "inclusion": inclusion,
+                "polygon": points.iter().map(ll).collect::<Vec<_>>(),
+                "version": 1,
+            })),
+            Zone::Circle {
+                inclusion,
+                centre,
+                radius_m,
+            } => circles.push(json!({
+                "circle": { "center": ll(centre), "radius": radius_m },
+                "inclusion": inclusion,
+                "version": 1,
+            })),
+        }
+    }
+    json!({ "circles": circles, "polygons": polygons, "version": 2 })
+}
+
+/// A `.plan` of `items` (item 0 home), as QGroundControl writes one.
+pub fn to_plan(items: &[Item]) -> String {
+    to_plan_with_fence(items, &Fence::default())
+}
+
+/// A `.plan` of `items` (item 0 home) and the geofence `fence`.
+pub fn to_plan_with_fence(items: &[Item], fence: &Fence) -> String {
+    let home = items.first().and_then(Item::lat_lon).unwrap_or((0.0, 0.0));
+    let home_alt = items.first().map_or(0.0, |h| f64::from(h.z));
+    let list: Vec<Value> = items
+        .iter()
+        .skip(1)
+        .enumerate()
+        .map(|(i, it)| {
+            json!({
+                "type": "SimpleItem",
+                "autoContinue": it.autocontinue != 0,
+                "command": it.command,
+                "doJumpId": i + 1,
+                "frame": it.frame,
+                "params": params_json(it),
+            })
+        })
+        .collect();
+    let v = json!({
+        "fileType": "Plan",
+        "groundStation": "Tramline",
+        "version": 1,
+        "geoFence": fence_json(fence),
+        "rallyPoints": { "points": [], "version": 2 },
+        "mission": {
+            "cruiseSpeed": 1.08,
+            "hoverSpeed": 1.08,
+            "firmwareType": 3,
+            "globalPlanAltitudeMode": 1,
+            "vehicleType": 10,
+            "version": 2,
+            "plannedHomePosition": [home.0, home.1, home_alt],
+            "items": list,
+        }
+    });
+    serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::mission::item::waypoint_items;
+
+    #[test]
+    fn plan_round_trip_and_survey() {
+        let items = waypoint_items((36.94, 30.84), &[(36.9401, 30.84), (36.9402, 30.8401)]);
+        let text = to_plan(&items);
+        let back = parse_plan(&text).unwrap();
+        assert_eq!(back.len(), 3);
+        assert_eq!(back[1].x, items[1].x);
+        assert_eq!(back[2].y, items[2].y);
+        let survey = r#"{"fileType":"Plan","mission":{"plannedHomePosition":[36.94,30.84,0],
+          "items":[{"type":"ComplexItem","complexItemType":"survey","TransectStyleComplexItem":{"Items":[
+            {"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0,null,36.9401,30.84,0]},
+            {"type":"SimpleItem","command":16,"frame":3,"params":[0,0,0,null,36.9402,30.84,0]}]}}]}}"#;
+        let s = parse_plan(survey).unwrap();
+        assert_eq!(s.len(), 3);
+        assert!(s[1].params[3].is_nan());
+    }
+
+    #[test]
+    fn geofence_round_trip_and_errors() {
+        let plan = r#"{"fileType":"Plan","geoFence":{"version":2,
+          "polygons":[{"inclusion":true,"version":1,"polygon":[[36.94,30.84],[36.941,30.84],[36.941,30.841]]}],
+          "circles":[{"inclusion":false,"version":1,"circle":{"center":[36.9405,30.8405],"radius":3.5}}]},
+          "mission":{"plannedHomePosition":[36.94,30.84,0],"items":[]}}"#;
+        let f = parse_fence(plan).unwrap();
+        assert_eq!(f.zones.len(), 2);
+        let items = parse_plan(plan).unwrap();
+        let back = parse_fence(&to_plan_with_fence(&items, &f)).unwrap();
+        assert_eq!(back, f);
+        assert!(parse_fence(&to_plan(&items)).unwrap().is_empty());
+        let bad = plan.replace("[36.941,30.84]", "[\"x\",30.84]");
+        let e = parse_fence(&bad).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "geoFence.polygons[0].polygon[1]: latitude not a number"
+        );
+        let two = plan.replace(",[36.941,30.841]", "");
+        assert!(
+            parse_fence(&two)
+                .unwrap_err()
+                .to_string()
+                .contains("at least 3 vertices, got 2")
+        );
+        // A circle the mission protocol could not carry is refused by name.
+        for r in ["0.001", "1e39"] {
+            let e = parse_fence(&plan.replace("\"radius\":3.5", &format!("\"radius\":{r}")))
+                .unwrap_err();
+            assert_eq!(
+                e.to_string(),
+                "geoFence.circles[0]: circle.radius must be a number of metres from 0.01 to 10000000"
+            );
+        }
+        // As fence items and back: the same zones (positions to the items' 1e-7°).
+        let items = fence_to_items(&f);
+        assert_eq!(
+            items.iter().map(|i| i.seq).collect::<Vec<_>>(),
+            (0..items.len() as u16).collect::<Vec<_>>()
+        );
+        let again = fence_from_items(&items).unwrap();
+        assert_eq!(again.zones.len(), f.zones.len());
+        assert_eq!(fence_to_items(&again), items);
+        assert!(
+            fence_from_items(&items[1..])
+                .unwrap_err()
+                .to_string()
+                .contains("cut short")
+        );
+    }
+
+    #[test]
+    fn waypoints_file() {
+        let t = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t36.94\t30.84\t0\t1\n1\t0\t3\t16\t0\t0\t0\t0\t36.9401\t30.84\t0\t1\n";
+        let v = parse_waypoints(t).unwrap();
+        assert_eq!(v.len(), 2);
+        assert_eq!(v[1].x, 369_401_000);
+        let bad = "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\tx\t30.84\t0\t1\n";
+        assert_eq!(parse_waypoints(bad).unwrap_err().line(), Some(2));
+    }
+}
