@@ -22,7 +22,7 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::noise::{Stream, exp_with_mean, mean_of_rate, normal, stream, uniform};
+use super::noise::{Stream, exp_with_mean, mean_of_rate, never_as_null, normal, stream, uniform};
 use crate::angle::{diff_deg, wrap_360};
 use crate::calibrate::FiveCoefficient;
 use crate::error::{InvalidValue, finite, in_range, positive};
@@ -165,10 +165,12 @@ impl CompassConfig {
 }
 
 /// The compass's state.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct CompassModel {
     rng: ChaCha8Rng,
     status: CompassStatus,
+    /// Infinite without interference (a zero warning rate).
+    #[serde(with = "never_as_null")]
     next_change_s: f64,
     extra_deg: f64,
     filtered_deg: f64,

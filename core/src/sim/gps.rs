@@ -21,7 +21,9 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::noise::{GaussMarkov, Stream, exp_with_mean, mean_of_rate, normal, stream, uniform};
+use super::noise::{
+    GaussMarkov, Stream, exp_with_mean, mean_of_rate, never_as_null, normal, stream, uniform,
+};
 use crate::error::{InvalidValue, in_range, positive};
 use crate::geo::{En, EnuFrame};
 use crate::sensors::{FixQuality, GpsFix};
@@ -164,10 +166,12 @@ impl GpsMode {
 }
 
 /// The receiver's state.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct GpsModel {
     rng: ChaCha8Rng,
     mode: GpsMode,
+    /// Infinite when the mode never changes (zero rates).
+    #[serde(with = "never_as_null")]
     next_change_s: f64,
     /// Per-episode offset (east, north), metres.
     offset: [f64; 2],

@@ -5,6 +5,12 @@
 //! buffer never allocates; when more than [`QUEUE_LEN`] distinct commands are pending at once
 //! (only with a latency much longer than the controller period), the newest pending slot is
 //! overwritten, so the command before the newest one is lost.
+//!
+//! A queue serialises as its pending commands in order and the active one (not as the ring:
+//! its free slots hold stale commands, and its start is arbitrary); loading it rebuilds the
+//! fixed ring.
+
+use serde::{Deserialize, Serialize};
 
 use crate::kinematics::WheelSpeeds;
 
@@ -15,8 +21,10 @@ pub const QUEUE_LEN: usize = 64;
 /// (absorbs rounding in sums of steps).
 const DUE_SLACK_S: f64 = 1e-9;
 
-/// Pending wheel commands in order of their effect time.
-#[derive(Debug, Clone, PartialEq)]
+/// Pending wheel commands in order of their effect time. Two queues are equal when their
+/// pending and active commands are (wherever they sit in the ring).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(into = "QueueState", try_from = "QueueState")]
 pub(crate) struct CommandQueue {
     slots: [(f64, WheelSpeeds); QUEUE_LEN],
     head: usize,
@@ -38,6 +46,11 @@ impl CommandQueue {
     /// The command in effect.
     pub(crate) fn active(&self) -> WheelSpeeds {
         self.active
+    }
+
+    /// The pending commands, the first due first.
+    fn pending(&self) -> impl Iterator<Item = (f64, WheelSpeeds)> + '_ {
+        (0..self.len).map(|i| self.slots[(self.head + i) % QUEUE_LEN])
     }
 
     /// Queues `command` to take effect at `effect_s` (not before any queued one). A command
@@ -75,6 +88,49 @@ impl CommandQueue {
     }
 }
 
+impl PartialEq for CommandQueue {
+    fn eq(&self, other: &Self) -> bool {
+        self.active == other.active && self.len == other.len && self.pending().eq(other.pending())
+    }
+}
+
+/// The serialised form of a [`CommandQueue`].
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct QueueState {
+    /// (effect time, command) of each pending command, the first due first.
+    pending: Vec<(f64, WheelSpeeds)>,
+    /// The command in effect.
+    active: WheelSpeeds,
+}
+
+impl From<CommandQueue> for QueueState {
+    fn from(q: CommandQueue) -> Self {
+        Self {
+            pending: q.pending().collect(),
+            active: q.active,
+        }
+    }
+}
+
+impl TryFrom<QueueState> for CommandQueue {
+    type Error = String;
+
+    fn try_from(s: QueueState) -> Result<Self, String> {
+        let n = s.pending.len();
+        if n > QUEUE_LEN {
+            return Err(format!("at most {QUEUE_LEN} pending commands, got {n}"));
+        }
+        if s.pending.windows(2).any(|w| w[1].0 < w[0].0) {
+            return Err("pending commands out of order of their effect time".into());
+        }
+        let mut q = Self::new(s.active);
+        q.slots[..n].copy_from_slice(&s.pending);
+        q.len = n;
+        Ok(q)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,5 +157,39 @@ mod tests {
         assert_eq!(q.len, QUEUE_LEN);
         let newest = (QUEUE_LEN + 9) as f64;
         assert_eq!(q.update(1e9), WheelSpeeds::new(newest, 0.0));
+    }
+
+    #[test]
+    fn serialises_as_its_pending_commands() {
+        let mut q = CommandQueue::new(WheelSpeeds::STOP);
+        // Wrap the ring: its start is no longer slot 0.
+        for i in 0..(QUEUE_LEN + 5) {
+            q.push(i as f64, WheelSpeeds::new(i as f64, 1.0));
+            q.update(i as f64 - 3.0);
+        }
+        assert!(q.head > 0 && q.len == 3, "{} {}", q.head, q.len);
+        let json = serde_json::to_string(&q).unwrap();
+        assert_eq!(
+            json,
+            r#"{"pending":[[66.0,{"left_mps":66.0,"right_mps":1.0}],[67.0,{"left_mps":67.0,"right_mps":1.0}],[68.0,{"left_mps":68.0,"right_mps":1.0}]],"active":{"left_mps":65.0,"right_mps":1.0}}"#
+        );
+        let mut back: CommandQueue = serde_json::from_str(&json).unwrap();
+        assert_eq!(back, q);
+        assert_eq!(back.update(67.0), q.update(67.0));
+        assert_eq!(back, q);
+
+        // More than the ring holds, or out of order, is refused.
+        let many = format!(
+            r#"{{"pending":[{}],"active":{{"left_mps":0.0,"right_mps":0.0}}}}"#,
+            vec![r#"[0.0,{"left_mps":1.0,"right_mps":1.0}]"#; QUEUE_LEN + 1].join(",")
+        );
+        let e = serde_json::from_str::<CommandQueue>(&many).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("at most 64 pending commands, got 65"),
+            "{e}"
+        );
+        let backwards = r#"{"pending":[[2.0,{"left_mps":1.0,"right_mps":1.0}],[1.0,{"left_mps":0.0,"right_mps":1.0}]],"active":{"left_mps":0.0,"right_mps":0.0}}"#;
+        assert!(serde_json::from_str::<CommandQueue>(backwards).is_err());
     }
 }

@@ -25,6 +25,9 @@
 //! key from the seed, its own stream number), so changing one model's figures or its sampling
 //! never changes what another model draws. Nothing allocates once the plant is built.
 //!
+//! A [`Plant`] serialises (serde) as its state, the streams' positions included, so a saved and
+//! restored plant goes on exactly as the original would.
+//!
 //! # Conventions
 //!
 //! Compass headings (degrees clockwise from north), yaw rate clockwise positive, positions in

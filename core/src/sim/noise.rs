@@ -8,6 +8,7 @@
 use rand_chacha::ChaCha8Rng;
 use rand_core::SeedableRng;
 use rand_distr::{Distribution, Open01, StandardNormal};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// The stream number of each model: fixed, so that adding a model never renumbers the others.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,10 +58,25 @@ pub(crate) fn mean_of_rate(rate: f64) -> f64 {
     }
 }
 
+/// Serde for a waiting time or distance that may be infinite (a zero rate: the event never
+/// comes), as `null` for never. JSON has no infinity (serde_json writes it as `null` and then
+/// refuses to read that back as a number). For `#[serde(with = "never_as_null")]`.
+pub(crate) mod never_as_null {
+    use super::*;
+
+    pub(crate) fn serialize<S: Serializer>(value: &f64, s: S) -> Result<S::Ok, S::Error> {
+        (*value != f64::INFINITY).then_some(*value).serialize(s)
+    }
+
+    pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
+    }
+}
+
 /// A first-order Gauss–Markov process `dx = −x/τ dt + σ √(2/τ) dW`: stationary standard
 /// deviation `σ`, correlation time `τ`, stepped with its exact discretisation, so the statistics
 /// do not depend on the step.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub(crate) struct GaussMarkov {
     /// The current value.
     pub(crate) value: f64,

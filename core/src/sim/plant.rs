@@ -8,6 +8,7 @@
 //! the exact arc (Eq. 1, 4: [`integrate_arc`]); the compass filter follows the new heading.
 //! The GPS is evaluated when sampled.
 
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::compass::{CompassModel, CompassStatus};
@@ -47,6 +48,11 @@ const STEP_SLACK: f64 = 1e-9;
 /// The simulated robot in its field, with its sensors: seeded, deterministic, allocation-free
 /// when stepped.
 ///
+/// It serialises (serde) as its whole state, the position of every random stream included, in
+/// a size that does not grow with time: a deserialised plant carries on bit-identically. What
+/// is deserialised is not checked; for untrusted input, check [`Plant::config`] with
+/// [`SimConfig::validate`].
+///
 /// ```
 /// use tramline_core::geo::{En, EnuFrame, LatLon};
 /// use tramline_core::kinematics::{Pose, WheelSpeeds};
@@ -64,7 +70,7 @@ const STEP_SLACK: f64 = 1e-9;
 /// assert!(plant.truth().position.north_m > 9.0);
 /// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plant {
     config: SimConfig,
     frame: EnuFrame,

@@ -159,7 +159,7 @@ impl RobotConfig {
 }
 
 /// The two motor channels: the speeds they deliver at the tyres.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub(crate) struct Drive {
     /// Delivered tyre speeds, m/s.
     pub(crate) wheels: WheelSpeeds,

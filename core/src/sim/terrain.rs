@@ -13,7 +13,9 @@
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::noise::{GaussMarkov, Stream, exp_with_mean, mean_of_rate, normal, stream};
+use super::noise::{
+    GaussMarkov, Stream, exp_with_mean, mean_of_rate, never_as_null, normal, stream,
+};
 use crate::error::{InvalidValue, finite, in_range, positive};
 
 /// Which stretch of the field the robot is on.
@@ -198,13 +200,15 @@ pub(crate) struct Push {
 }
 
 /// The ground's state: its stream, the Gauss–Markov yaw rate and the bump in progress.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub(crate) struct TerrainModel {
     rng: ChaCha8Rng,
     terrain: Terrain,
     yaw: GaussMarkov,
     bump_rate_dps: f64,
     bump_left_s: f64,
+    /// Infinite on ground without bumps.
+    #[serde(with = "never_as_null")]
     to_next_bump_m: f64,
 }
 

@@ -426,6 +426,71 @@ fn config_round_trips_through_json() {
     assert_eq!(smooth.terrain.rough, TerrainProfile::ROUGH);
 }
 
+/// The command of step `k` of the save/restore runs: it changes every step, so the drive and
+/// the command queue are never settled.
+fn wiggle(k: u32) -> WheelSpeeds {
+    WheelSpeeds::new(
+        1.0 + 0.02 * f64::from(k % 7),
+        1.05 - 0.03 * f64::from(k % 3),
+    )
+}
+
+#[test]
+fn a_deserialised_plant_carries_on_bit_identically() {
+    // Pending commands at the save (latency over three steps), frequent episodes.
+    let mut busy = SimConfig {
+        latency_s: 0.35,
+        ..SimConfig::default()
+    };
+    busy.gps.float_rate_per_s = 0.2;
+    busy.gps.loss_rate_per_s = 0.1;
+    busy.compass.warning_rate_per_s = 0.3;
+    // Zero rates: infinite waits for the next bump and the next episodes.
+    let mut never = SimConfig::default();
+    never.terrain.rough = TerrainProfile::FLAT;
+    never.terrain.smooth = TerrainProfile::FLAT;
+    never.gps.float_rate_per_s = 0.0;
+    never.gps.loss_rate_per_s = 0.0;
+    never.compass.warning_rate_per_s = 0.0;
+    for (name, config, n) in [
+        ("default", SimConfig::default(), 500),
+        ("busy", busy, 500),
+        ("never", never, 50),
+    ] {
+        let mut p = plant(&config, 30.0, 77);
+        for k in 1..=n {
+            let _ = (p.gps(), p.compass());
+            if k == n / 2 {
+                p.set_terrain(Terrain::Smooth);
+            }
+            p.advance(f64::from(k) * 0.1, wiggle(k)).unwrap();
+        }
+        let json = serde_json::to_string(&p).unwrap();
+        match name {
+            "busy" => assert!(json.contains(r#""pending":[["#), "{json}"),
+            "never" => assert!(json.contains(r#""next_change_s":null"#), "{json}"),
+            _ => {}
+        }
+        let mut q: Plant = serde_json::from_str(&json).unwrap();
+        assert_eq!(q, p, "{name}");
+        for k in n + 1..=n + 300 {
+            assert_eq!(q.gps(), p.gps(), "{name} at step {k}");
+            assert_eq!(q.compass(), p.compass(), "{name} at step {k}");
+            assert_eq!(q.truth(), p.truth(), "{name} at step {k}");
+            assert_eq!(q.gps_mode(), p.gps_mode());
+            assert_eq!(q.compass_status(), p.compass_status());
+            if k == n + 150 {
+                p.set_terrain(Terrain::Rough);
+                q.set_terrain(Terrain::Rough);
+            }
+            for x in [&mut p, &mut q] {
+                x.advance(f64::from(k) * 0.1, wiggle(k)).unwrap();
+            }
+        }
+        assert_eq!(q, p, "{name}");
+    }
+}
+
 #[test]
 fn steps_need_not_divide_the_interval() {
     // 0.1 s is not a whole number of 0.03 s steps: four equal steps of 0.025 s, ending exactly.
