@@ -5,10 +5,11 @@
 //! Nothing here is global: two instances in one process share only the constant tables.
 
 use serde::{Deserialize, Serialize};
+use tramline_core::sim::Plant;
 
 use crate::controller::{self, ControllerState};
 use crate::model::Model;
-use crate::plant::{self, PlantState, StepRecord};
+use crate::plant::{self, PlantState};
 use crate::values::Values;
 use crate::vars::{Causality, Value, Var, Variability};
 
@@ -124,7 +125,7 @@ struct Serialised {
     clock: Clock,
     stop_time_s: Option<f64>,
     controller: Option<ControllerState>,
-    plant_log: Option<Vec<StepRecord>>,
+    plant: Option<Plant>,
 }
 
 type Res<T> = Result<T, String>;
@@ -350,9 +351,9 @@ impl Instance {
 
     /// The state serialised (JSON; reals round-trip exactly).
     pub fn serialise(&self) -> Res<Vec<u8>> {
-        let (controller, plant_log) = match &self.sim {
+        let (controller, plant) = match &self.sim {
             Some(Sim::Controller { committed, .. }) => (Some(committed.clone()), None),
-            Some(Sim::Plant(p)) => (None, Some(p.log.clone())),
+            Some(Sim::Plant(p)) => (None, Some(p.plant.clone())),
             None => (None, None),
         };
         let s = Serialised {
@@ -362,7 +363,7 @@ impl Instance {
             clock: self.clock,
             stop_time_s: self.stop_time_s,
             controller,
-            plant_log,
+            plant,
         };
         serde_json::to_vec(&s).map_err(|e| format!("serialising the state: {e}"))
     }
@@ -381,19 +382,24 @@ impl Instance {
         if s.values.0.len() != self.table().len() {
             return Err("the state has the wrong number of variables".into());
         }
-        let mut values = s.values;
-        let sim = match (s.controller, s.plant_log) {
-            (Some(c), _) => Some(Sim::Controller {
+        let sim = match (self.model, s.controller, s.plant) {
+            (Model::Controller, Some(c), None) => Some(Sim::Controller {
                 committed: c,
                 evaluated: None,
             }),
-            (None, Some(log)) => Some(Sim::Plant(plant::replay(&mut values, log)?)),
-            (None, None) => None,
+            (Model::Plant, None, Some(p)) => Some(Sim::Plant(plant::restore(p, s.clock.now())?)),
+            (_, None, None) => None,
+            _ => {
+                return Err(format!(
+                    "the state's simulation is not one of model {}",
+                    self.model.name()
+                ));
+            }
         };
         Ok(Self {
             model: self.model,
             phase: s.phase,
-            values,
+            values: s.values,
             clock: s.clock,
             stop_time_s: s.stop_time_s,
             sim,
@@ -451,5 +457,97 @@ mod tests {
         // The instance still steps normally afterwards.
         p.do_step(0.0, 0.1).unwrap();
         assert!((p.clock.now() - 0.1).abs() < 1e-12);
+    }
+
+    /// A plant instance driven at 1.0 / 1.05 m/s for `steps` steps of 0.1 s.
+    fn plant_after(steps: u64) -> Instance {
+        let mut p = Instance::new(Model::Plant);
+        p.setup(0.0, None).unwrap();
+        p.enter_initialization().unwrap();
+        p.set(
+            crate::vr!(PLANT, "left_wheel_speed_mps") as u32,
+            Value::Real(1.0),
+        )
+        .unwrap();
+        p.set(
+            crate::vr!(PLANT, "right_wheel_speed_mps") as u32,
+            Value::Real(1.05),
+        )
+        .unwrap();
+        p.exit_initialization().unwrap();
+        for _ in 0..steps {
+            step(&mut p);
+        }
+        p
+    }
+
+    /// One 0.1 s step from the instance's time.
+    fn step(p: &mut Instance) {
+        let t = p.clock.now();
+        p.do_step(t, 0.1).unwrap();
+    }
+
+    /// The serialised plant is its state, not its history: the same size after 100 s and
+    /// after 10 000 s, and it resumes exactly.
+    #[test]
+    fn the_serialised_plant_does_not_grow_and_resumes_exactly() {
+        let short = plant_after(1_000).serialise().unwrap();
+        let mut long = plant_after(100_000);
+        let bytes = long.serialise().unwrap();
+        eprintln!(
+            "serialised plant state: {} bytes at 100 s, {} bytes at 10 000 s",
+            short.len(),
+            bytes.len()
+        );
+        assert!(
+            short.len().abs_diff(bytes.len()) < 64,
+            "{} vs {} bytes",
+            short.len(),
+            bytes.len()
+        );
+        let mut restored = Instance::new(Model::Plant).deserialise(&bytes).unwrap();
+        assert_eq!(restored, long);
+        for _ in 0..100 {
+            step(&mut long);
+            step(&mut restored);
+            assert_eq!(restored.values, long.values);
+        }
+        assert_eq!(restored, long);
+    }
+
+    /// A state whose plant has a bad configuration, is at another time than the state or
+    /// belongs to the other model is refused with a message.
+    #[test]
+    fn a_doctored_plant_state_is_refused() {
+        let p = plant_after(10);
+        let good: serde_json::Value = serde_json::from_slice(&p.serialise().unwrap()).unwrap();
+        let refused = |edit: &dyn Fn(&mut serde_json::Value)| {
+            let mut s = good.clone();
+            edit(&mut s);
+            let bytes = serde_json::to_vec(&s).unwrap();
+            Instance::new(Model::Plant).deserialise(&bytes).unwrap_err()
+        };
+        let e = refused(&|s| s["plant"]["config"]["latency_s"] = 5.0.into());
+        assert!(e.contains("configuration is not valid: latency_s"), "{e}");
+        let e = refused(&|s| s["plant"]["config"]["compass"]["alarm_mean_s"] = 0.0.into());
+        assert!(e.contains("compass.alarm_mean_s"), "{e}");
+        let e = refused(&|s| s["plant"]["time_s"] = 1e12.into());
+        assert!(e.contains("is at 1000000000000 s"), "{e}");
+        let command = serde_json::json!([0.0, {"left_mps": 1.0, "right_mps": 1.0}]);
+        let e = refused(&|s| s["plant"]["queue"]["pending"] = vec![command.clone(); 65].into());
+        assert!(e.contains("at most 64 pending commands, got 65"), "{e}");
+        let e = refused(&|s| s["controller"] = s["plant"].clone());
+        assert!(e.starts_with("not a serialised state"), "{e}");
+        // The plant's state in a controller instance.
+        let mut s = good.clone();
+        s["model"] = Model::Controller.name().into();
+        s["values"] = serde_json::to_value(Values::new(Model::Controller.table())).unwrap();
+        let e = Instance::new(Model::Controller)
+            .deserialise(&serde_json::to_vec(&s).unwrap())
+            .unwrap_err();
+        assert!(e.contains("not one of model"), "{e}");
+        // Unchanged, it is accepted.
+        let bytes = serde_json::to_vec(&good).unwrap();
+        assert_eq!(Instance::new(Model::Plant).deserialise(&bytes).unwrap(), p);
     }
 }

@@ -6,11 +6,10 @@
 //! the true pose. `doStep` sends the wheel command of the inputs, integrates to the end of the
 //! step and samples again.
 //!
-//! The plant's state is not serialisable data; a serialised FMU state keeps the parameters and
-//! the log of steps instead, and deserialising replays them: the same seed and the same
-//! commands give the bit-identical plant.
+//! A serialised FMU state holds the [`Plant`] itself (its serde form: the whole simulator
+//! state, random streams included, of a size that does not grow with time); a deserialised
+//! plant carries on bit-identically.
 
-use serde::{Deserialize, Serialize};
 use tramline_core::calibrate::FiveCoefficient;
 use tramline_core::geo::{En, EnuFrame, LatLon};
 use tramline_core::kinematics::{Pose, WheelSpeeds};
@@ -24,26 +23,11 @@ macro_rules! p {
     };
 }
 
-/// One `doStep` as the plant saw it: enough to replay it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct StepRecord {
-    /// The time it integrated to, seconds.
-    pub until_s: f64,
-    /// The left wheel command, m/s.
-    pub left_mps: f64,
-    /// The right wheel command, m/s.
-    pub right_mps: f64,
-    /// The terrain code during the step.
-    pub terrain: i32,
-}
-
-/// The plant and the steps that led to it.
+/// The plant model's simulation state.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlantState {
     /// The simulated robot and sensors.
     pub plant: Plant,
-    /// Every step since the start.
-    pub log: Vec<StepRecord>,
 }
 
 /// The terrain of a `terrain` code.
@@ -125,10 +109,7 @@ pub fn build(v: &mut Values) -> Result<PlantState, String> {
     let mut plant = Plant::new(&config, frame, start, seed).map_err(|e| e.to_string())?;
     plant.set_terrain(config.terrain.initial);
     sample(&mut plant, v);
-    Ok(PlantState {
-        plant,
-        log: Vec::new(),
-    })
+    Ok(PlantState { plant })
 }
 
 /// Runs the plant to `until_s` with the wheel command and terrain in `v`, then samples.
@@ -137,37 +118,35 @@ pub fn build(v: &mut Values) -> Result<PlantState, String> {
 ///
 /// A message when the command is not finite or the time goes backwards (nothing changed).
 pub fn step(state: &mut PlantState, v: &mut Values, until_s: f64) -> Result<(), String> {
-    let record = StepRecord {
-        until_s,
-        left_mps: v.real(p!("left_wheel_speed_mps")),
-        right_mps: v.real(p!("right_wheel_speed_mps")),
-        terrain: v.int(p!("terrain")),
-    };
-    apply(state, v, record)?;
-    state.log.push(record);
-    Ok(())
-}
-
-fn apply(state: &mut PlantState, v: &mut Values, r: StepRecord) -> Result<(), String> {
-    state.plant.set_terrain(terrain(r.terrain)?);
+    state.plant.set_terrain(terrain(v.int(p!("terrain")))?);
+    let command = WheelSpeeds::new(
+        v.real(p!("left_wheel_speed_mps")),
+        v.real(p!("right_wheel_speed_mps")),
+    );
     state
         .plant
-        .advance(r.until_s, WheelSpeeds::new(r.left_mps, r.right_mps))
+        .advance(until_s, command)
         .map_err(|e| e.to_string())?;
     sample(&mut state.plant, v);
     Ok(())
 }
 
-/// The plant after replaying `log` from the start, with the parameters in `v`.
+/// The plant of a serialised FMU state whose time is `now_s`, checked: its configuration must
+/// be valid and its time `now_s` (or 0, before the first step).
 ///
 /// # Errors
 ///
-/// A message when the parameters or a logged step are not valid.
-pub fn replay(v: &mut Values, log: Vec<StepRecord>) -> Result<PlantState, String> {
-    let mut state = build(v)?;
-    for &r in &log {
-        apply(&mut state, v, r)?;
+/// A message saying what is wrong.
+pub fn restore(plant: Plant, now_s: f64) -> Result<PlantState, String> {
+    plant
+        .config()
+        .validate()
+        .map_err(|e| format!("the state's plant configuration is not valid: {e}"))?;
+    let t = plant.time_s();
+    if t != 0.0 && t != now_s {
+        return Err(format!(
+            "the state's plant is at {t} s, its communication time is {now_s} s"
+        ));
     }
-    state.log = log;
-    Ok(state)
+    Ok(PlantState { plant })
 }
