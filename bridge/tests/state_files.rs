@@ -9,12 +9,12 @@ use std::path::Path;
 
 use tramline_bridge::mavlink::dialect::*;
 use tramline_bridge::mavlink::params::Params;
-use tramline_core::mission::item::waypoint_items;
 use tramline_bridge::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use tramline_bridge::mavlink::{LinkId, Peer};
 use tramline_bridge::persist::Outcome;
 use tramline_core::autopilot::AutopilotConfig;
 use tramline_core::geo::LatLon;
+use tramline_core::mission::item::waypoint_items;
 
 const HOME: (f64, f64) = (36.94, 30.84);
 const GCS: Peer = Peer {

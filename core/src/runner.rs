@@ -402,19 +402,16 @@ impl MissionRunner {
     /// As [`MissionRunner::new`]; a mission without a home item with a valid position is
     /// refused as an invalid home.
     pub fn for_items(config: RunnerConfig, items: Vec<Item>) -> Result<Self, RunnerError> {
-        let home = items
-            .first()
-            .and_then(Item::lat_lon)
-            .map_or(
-                LatLon {
-                    lat_deg: f64::NAN,
-                    lon_deg: f64::NAN,
-                },
-                |(a, b)| LatLon {
-                    lat_deg: a,
-                    lon_deg: b,
-                },
-            );
+        let home = items.first().and_then(Item::lat_lon).map_or(
+            LatLon {
+                lat_deg: f64::NAN,
+                lon_deg: f64::NAN,
+            },
+            |(a, b)| LatLon {
+                lat_deg: a,
+                lon_deg: b,
+            },
+        );
         let mut r = Self::new(config, home)?;
         r.set_items(items);
         Ok(r)
@@ -578,7 +575,12 @@ impl MissionRunner {
 
     fn leg_radius_factor(&self, purpose: &Purpose) -> f64 {
         match (purpose, self.exec) {
-            (Purpose::Item { seq }, Exec::Nav { seq: s, stop_there, .. }) if *seq == s => {
+            (
+                Purpose::Item { seq },
+                Exec::Nav {
+                    seq: s, stop_there, ..
+                },
+            ) if *seq == s => {
                 if stop_there {
                     0.5
                 } else {
@@ -724,7 +726,11 @@ impl MissionRunner {
         matches!(o.state, AutopilotState::Arrived | AutopilotState::Done)
     }
 
-    fn given_leg_step(&mut self, o: &AutopilotOutput, events: &mut Vec<RunnerEvent>) -> WheelCommand {
+    fn given_leg_step(
+        &mut self,
+        o: &AutopilotOutput,
+        events: &mut Vec<RunnerEvent>,
+    ) -> WheelCommand {
         if Self::arrived(o)
             && let Some(l) = self.leg.as_mut()
             && !l.arrived
@@ -803,9 +809,7 @@ impl MissionRunner {
                     hold_s,
                     stop_there,
                 } => {
-                    let this_leg = self
-                        .leg
-                        .is_some_and(|l| l.purpose == Purpose::Item { seq });
+                    let this_leg = self.leg.is_some_and(|l| l.purpose == Purpose::Item { seq });
                     if this_leg && Self::arrived(o) {
                         self.approach = None;
                         self.reached(seq, target, hold_s, now_s, events);

@@ -20,7 +20,9 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::analysis::{AnalysisError, LineStats, line_stats, signed_xte_m, xte_m};
-use crate::autopilot::{AutopilotConfig, AutopilotError, AutopilotOutput, AutopilotState, WheelCommand};
+use crate::autopilot::{
+    AutopilotConfig, AutopilotError, AutopilotOutput, AutopilotState, WheelCommand,
+};
 use crate::error::{InvalidValue, in_range};
 use crate::geo::{En, EnuFrame, GeoError, LatLon};
 use crate::kinematics::{Pose, WheelSpeeds};
@@ -593,7 +595,9 @@ fn run(
         }
         let truth = plant.truth();
         let gps_local = frame.to_local(gps.position);
-        let (leg_start, leg_end) = out.leg.map_or((En::default(), En::default()), |l| (l.start, l.end));
+        let (leg_start, leg_end) = out
+            .leg
+            .map_or((En::default(), En::default()), |l| (l.start, l.end));
         let xte_true_m = signed_xte_m(truth.position, leg_start, leg_end).unwrap_or(f64::NAN);
         let xte_gps_m = if gps.quality.is_measurement() {
             signed_xte_m(gps_local, leg_start, leg_end).unwrap_or(f64::NAN)

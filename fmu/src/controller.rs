@@ -1,6 +1,8 @@
 //! The controller model: the core's mission runner ([`MissionRunner::step`], the step
-//! `tramline run` and `tramline sim` call) behind the controller's variable table. It drives
-//! the leg its `line_*` inputs give ([`Directive::Leg`]).
+//! `tramline run` and `tramline sim` call) behind the controller's variable table. With
+//! `mission_file` set it drives that whole mission ([`Directive::Mission`], the same execution
+//! as `tramline run`'s AUTO and `tramline sim --mission`); else the leg its `line_*` inputs
+//! give ([`Directive::Leg`]).
 //!
 //! The controller is a sampled-data system with direct feedthrough: its outputs at a
 //! communication point are the autopilot step of the inputs at that point. The state before
@@ -34,6 +36,27 @@ pub struct ControllerState {
     pub runner: MissionRunner,
     /// The leg it drives: start lat, lon, end lat, lon (degrees) and the line number.
     pub leg: ([f64; 4], i32),
+    /// True when it drives the mission of `mission_file` (the `line_*` inputs unused).
+    #[serde(default)]
+    pub mission: bool,
+}
+
+/// The items of the `mission_file` parameter's file.
+///
+/// # Errors
+///
+/// A message naming the file and what is wrong with it.
+fn mission_items(path: &str) -> Result<Vec<tramline_core::mission::item::Item>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("mission_file '{path}': cannot read it: {e}"))?;
+    let items =
+        tramline_core::plan::parse(&text).map_err(|e| format!("mission_file '{path}': {e}"))?;
+    if items.len() < 2 {
+        return Err(format!(
+            "mission_file '{path}': the mission has no item after home"
+        ));
+    }
+    Ok(items)
 }
 
 /// The autopilot configuration the parameters describe.
@@ -147,12 +170,27 @@ fn leg_directive(leg: ([f64; 4], i32), check: bool) -> Result<Directive, String>
 /// A message naming the bad parameter or leg.
 pub fn build(v: &Values) -> Result<ControllerState, String> {
     let leg = leg_inputs(v);
+    let config = RunnerConfig::with_autopilot(config(v)?);
+    let path = v.text(c!("mission_file"));
+    if !path.is_empty() {
+        let items = mission_items(path)?;
+        let runner = MissionRunner::for_items(config, items)
+            .map_err(|e| format!("mission_file '{path}': {e}"))?;
+        return Ok(ControllerState {
+            runner,
+            leg,
+            mission: true,
+        });
+    }
     let Directive::Leg { from, .. } = leg_directive(leg, true)? else {
         return Err("internal: the leg inputs give no leg".into());
     };
-    let runner = MissionRunner::new(RunnerConfig::with_autopilot(config(v)?), from)
-        .map_err(|e| e.to_string())?;
-    Ok(ControllerState { runner, leg })
+    let runner = MissionRunner::new(config, from).map_err(|e| e.to_string())?;
+    Ok(ControllerState {
+        runner,
+        leg,
+        mission: false,
+    })
 }
 
 fn fault_code(f: Option<Fault>) -> i32 {
@@ -181,7 +219,11 @@ pub fn evaluate(
     let mut next = committed.clone();
     let leg = leg_inputs(v);
     // A changed leg replaces the one driven at this step (the runner keeps the filter).
-    let directive = leg_directive(leg, leg != committed.leg)?;
+    let directive = if next.mission {
+        Directive::Mission
+    } else {
+        leg_directive(leg, leg != committed.leg)?
+    };
     next.leg = leg;
     let quality = u8::try_from(v.int(c!("gps_fix_quality")))
         .ok()
@@ -227,6 +269,10 @@ pub fn evaluate(
         v.set_real(c!("distance_to_target_m"), t.distance_to_target_m);
     }
     v.set_int(c!("state"), out.state.code());
+    if next.mission {
+        v.set_int(c!("mission_item"), i32::from(step.current));
+        v.set_bool(c!("mission_complete"), step.complete);
+    }
     v.set_int(c!("fault"), fault_code(out.fault));
     v.set_bool(
         c!("arrived"),

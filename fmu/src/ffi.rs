@@ -87,9 +87,48 @@ pub struct Wrapper {
     pub logger: Logger,
     /// Debug logging on (events are logged); warnings and errors are always logged.
     pub logging_on: bool,
+    /// The texts last returned by a get-String call: their pointers stay valid until the
+    /// next such call or the instance is freed (both standards).
+    pub strings: Vec<CString>,
 }
 
 impl Wrapper {
+    /// Get-String for both standards: each variable's text into `out`, as pointers into
+    /// [`Wrapper::strings`].
+    pub fn get_strings(&mut self, vr: &[u32], out: &mut [*const c_char]) -> Result<c_int, String> {
+        let mut held = Vec::with_capacity(vr.len());
+        for r in vr {
+            held.push(c_string(self.inst.get_text(*r)?));
+        }
+        self.strings = held;
+        for (o, s) in out.iter_mut().zip(&self.strings) {
+            *o = s.as_ptr();
+        }
+        Ok(OK)
+    }
+
+    /// Set-String for both standards: each pointer a NUL-terminated UTF-8 text.
+    ///
+    /// # Safety
+    ///
+    /// Each non-null pointer of `vals` points to a NUL-terminated string.
+    pub unsafe fn set_strings(
+        &mut self,
+        vr: &[u32],
+        vals: &[*const c_char],
+    ) -> Result<c_int, String> {
+        for (r, p) in vr.iter().zip(vals) {
+            if p.is_null() {
+                return Err(format!("the text for value reference {r} is NULL"));
+            }
+            // SAFETY: non-null, NUL-terminated per the contract.
+            let text = unsafe { CStr::from_ptr(*p) }
+                .to_str()
+                .map_err(|_| format!("the text for value reference {r} is not UTF-8"))?;
+            self.inst.set_text(*r, text)?;
+        }
+        Ok(OK)
+    }
     /// Logs `message` with `status` (category from the status).
     pub fn log(&self, status: c_int, message: &str) {
         let category = match status {

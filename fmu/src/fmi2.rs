@@ -122,6 +122,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
             name: CString::new(name).unwrap_or_default(),
             logger,
             logging_on: logging_on != 0,
+            strings: Vec::new(),
         };
         w.event(&format!("instantiated {} ({})", model.identifier(), guid));
         Box::into_raw(Box::new(w)).cast()
@@ -360,50 +361,48 @@ setter!(
     |b: Fmi2Boolean| Value::Boolean(b != 0)
 );
 
-/// `fmi2GetString`: the models have no String variables (any reference is an error).
+/// `fmi2GetString`: the texts of String variables (the controller's `mission_file`); the
+/// pointers stay valid until the next `fmi2GetString` or `fmi2FreeInstance`.
 ///
 /// # Safety
 ///
-/// `c` is NULL or a live instance.
+/// `c` is NULL or a live instance; the arrays hold `nvr` elements.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2GetString(
     c: Component,
-    _vr: *const ValueRef,
+    vr: *const ValueRef,
     nvr: usize,
-    _value: *mut *const c_char,
+    value: *mut *const c_char,
 ) -> c_int {
-    // SAFETY: `c` per the contract.
+    // SAFETY: `c` and the arrays per the contract.
     unsafe {
-        call(c, "fmi2GetString", |_| {
-            if nvr == 0 {
-                Ok(OK)
-            } else {
-                Err("the model has no String variables".into())
-            }
+        call(c, "fmi2GetString", |w| {
+            let vr = slice(vr, nvr, "vr")?;
+            let out = slice_mut(value, nvr, "value")?;
+            w.get_strings(vr, out)
         })
     }
 }
 
-/// `fmi2SetString`: the models have no String variables (any reference is an error).
+/// `fmi2SetString`: sets String variables (the texts are copied).
 ///
 /// # Safety
 ///
-/// `c` is NULL or a live instance.
+/// `c` is NULL or a live instance; the arrays hold `nvr` elements, each a NUL-terminated
+/// string.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn fmi2SetString(
     c: Component,
-    _vr: *const ValueRef,
+    vr: *const ValueRef,
     nvr: usize,
-    _value: *const *const c_char,
+    value: *const *const c_char,
 ) -> c_int {
-    // SAFETY: `c` per the contract.
+    // SAFETY: `c` and the arrays per the contract.
     unsafe {
-        call(c, "fmi2SetString", |_| {
-            if nvr == 0 {
-                Ok(OK)
-            } else {
-                Err("the model has no String variables".into())
-            }
+        call(c, "fmi2SetString", |w| {
+            let vr = slice(vr, nvr, "vr")?;
+            let vals = slice(value, nvr, "value")?;
+            w.set_strings(vr, vals)
         })
     }
 }

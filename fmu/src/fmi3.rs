@@ -92,6 +92,7 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
             name: CString::new(name).unwrap_or_default(),
             logger,
             logging_on,
+            strings: Vec::new(),
         };
         w.event(&format!("instantiated {} ({token})", model.identifier()));
         Box::into_raw(Box::new(w)).cast()
@@ -446,7 +447,6 @@ no_such_type! {
     fmi3GetUInt32, *mut u32, "UInt32";
     fmi3GetInt64, *mut i64, "Int64";
     fmi3GetUInt64, *mut u64, "UInt64";
-    fmi3GetString, *mut *const c_char, "String";
     fmi3SetFloat32, *const f32, "Float32";
     fmi3SetInt8, *const i8, "Int8";
     fmi3SetUInt8, *const u8, "UInt8";
@@ -455,7 +455,55 @@ no_such_type! {
     fmi3SetUInt32, *const u32, "UInt32";
     fmi3SetInt64, *const i64, "Int64";
     fmi3SetUInt64, *const u64, "UInt64";
-    fmi3SetString, *const *const c_char, "String";
+}
+
+/// `fmi3GetString`: the texts of String variables (the controller's `mission_file`); the
+/// pointers stay valid until the next `fmi3GetString` or `fmi3FreeInstance`.
+///
+/// # Safety
+///
+/// `inst` is NULL or a live instance; the arrays hold their counts.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3GetString(
+    inst: Fmi3Instance,
+    vr: *const ValueRef,
+    nvr: usize,
+    values: *mut *const c_char,
+    n_values: usize,
+) -> Status {
+    // SAFETY: per the contract.
+    unsafe {
+        call(inst, "fmi3GetString", |w| {
+            check_counts(nvr, n_values)?;
+            let vr = slice(vr, nvr, "valueReferences")?;
+            let out = slice_mut(values, n_values, "values")?;
+            w.get_strings(vr, out)
+        })
+    }
+}
+
+/// `fmi3SetString`: sets String variables (the texts are copied).
+///
+/// # Safety
+///
+/// `inst` is NULL or a live instance; the arrays hold their counts, each text NUL-terminated.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn fmi3SetString(
+    inst: Fmi3Instance,
+    vr: *const ValueRef,
+    nvr: usize,
+    values: *const *const c_char,
+    n_values: usize,
+) -> Status {
+    // SAFETY: per the contract.
+    unsafe {
+        call(inst, "fmi3SetString", |w| {
+            check_counts(nvr, n_values)?;
+            let vr = slice(vr, nvr, "valueReferences")?;
+            let vals = slice(values, n_values, "values")?;
+            w.set_strings(vr, vals)
+        })
+    }
 }
 
 /// `fmi3GetBinary`: the models have no Binary variables.

@@ -219,6 +219,67 @@ impl Instance {
         Ok(())
     }
 
+    /// Sets the String variable `vr` (as [`Instance::set`] checks a value: the phase, the
+    /// causality, a fixed parameter only before the end of initialisation).
+    pub fn set_text(&mut self, vr: u32, text: &str) -> Res<()> {
+        self.require(
+            "setting a variable",
+            &[
+                Phase::Instantiated,
+                Phase::InitializationMode,
+                Phase::StepComplete,
+            ],
+        )?;
+        let var = self.var(vr)?;
+        if var.start != Value::Text {
+            return Err(format!(
+                "{} is {} (FMI 2) / {} (FMI 3), not String",
+                var.name,
+                var.start.fmi2_type(),
+                var.start.fmi3_type()
+            ));
+        }
+        if var.causality == Causality::Parameter
+            && var.variability == Variability::Fixed
+            && self.phase == Phase::StepComplete
+        {
+            return Err(format!(
+                "{} is a fixed parameter: it cannot be set after initialisation",
+                var.name
+            ));
+        }
+        if let Some(t) = self.values.1.get_mut(vr as usize) {
+            text.clone_into(t);
+        }
+        if matches!(self.phase, Phase::Instantiated | Phase::InitializationMode) {
+            self.sim = None;
+        }
+        Ok(())
+    }
+
+    /// The text of the String variable `vr`.
+    pub fn get_text(&self, vr: u32) -> Res<&str> {
+        self.require(
+            "getting a variable",
+            &[
+                Phase::InitializationMode,
+                Phase::StepComplete,
+                Phase::Terminated,
+                Phase::Error,
+            ],
+        )?;
+        let var = self.var(vr)?;
+        if var.start != Value::Text {
+            return Err(format!(
+                "{} is {} (FMI 2) / {} (FMI 3), not String",
+                var.name,
+                var.start.fmi2_type(),
+                var.start.fmi3_type()
+            ));
+        }
+        Ok(self.values.text(vr as usize))
+    }
+
     /// Variable `vr`'s value (outputs computed for the current time and inputs).
     pub fn get(&mut self, vr: u32) -> Res<Value> {
         self.require(
@@ -382,6 +443,9 @@ impl Instance {
         if s.values.0.len() != self.table().len() {
             return Err("the state has the wrong number of variables".into());
         }
+        let mut s = s;
+        // A state saved before the String variables had texts: empty ones.
+        s.values.1.resize(self.table().len(), String::new());
         let sim = match (self.model, s.controller, s.plant) {
             (Model::Controller, Some(c), None) => Some(Sim::Controller {
                 committed: c,

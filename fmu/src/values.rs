@@ -4,14 +4,23 @@ use serde::{Deserialize, Serialize};
 
 use crate::vars::{Value, Var};
 
-/// Every variable's current value, at the position of its value reference.
+/// Every variable's current value, at the position of its value reference, and the texts of
+/// the String variables (empty for the others).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Values(pub Vec<Value>);
+pub struct Values(pub Vec<Value>, #[serde(default)] pub Vec<String>);
 
 impl Values {
     /// The start values of `table`.
     pub fn new(table: &[Var]) -> Self {
-        Self(table.iter().map(|v| v.start).collect())
+        Self(
+            table.iter().map(|v| v.start).collect(),
+            vec![String::new(); table.len()],
+        )
+    }
+
+    /// The text of the String variable at `i` (empty when `i` is not one).
+    pub fn text(&self, i: usize) -> &str {
+        self.1.get(i).map_or("", String::as_str)
     }
 
     /// The real at `i` (NaN when `i` is not a real: a programming error the tests catch).

@@ -56,8 +56,8 @@ impl Variability {
     }
 }
 
-/// A value of one of the three types the models use (FMI 2 Real, Integer, Boolean; FMI 3
-/// Float64, Int32, Boolean).
+/// A value of one of the types the models use (FMI 2 Real, Integer, Boolean, String; FMI 3
+/// Float64, Int32, Boolean, String).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Value {
     /// A real number.
@@ -66,6 +66,9 @@ pub enum Value {
     Integer(i32),
     /// A boolean.
     Boolean(bool),
+    /// A string: its text is kept beside the values ([`crate::values::Values::text`]); the
+    /// start is the empty string.
+    Text,
 }
 
 impl Value {
@@ -75,6 +78,7 @@ impl Value {
             Self::Real(_) => "Real",
             Self::Integer(_) => "Integer",
             Self::Boolean(_) => "Boolean",
+            Self::Text => "String",
         }
     }
 
@@ -84,6 +88,7 @@ impl Value {
             Self::Real(_) => "Float64",
             Self::Integer(_) => "Int32",
             Self::Boolean(_) => "Boolean",
+            Self::Text => "String",
         }
     }
 
@@ -93,6 +98,7 @@ impl Value {
             Self::Real(x) => format!("{x:?}"),
             Self::Integer(i) => i.to_string(),
             Self::Boolean(b) => b.to_string(),
+            Self::Text => String::new(),
         }
     }
 }
@@ -653,6 +659,30 @@ pub const CONTROLLER: &[Var] = &numbered([
         B(false),
         None,
         "True once the leg's end is reached (state 3 or 4): the master may give the next leg",
+    ),
+    v(
+        "mission_file",
+        Parameter,
+        Fixed,
+        Value::Text,
+        None,
+        "A .plan or QGC WPL 110 mission (path, relative to the host's working directory): when set, the controller drives the whole mission from item 1 with tramline's mission runner, as tramline run's AUTO and tramline sim --mission do, and the line_* inputs are not used; empty: one leg, from the line_* inputs",
+    ),
+    v(
+        "mission_item",
+        Output,
+        Discrete,
+        I(0),
+        None,
+        "The current mission item's sequence number (mission_file mode; 0 in one-leg mode)",
+    ),
+    v(
+        "mission_complete",
+        Output,
+        Discrete,
+        B(false),
+        None,
+        "True from the step at which the mission's last item is done (mission_file mode)",
     ),
 ]);
 

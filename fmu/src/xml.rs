@@ -154,6 +154,15 @@ pub fn model_description(model: Model, version: FmiVersion) -> String {
                     type_attrs(v)
                 );
             }
+            // An FMI 3 String's start is a child element (strings may be arrays).
+            FmiVersion::V3 if v.start == crate::vars::Value::Text => {
+                let _ = writeln!(
+                    x,
+                    "    <String {}>\n      <Start value=\"{}\"/>\n    </String>",
+                    common_attrs(v),
+                    v.start.xml()
+                );
+            }
             FmiVersion::V3 => {
                 let _ = writeln!(
                     x,

@@ -1,6 +1,7 @@
 //! The controller and plant FMUs coupled through the C ABI (FMI 2 and FMI 3) reproduce the
-//! core's reference loop, `run_trial`, bit for bit; two instances do not share state; FMU
-//! states round-trip; wrong calls give Error with a message.
+//! core's reference loops bit for bit: in `mission_file` mode `run_trial` of the mission (as
+//! `tramline sim --mission` drives it), in one-leg mode `run_mission_trial` of that leg; two
+//! instances do not share state; FMU states round-trip; wrong calls give Error with a message.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -9,7 +10,8 @@ use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use tramline_core::geo::LatLon;
 use tramline_core::guide::GuidanceKind;
 use tramline_core::mission::FieldPattern;
-use tramline_core::trial::{TrialConfig, TrialRecord, run_trial};
+use tramline_core::mission::Mission;
+use tramline_core::trial::{TrialConfig, TrialRecord, run_mission_trial, run_trial};
 use tramline_fmu::fmi2::{self, CallbackFunctions};
 use tramline_fmu::fmi3;
 use tramline_fmu::model::Model;
@@ -20,6 +22,8 @@ trait Fmu {
     fn set_real(&mut self, name: &str, v: f64) -> c_int;
     fn set_int(&mut self, name: &str, v: i32) -> c_int;
     fn set_bool(&mut self, name: &str, v: bool) -> c_int;
+    fn set_string(&mut self, name: &str, v: &str) -> c_int;
+    fn string(&mut self, name: &str) -> String;
     fn real(&mut self, name: &str) -> f64;
     fn int(&mut self, name: &str) -> i32;
     fn boolean(&mut self, name: &str) -> bool;
@@ -94,6 +98,21 @@ impl Fmu for V2 {
         let b = c_int::from(v);
         // SAFETY: as above.
         unsafe { fmi2::fmi2SetBoolean(self.c, &r, 1, &b) }
+    }
+    fn set_string(&mut self, name: &str, v: &str) -> c_int {
+        let r = vr(self.model, name);
+        let s = CString::new(v).unwrap();
+        let p = s.as_ptr();
+        // SAFETY: one reference and one NUL-terminated text, living across the call.
+        unsafe { fmi2::fmi2SetString(self.c, &r, 1, &p) }
+    }
+    fn string(&mut self, name: &str) -> String {
+        let r = vr(self.model, name);
+        let mut p: *const c_char = std::ptr::null();
+        // SAFETY: as above; the text stays valid until the next get.
+        assert_eq!(unsafe { fmi2::fmi2GetString(self.c, &r, 1, &mut p) }, 0);
+        // SAFETY: a NUL-terminated text the FMU keeps.
+        unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
     }
     fn real(&mut self, name: &str) -> f64 {
         let r = vr(self.model, name);
@@ -208,6 +227,21 @@ impl Fmu for V3 {
         // SAFETY: as above.
         unsafe { fmi3::fmi3SetBoolean(self.i, &r, 1, &v, 1) }
     }
+    fn set_string(&mut self, name: &str, v: &str) -> c_int {
+        let r = vr(self.model, name);
+        let s = CString::new(v).unwrap();
+        let p = s.as_ptr();
+        // SAFETY: one reference and one NUL-terminated text, living across the call.
+        unsafe { fmi3::fmi3SetString(self.i, &r, 1, &p, 1) }
+    }
+    fn string(&mut self, name: &str) -> String {
+        let r = vr(self.model, name);
+        let mut p: *const c_char = std::ptr::null();
+        // SAFETY: as above; the text stays valid until the next get.
+        assert_eq!(unsafe { fmi3::fmi3GetString(self.i, &r, 1, &mut p, 1) }, 0);
+        // SAFETY: a NUL-terminated text the FMU keeps.
+        unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+    }
     fn real(&mut self, name: &str) -> f64 {
         let r = vr(self.model, name);
         let mut v = f64::NAN;
@@ -252,7 +286,8 @@ fn home() -> LatLon {
     LatLon::new(36.94, 30.84).unwrap()
 }
 
-/// The reference: `run_trial` for one 30 m line (as `tramline sim --lines 1 --seed <seed>`).
+/// The reference of the one-leg mode: one 30 m line driven as a given leg
+/// (`run_mission_trial`, the leg the `line_*` inputs give).
 fn reference(
     seed: u64,
     bearing_deg: f64,
@@ -267,7 +302,8 @@ fn reference(
     // As `tramline sim --guidance NAME` configures it.
     cfg.autopilot = tramline_core::autopilot::AutopilotConfig::for_guidance(guidance);
     let mut records = Vec::new();
-    let result = run_trial(&cfg, |r| records.push(*r)).unwrap();
+    let mission: Mission = cfg.pattern.mission().unwrap();
+    let result = run_mission_trial(&cfg, mission, |r| records.push(*r)).unwrap();
     assert!(result.completed);
     (cfg, records)
 }
@@ -285,7 +321,11 @@ fn setup(cfg: &TrialConfig, ctrl: &mut dyn Fmu, plant: &mut dyn Fmu) {
     }
     assert_eq!(plant.set_real("origin_lat_deg", start.lat_deg), 0);
     assert_eq!(plant.set_real("origin_lon_deg", start.lon_deg), 0);
-    let heading = (cfg.pattern.bearing_deg + cfg.start_heading_offset_deg).rem_euclid(360.0);
+    // Where the reference started: its first leg's bearing (as the autopilot's frame gives it)
+    // turned by the offset.
+    let frame = tramline_core::geo::EnuFrame::new(start).unwrap();
+    let bearing = tramline_core::geo::azimuth_deg(frame.to_local(start), frame.to_local(end));
+    let heading = bearing + cfg.start_heading_offset_deg;
     assert_eq!(plant.set_real("initial_heading_deg", heading), 0);
     assert_eq!(plant.set_int("seed", i32::try_from(cfg.seed).unwrap()), 0);
     assert_eq!(plant.set_int("terrain", 0), 0);
@@ -368,7 +408,7 @@ fn closed_loop_equals_reference(
             assert_eq!(plant.step(t, dt), 0);
         }
     }
-    assert_eq!(ctrl.int("state"), 4, "done");
+    assert_eq!(ctrl.int("state"), 3, "arrived");
     assert!(ctrl.boolean("arrived"));
     let (_, end) = cfg.pattern.line_ends().unwrap()[0];
     let frame = tramline_core::geo::EnuFrame::new(cfg.pattern.line_ends().unwrap()[0].0).unwrap();
@@ -376,6 +416,134 @@ fn closed_loop_equals_reference(
     let d = (plant.real("true_east_m") - e.east_m).hypot(plant.real("true_north_m") - e.north_m);
     assert!(d < 0.2, "stopped {d} m from the end of the line");
     assert!(records.len() > 250, "{} ticks", records.len());
+}
+
+/// A mission of three lines of the paper's field at a bearing of 30°, written as a `.plan`.
+fn mission_plan(
+    dir: &std::path::Path,
+) -> (std::path::PathBuf, Vec<tramline_core::mission::item::Item>) {
+    let items = FieldPattern {
+        lines: 3,
+        length_m: 12.0,
+        bearing_deg: 30.0,
+        ..FieldPattern::paper(LatLon::new(37.2, 31.1).unwrap())
+    }
+    .items()
+    .unwrap();
+    let path = dir.join("three.plan");
+    std::fs::write(&path, tramline_core::plan::to_plan(&items)).unwrap();
+    (path, items)
+}
+
+/// `mission_file` mode: the pair, given only the mission, the plan's home as the plant's
+/// origin, the seed and the law, drives `tramline sim --mission`'s run (`run_trial` of the
+/// items) bit for bit, and reports the mission's items and its end.
+fn mission_mode_equals_run_trial(ctrl: &mut dyn Fmu, plant: &mut dyn Fmu, guidance: GuidanceKind) {
+    static RUN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "tramline-fmu-mission-{}-{}",
+        std::process::id(),
+        RUN.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (path, items) = mission_plan(&dir);
+    let mut cfg = TrialConfig::for_mission(items.clone());
+    cfg.seed = 7;
+    cfg.autopilot = tramline_core::autopilot::AutopilotConfig::for_guidance(guidance);
+    let mut records = Vec::new();
+    assert!(run_trial(&cfg, |r| records.push(*r)).unwrap().completed);
+    let (lat, lon) = items[0].lat_lon().unwrap();
+    assert_eq!(ctrl.set_string("mission_file", path.to_str().unwrap()), 0);
+    let law = i32::try_from(guidance.number()).unwrap();
+    assert_eq!(ctrl.set_int("guidance", law), 0);
+    assert_eq!(plant.set_real("origin_lat_deg", lat), 0);
+    assert_eq!(plant.set_real("origin_lon_deg", lon), 0);
+    assert_eq!(plant.set_int("seed", 7), 0);
+    assert_eq!(ctrl.init(), 0);
+    assert_eq!(plant.init(), 0);
+    assert_eq!(ctrl.string("mission_file"), path.to_str().unwrap());
+    let dt = cfg.control_dt_s;
+    let mut items_seen = Vec::new();
+    for (k, r) in records.iter().enumerate() {
+        let t = k as f64 * dt;
+        exchange(ctrl, plant);
+        assert_eq!(
+            plant.real("true_east_m"),
+            r.truth.position.east_m,
+            "tick {k}"
+        );
+        assert_eq!(
+            plant.real("true_north_m"),
+            r.truth.position.north_m,
+            "tick {k}"
+        );
+        assert_eq!(
+            ctrl.real("left_wheel_speed_mps"),
+            r.output.wheels.left_mps,
+            "tick {k}"
+        );
+        assert_eq!(
+            ctrl.real("right_wheel_speed_mps"),
+            r.output.wheels.right_mps,
+            "tick {k}"
+        );
+        assert_eq!(ctrl.int("mission_item"), i32::from(r.current), "tick {k}");
+        assert_eq!(ctrl.boolean("mission_complete"), r.complete, "tick {k}");
+        if items_seen.last() != Some(&r.current) {
+            items_seen.push(r.current);
+        }
+        if k + 1 < records.len() {
+            assert_eq!(ctrl.step(t, dt), 0);
+            assert_eq!(plant.step(t, dt), 0);
+        }
+    }
+    assert!(ctrl.boolean("mission_complete"));
+    // Item 1 (the first line's start, where the robot stands) is reached at the first step;
+    // then every item in turn, and past the last: complete.
+    assert_eq!(items_seen, (2..=items.len() as u16).collect::<Vec<_>>());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn fmi2_mission_mode_equals_run_trial_bit_for_bit_for_the_papers_law_and_tramlines() {
+    for law in [GuidanceKind::Paper, GuidanceKind::Tramline] {
+        let (mut c, mut p) = (V2::new(Model::Controller), V2::new(Model::Plant));
+        mission_mode_equals_run_trial(&mut c, &mut p, law);
+    }
+}
+
+#[test]
+fn fmi3_mission_mode_equals_run_trial_bit_for_bit() {
+    let (mut c, mut p) = (V3::new(Model::Controller), V3::new(Model::Plant));
+    mission_mode_equals_run_trial(&mut c, &mut p, GuidanceKind::Tramline);
+}
+
+#[test]
+fn a_mission_file_that_does_not_load_is_refused_by_name() {
+    let dir = std::env::temp_dir().join(format!("tramline-fmu-badplan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.plan");
+    std::fs::write(&bad, "{\"fileType\": \"Plan\", \"mission\": {}}").unwrap();
+    for (path, want) in [
+        (bad.to_str().unwrap().to_string(), "plannedHomePosition"),
+        (
+            dir.join("missing.plan").to_str().unwrap().to_string(),
+            "cannot read it",
+        ),
+    ] {
+        let mut c = V3::new(Model::Controller);
+        assert_eq!(c.set_string("mission_file", &path), 0);
+        assert_ne!(c.init(), 0);
+        let said: Vec<&String> = c.log.iter().map(|(_, m)| m).collect();
+        assert!(
+            said.iter().any(|m| m.contains(&path) && m.contains(want)),
+            "{said:?}"
+        );
+    }
+    // A String setter given a real variable is refused by name.
+    let mut c = V3::new(Model::Controller);
+    assert_ne!(c.set_string("deadband_deg", "3"), 0);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]

@@ -11,7 +11,7 @@ use fmi::fmi2::instance::{CoSimulation, Common};
 use fmi::traits::FmiImport;
 use tramline_core::geo::LatLon;
 use tramline_core::mission::FieldPattern;
-use tramline_core::trial::{TrialConfig, run_trial};
+use tramline_core::trial::{TrialConfig, run_mission_trial};
 use tramline_fmu::model::Model;
 use tramline_fmu::package::{CompressedLibrary, fmu_bytes};
 use tramline_fmu::vars::vr_of;
@@ -50,7 +50,13 @@ fn the_fmi_crate_loads_and_steps_the_fmi2_pair_on_run_trials_trajectory() {
     });
     cfg.seed = 13;
     let mut records = Vec::new();
-    assert!(run_trial(&cfg, |r| records.push(*r)).unwrap().completed);
+    // The one-leg mode's reference: the line driven as a given leg.
+    let mission = cfg.pattern.mission().unwrap();
+    assert!(
+        run_mission_trial(&cfg, mission, |r| records.push(*r))
+            .unwrap()
+            .completed
+    );
 
     let dir = tempfile_dir();
     let mut lib = CompressedLibrary::stored(&library()).unwrap();
@@ -78,7 +84,7 @@ fn the_fmi_crate_loads_and_steps_the_fmi2_pair_on_run_trials_trajectory() {
             vr(P, "origin_lon_deg"),
             vr(P, "initial_heading_deg"),
         ],
-        &[start.lat_deg, start.lon_deg, 20.0],
+        &[start.lat_deg, start.lon_deg, records[0].truth.heading_deg],
     )
     .unwrap();
     p.set_integer(&[vr(P, "seed")], &[13]).unwrap();

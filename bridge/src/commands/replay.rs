@@ -15,17 +15,15 @@
 use anyhow::{Context as _, Result};
 use serde::Serialize;
 use tramline_core::angle::{wrap_180, wrap_360};
-use tramline_core::autopilot::{
-    AutopilotConfig, AutopilotInput, AutopilotOutput, AutopilotState,
-};
+use tramline_core::autopilot::{AutopilotConfig, AutopilotInput, AutopilotOutput, AutopilotState};
 use tramline_core::calibrate::{FiveCoefficient, HeadingAzimuth, difference_deg, fit_deviation};
 use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
 use tramline_core::guide::GuidanceKind;
 use tramline_core::kinematics::Pose;
 use tramline_core::mission::Mission;
+use tramline_core::runner::{Directive, MissionRunner, Route, RunnerConfig, RunnerInput};
 use tramline_core::sensors::{CompassReading, GpsFix};
 use tramline_core::sim::{Plant, SimConfig, Terrain};
-use tramline_core::runner::{Directive, MissionRunner, Route, RunnerConfig, RunnerInput};
 use tramline_core::trial::{LineBook, LineTick, TrialConfig};
 
 use crate::cli::ReplayArgs;

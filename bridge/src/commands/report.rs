@@ -8,14 +8,14 @@
 
 use anyhow::{Context as _, Result};
 use tramline_core::analysis::signed_xte_m;
+use tramline_core::autopilot::AutopilotState;
 use tramline_core::autopilot::{AutopilotInput, AutopilotOutput};
 use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
 use tramline_core::kinematics::Pose;
 use tramline_core::mission::{FieldPattern, Leg, Mission};
+use tramline_core::runner::LegOfStep;
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 use tramline_core::sim::Terrain;
-use tramline_core::autopilot::AutopilotState;
-use tramline_core::runner::LegOfStep;
 use tramline_core::trial::{
     LineBook, LineTick, TrialConfig, TrialRecord, TrialResult, driven_legs,
 };
@@ -313,7 +313,10 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
     for t in &ticks {
         book.push(t, |_| Terrain::Smooth)?;
     }
-    if ticks.last().is_some_and(|t| t.state == AutopilotState::Done) {
+    if ticks
+        .last()
+        .is_some_and(|t| t.state == AutopilotState::Done)
+    {
         book.complete();
     }
     let result = book.finish();
@@ -376,7 +379,9 @@ fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<Option<Strin
     };
     let Some(end) = events
         .iter()
-        .find(|e| e.kind == "mission" && e.from == "active" && e.to == "complete" && e.time_s >= start)
+        .find(|e| {
+            e.kind == "mission" && e.from == "active" && e.to == "complete" && e.time_s >= start
+        })
         .map(|e| e.time_s)
     else {
         return Ok(None);

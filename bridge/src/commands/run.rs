@@ -280,7 +280,10 @@ async fn run(
     (specs, trusted, signing): (Vec<LinkSpec>, Vec<bool>, Signing),
     clock: Clock,
     (home, heading): (LatLon, f64),
-    (items, defaults): (Option<Vec<crate::mavlink::mission::Item>>, Option<(PathBuf, String)>),
+    (items, defaults): (
+        Option<Vec<crate::mavlink::mission::Item>>,
+        Option<(PathBuf, String)>,
+    ),
     state_dir: PathBuf,
 ) -> anyhow::Result<()> {
     let base = autopilot_for(robot.as_ref());
@@ -322,11 +325,12 @@ async fn run(
     };
     let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store))?;
     // A log that cannot be started does not keep the robot from running.
-    let flight = start_log(a, robot.as_ref(), &state_dir, &base, (home, heading)).unwrap_or_else(|e| {
-        tracing::error!("no flight log: {e:#}");
-        eprintln!("tramline run: warning: no flight log: {e:#}");
-        None
-    });
+    let flight =
+        start_log(a, robot.as_ref(), &state_dir, &base, (home, heading)).unwrap_or_else(|e| {
+            tracing::error!("no flight log: {e:#}");
+            eprintln!("tramline run: warning: no flight log: {e:#}");
+            None
+        });
     let log = flight
         .as_ref()
         .map_or_else(LogHandle::disabled, FlightLog::handle);

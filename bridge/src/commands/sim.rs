@@ -7,13 +7,13 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use tramline_core::analysis::along_track_m;
 use tramline_core::autopilot::{AutopilotConfig, WheelCommand};
-use tramline_core::runner::{Directive, MissionRunner, RunnerInput};
 use tramline_core::calibrate::{Calibration, fit_five_coefficient, paper_table1};
 use tramline_core::geo::LatLon;
 use tramline_core::guide::GuidanceKind;
 use tramline_core::kinematics::WheelSpeeds;
 use tramline_core::mission::{FieldPattern, Mission, Side};
 use tramline_core::paper;
+use tramline_core::runner::{Directive, MissionRunner, RunnerInput};
 use tramline_core::sensors::{CompassReading, GpsFix};
 use tramline_core::sim::CompassStatus;
 use tramline_core::trial::{

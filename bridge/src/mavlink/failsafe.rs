@@ -557,7 +557,10 @@ impl Vehicle {
             return Some("robot outside the fence".into());
         }
         for it in self.mission.items().iter().skip(1) {
-            if !it.is_nav() || it.command == tramline_core::mission::item::NAV_RETURN_TO_LAUNCH || (it.x, it.y) == (0, 0) {
+            if !it.is_nav()
+                || it.command == tramline_core::mission::item::NAV_RETURN_TO_LAUNCH
+                || (it.x, it.y) == (0, 0)
+            {
                 continue;
             }
             if let Some((a, b)) = it.lat_lon()
@@ -619,9 +622,8 @@ impl Vehicle {
         if self.mode == Mode::Hold {
             return;
         }
-        let ahead = frame.to_geodetic(
-            En::new(0.0, 0.0).offset(e.heading_deg, v * (since + FENCE_LOOKAHEAD_S)),
-        );
+        let ahead = frame
+            .to_geodetic(En::new(0.0, 0.0).offset(e.heading_deg, v * (since + FENCE_LOOKAHEAD_S)));
         let Some(pred_c) = self.fence_clearance(ahead) else {
             return;
         };

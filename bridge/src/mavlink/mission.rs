@@ -159,8 +159,7 @@ impl MavItem for Item {
         if !GLOBAL_FRAMES.contains(&self.frame) && self.frame != FRAME_MISSION {
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
         }
-        if self.command == NAV_WAYPOINT && self.frame == FRAME_MISSION && self.seq != 0
-        {
+        if self.command == NAV_WAYPOINT && self.frame == FRAME_MISSION && self.seq != 0 {
             // A waypoint needs a position (RTL and the DO_ commands do not).
             return Err(MavMissionResult::MAV_MISSION_UNSUPPORTED_FRAME);
         }

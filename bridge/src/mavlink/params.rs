@@ -633,7 +633,8 @@ impl Params {
             let v: f32 = value
                 .parse()
                 .map_err(|_| (k + 1, format!("{name}: '{value}' is not a number")))?;
-            next.set(name, v, base).map_err(|e| (k + 1, e.to_string()))?;
+            next.set(name, v, base)
+                .map_err(|e| (k + 1, e.to_string()))?;
             n += 1;
         }
         *self = next;

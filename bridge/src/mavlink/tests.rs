@@ -9,13 +9,13 @@ use tramline_core::sim::SimConfig;
 
 use super::dialect::*;
 use super::mission::Item;
-use super::params::Params;
-use tramline_core::mission::item::waypoint_items;
 use super::mission::MavItem as _;
+use super::params::Params;
 use super::vehicle::{Mode, Now, Vehicle, VehicleConfig};
 use super::{Dest, LinkId, Out, Peer};
 use crate::devices::{CompassSource, GpsSource, MotorSink};
 use crate::sitl::Sitl;
+use tramline_core::mission::item::waypoint_items;
 
 const HOME: (f64, f64) = (36.94, 30.84);
 const GCS: Peer = Peer {

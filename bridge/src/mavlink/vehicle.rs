@@ -20,9 +20,7 @@ use tramline_core::geo::LatLon;
 use tramline_core::kinematics::WheelSpeeds;
 use tramline_core::mission::Mission;
 use tramline_core::mission::item::NAV_WAYPOINT;
-use tramline_core::runner::{
-    Directive, MissionRunner, RunnerEvent, RunnerInput, RunnerOutput,
-};
+use tramline_core::runner::{Directive, MissionRunner, RunnerEvent, RunnerInput, RunnerOutput};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 
 use super::dialect::{
@@ -651,10 +649,8 @@ impl Vehicle {
             let home_only;
             let items = if self.mission.items().is_empty() {
                 let home = self.home();
-                home_only = tramline_core::mission::item::waypoint_items(
-                    (home.lat_deg, home.lon_deg),
-                    &[],
-                );
+                home_only =
+                    tramline_core::mission::item::waypoint_items((home.lat_deg, home.lon_deg), &[]);
                 &home_only[..]
             } else {
                 self.mission.items()

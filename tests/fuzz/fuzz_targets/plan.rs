@@ -5,7 +5,8 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use tramline_bridge::mavlink::failsafe::Zone;
+use tramline_bridge::mavlink::mission::MavItem as _;
+use tramline_core::fence::Zone;
 use tramline_bridge::mavlink::plan::{
     fence_from_items, fence_to_items, parse_fence, parse_plan, to_plan, to_plan_with_fence,
 };

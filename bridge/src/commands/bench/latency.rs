@@ -38,9 +38,9 @@ use crate::devices::{CompassSource, GpsSource, MotorSink};
 use crate::mavlink::dialect::MavCmd;
 use crate::mavlink::link::Router;
 use crate::mavlink::params::Params;
-use tramline_core::mission::item::waypoint_items;
 use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use crate::mavlink::{Dest, Out};
+use tramline_core::mission::item::waypoint_items;
 
 /// How long a tick waits for the samples (as `tramline run`).
 const SAMPLE_WAIT: Duration = Duration::from_millis(50);
