@@ -147,7 +147,7 @@ fn the_fmi_crate_loads_and_steps_the_fmi2_pair_on_run_trials_trajectory() {
     assert_eq!(max_diff, 0.0, "the fmi crate's run differs from run_trial");
     let mut state = [0];
     c.get_integer(&[vr(C, "state")], &mut state).unwrap();
-    assert_eq!(state[0], 4, "done");
+    assert_eq!(state[0], 3, "arrived at the end of the leg");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
