@@ -58,6 +58,11 @@ impl Sitl {
     pub fn truth(&self) -> LatLon {
         self.plant.frame().to_geodetic(self.plant.truth().position)
     }
+
+    /// The plant (its true pose, its frame).
+    pub fn plant(&self) -> &Plant {
+        &self.plant
+    }
 }
 
 impl GpsSource for Sitl {

@@ -1,23 +1,30 @@
 #!/usr/bin/env python3
 """Wire the FMI 3.0 controller and plant into one container FMU with fmpy.container_fmu, so
-that a plain `fmpy simulate` runs the closed loop:
+that a plain `fmpy simulate` runs a whole mission in closed loop:
 
     cargo run --release -p tramline-fmu
-    target/pyenv/bin/python fmu/examples/container.py          # target/fmu/tramline_closed_loop_fmi3.fmu
-    target/pyenv/bin/fmpy simulate target/fmu/tramline_closed_loop_fmi3.fmu --stop-time 40 \\
-        --output-interval 0.1 --output-variables plant.true_east_m plant.true_north_m controller.state
+    cargo run --release -- mission field --lines 4 --out field.plan
+    target/pyenv/bin/python fmu/examples/container.py --mission field.plan
+    target/pyenv/bin/fmpy simulate target/fmu/tramline_closed_loop_fmi3.fmu --stop-time 200 \\
+        --output-interval 0.1 --output-variables plant.true_east_m plant.true_north_m \\
+        controller.mission_item controller.mission_complete
 
 Each plant sensor output feeds the controller input of the same name and the controller's
 wheel speeds feed the plant; the container applies the connections and then steps both, which
-is `tramline sim`'s loop (tests/python/test_fmu_container.py checks the trajectory). The leg,
-the plant's start and the seed are the container's parameters; the true pose, the GPS fix and
-the controller's state, wheel command and cross-track error are its outputs.
+is `tramline sim`'s loop (tests/python/test_fmu_container.py checks the trajectory against
+`tramline sim --mission`). With --mission the container's defaults are that mission (the
+controller's `mission_file`, an absolute path) and its home as the plant's origin, so the
+simulation needs no start values; without it the controller drives the one leg its `line_*`
+parameters give. The seed, the law and the plant's start are parameters too; the true pose,
+the GPS fix and the controller's state, item, wheel command and cross-track error are its
+outputs.
 
 The FMI 2.0 pair cannot be wired this way with fmpy 0.3.32: its container writer labels FMI 2
 connections "Real", which the container binary does not accept.
 """
 
 import argparse
+import json
 import shutil
 import sys
 import tempfile
@@ -42,20 +49,38 @@ from tramline_master import COMMANDS, SENSORS  # noqa: E402
 ROOT = Path(__file__).resolve().parents[2]
 
 PARAMETERS = {
-    "controller": ["line_start_lat_deg", "line_start_lon_deg", "line_end_lat_deg",
-                   "line_end_lon_deg", "cruise_speed_mps", "calibration"],
+    "controller": ["mission_file", "guidance", "line_start_lat_deg", "line_start_lon_deg",
+                   "line_end_lat_deg", "line_end_lon_deg", "cruise_speed_mps", "calibration"],
     "plant": ["origin_lat_deg", "origin_lon_deg", "initial_heading_deg", "seed", "terrain"],
 }
 OUTPUTS = {
     "plant": ["true_east_m", "true_north_m", "true_heading_deg", "true_lat_deg", "true_lon_deg",
               "gps_lat_deg", "gps_lon_deg"],
-    "controller": ["state", "arrived", "left_wheel_speed_mps", "right_wheel_speed_mps",
+    "controller": ["state", "arrived", "mission_item", "mission_complete",
+                   "left_wheel_speed_mps", "right_wheel_speed_mps",
                    "xte_m", "distance_to_target_m", "est_heading_deg"],
 }
 
 
-def build(fmu_dir, out):
-    """Writes the container FMU of the FMI 3 pair in `fmu_dir` to `out`."""
+def mission_home(path):
+    """The home (item 0) of a .plan or QGC WPL 110 file, to 1e-7 degree as items carry it."""
+    text = Path(path).read_text()
+    if text.lstrip().startswith("{"):
+        lat, lon = json.loads(text)["mission"]["plannedHomePosition"][:2]
+    else:
+        row = text.splitlines()[1].split()
+        lat, lon = float(row[8]), float(row[9])
+    return float(f"{round(lat * 1e7) * 1e-7:.7f}"), float(f"{round(lon * 1e7) * 1e-7:.7f}")
+
+
+def build(fmu_dir, out, mission=None):
+    """Writes the container FMU of the FMI 3 pair in `fmu_dir` to `out`; with `mission` (a
+    .plan or WPL file) its defaults drive that mission from its home."""
+    starts = {}
+    if mission is not None:
+        lat, lon = mission_home(mission)
+        starts = {("controller", "mission_file"): str(Path(mission).resolve()),
+                  ("plant", "origin_lat_deg"): lat, ("plant", "origin_lon_deg"): lon}
     comps, vars_of = {}, {}
     for name in ("controller", "plant"):
         path = Path(fmu_dir) / f"tramline_{name}_fmi3.fmu"
@@ -82,7 +107,8 @@ def build(fmu_dir, out):
         for n in names:
             src = vars_of[comp_name][n]
             mv = ModelVariable(name=f"{comp_name}.{n}", type=src.type, causality="parameter",
-                               variability="fixed", initial="exact", start=src.start,
+                               variability="fixed", initial="exact",
+                               start=starts.get((comp_name, n), src.start),
                                description=src.description)
             md.modelVariables.append(mv)
             mappings[mv] = [(comps[comp_name], src)]
@@ -110,11 +136,13 @@ def build(fmu_dir, out):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu-dir", type=Path, default=ROOT / "target" / "fmu")
+    ap.add_argument("--mission", type=Path, default=None,
+                    help="a .plan or QGC WPL 110 mission the container drives by default")
     ap.add_argument("--out", type=Path, default=None,
                     help="the container FMU [default: FMU_DIR/tramline_closed_loop_fmi3.fmu]")
     args = ap.parse_args()
     out = args.out or args.fmu_dir / "tramline_closed_loop_fmi3.fmu"
-    print(build(args.fmu_dir, out))
+    print(build(args.fmu_dir, out, args.mission))
 
 
 if __name__ == "__main__":

@@ -1,23 +1,30 @@
 #!/usr/bin/env python3
-"""Drive the paper's 18-line field pattern with the Tramline FMUs coupled in fmpy, and write
-the same report.json as `tramline sim` (config, lines[], summary).
+"""Drive the paper's 18-line field (or any mission, --mission FILE) with the Tramline FMUs
+coupled in fmpy, and write the same report.json as `tramline sim` (config, lines[], summary,
+with summary.command_digest).
 
     cargo run --release -p tramline-fmu              # writes target/fmu/*.fmu
     target/pyenv/bin/python fmu/examples/field.py    # or any Python with fmpy 0.3.32
+    target/pyenv/bin/python fmu/examples/field.py --mission my.plan --guidance tramline
 
-The master gives the controller one leg at a time (line 1, the hop to line 2, line 2, …),
-moves the plant onto smoother ground from line 10 as the paper's trial did, and records the
-true and GPS positions of every tick. Each line's statistics (the paper's Table 2 columns)
-are computed in the field's local plane with `tramline sim`'s definitions, so the report
-can be compared with `tramline sim --json` number for number.
+The controller drives the whole mission itself (its `mission_file` parameter: the field is the
+plan `tramline mission field` writes, the mission `tramline sim` drives); the master only
+couples the pair, sets the plant's origin to the mission's home, the seed and the law, moves
+the plant onto smoother ground from line 10 as the paper's trial did (field only), and records
+the true and GPS positions of every tick. Each line's statistics (the paper's Table 2 columns)
+are computed with `tramline sim`'s definitions from the controller's own leg outputs, so the
+report equals `tramline sim --json`'s (and `tramline sim --mission FILE`'s) number for number,
+and its command digest is the same.
 
 With --fmi 3 the FMI 3.0 FMUs are used (FMU3Slave).
 """
 
 import argparse
 import csv
+import hashlib
 import json
 import math
+import struct
 import subprocess
 import sys
 import time
@@ -25,7 +32,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from tramline_master import Fmu, drive_leg, set_leg  # noqa: E402
+from tramline_master import Fmu, exchange  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -82,24 +89,28 @@ class Enu:
         return lat, lon
 
 
-def offset(p, azimuth_deg, d):
-    a = math.radians(azimuth_deg)
-    return (p[0] + d * math.sin(a), p[1] + d * math.cos(a))
+def is_paper_field(lines):
+    """True when `lines` (local (start, end) pairs in driving order) are the paper's field, as
+    `tramline report` and `tramline sim` decide it: at most 18 lines of 30 m (within 1 m), each
+    next one 0.70 m (within 0.10 m) from the last and driven the other way."""
+    if not lines or len(lines) > 18:
+        return False
 
+    def unit(l):
+        (ae, an), (be, bn) = l
+        d = math.hypot(be - ae, bn - an)
+        return ((be - ae) / d, (bn - an) / d)
 
-def legs(args, frame):
-    """Line 1, hop, line 2, …: (start, end) in the local frame and lat/lon, line number (0 = hop)."""
-    ends = []
-    for k in range(args.lines):
-        a = offset((0.0, 0.0), args.bearing + 90.0, k * args.spacing)
-        b = offset(a, args.bearing, args.length)
-        ends.append((a, b) if k % 2 == 0 else (b, a))
-    out = []
-    for k, (s, e) in enumerate(ends):
-        if k > 0:
-            out.append((ends[k - 1][1], s, 0))
-        out.append((s, e, k + 1))
-    return [(s, e, frame.to_geodetic(*s), frame.to_geodetic(*e), n) for s, e, n in out]
+    if any(abs(math.hypot(b[0] - a[0], b[1] - a[1]) - 30.0) > 1.0 for a, b in lines):
+        return False
+    for l0, l1 in zip(lines, lines[1:]):
+        u, v = unit(l0), unit(l1)
+        (s0e, s0n), (e0e, e0n) = l0
+        de, dn = e0e - s0e, e0n - s0n
+        apart = abs((dn * (l1[0][0] - s0e) - de * (l1[0][1] - s0n)) / math.hypot(de, dn))
+        if not (u[0] * v[0] + u[1] * v[1] < -0.99 and abs(apart - 0.70) <= 0.10):
+            return False
+    return True
 
 
 def line_stats(points, start, end):
@@ -139,10 +150,15 @@ def line_stats(points, start, end):
     }
 
 
+GUIDANCE = {"paper": 0, "pure-pursuit": 1, "stanley": 2, "tramline": 3}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmu-dir", type=Path, default=ROOT / "target" / "fmu")
     ap.add_argument("--fmi", choices=["2", "3"], default="2")
+    ap.add_argument("--mission", type=Path, default=None,
+                    help="a .plan or QGC WPL 110 mission instead of the paper's field (as tramline sim --mission)")
     ap.add_argument("--lines", type=int, default=18)
     ap.add_argument("--length", type=float, default=30.0)
     ap.add_argument("--spacing", type=float, default=0.70)
@@ -150,102 +166,136 @@ def main():
     ap.add_argument("--bearing", type=float, default=0.0)
     ap.add_argument("--home", default="36.94,30.84")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--terrain", choices=["paper", "rough", "smooth"], default="paper")
+    ap.add_argument("--guidance", choices=list(GUIDANCE), default="paper")
+    ap.add_argument("--terrain", choices=["paper", "rough", "smooth"], default=None,
+                    help="default: paper for the field, rough for a --mission")
     ap.add_argument("--calibration", choices=["paper-offset", "five-coefficient", "none"],
                     default="paper-offset")
     ap.add_argument("--tramline", type=Path, default=None,
-                    help="the tramline program, for --calibration five-coefficient (default: target/release or target/debug)")
+                    help="the tramline program, which writes the field's plan (default: target/release or target/debug)")
     ap.add_argument("--out", type=Path, default=Path("out/fmu-field"))
     args = ap.parse_args()
+    terrain = args.terrain or ("rough" if args.mission else "paper")
+    if args.mission and terrain == "paper":
+        sys.exit("--terrain paper is the paper's field's; a --mission is driven on one ground: rough or smooth")
 
     tramline = args.tramline or next(
         (p for p in (ROOT / "target" / "release" / "tramline", ROOT / "target" / "debug" / "tramline")
          if p.exists()), None)
-    if tramline is None and args.calibration == "five-coefficient":
-        sys.exit("the tramline program fits the five coefficients: cargo build --release, or --tramline PATH")
+    args.out.mkdir(parents=True, exist_ok=True)
+    if args.mission:
+        plan = args.mission
+    else:
+        # The field as `tramline sim` drives it: the mission `tramline mission field` writes.
+        if tramline is None:
+            sys.exit("the tramline program writes the field's plan: cargo build --release, or --tramline PATH")
+        plan = args.out / "field.plan"
+        subprocess.run([str(tramline), "mission", "field", "--lines", str(args.lines),
+                        "--length", str(args.length), "--spacing", str(args.spacing),
+                        "--bearing", str(args.bearing), "--home", args.home, "--out", str(plan)],
+                       check=True, capture_output=True)
+    home = json.loads(plan.read_text())["mission"]["plannedHomePosition"] if plan.suffix == ".plan" else None
+    if home is None:
+        # QGC WPL 110: row 0 is home.
+        row = plan.read_text().splitlines()[1].split()
+        home = [float(row[8]), float(row[9])]
+    # The items carry positions to 1e-7 degree, as the mission runner reads them.
+    lat0, lon0 = round(home[0] * 1e7) * 1e-7, round(home[1] * 1e7) * 1e-7
+    lat0, lon0 = float(f"{lat0:.7f}"), float(f"{lon0:.7f}")
 
-    lat0, lon0 = (float(x) for x in args.home.split(","))
-    frame = Enu(lat0, lon0)
-    plan = legs(args, frame)
     suffix = "_fmi3" if args.fmi == "3" else ""
     ctrl = Fmu(args.fmu_dir / f"tramline_controller{suffix}.fmu", name="controller")
     plant = Fmu(args.fmu_dir / f"tramline_plant{suffix}.fmu", name="plant")
     dt = 0.1  # the DefaultExperiment step: the paper's 10 Hz
 
     def terrain_of(line):
-        if args.terrain == "paper":
+        if terrain == "paper":
             return 0 if line <= 9 else 1
-        return 0 if args.terrain == "rough" else 1
+        return 0 if terrain == "rough" else 1
 
-    _, _, start_ll, end_ll, _ = plan[0]
-    set_leg(ctrl, start_ll, end_ll, 1)
+    ctrl.set_string("mission_file", str(plan.resolve()))
+    ctrl.set("guidance", GUIDANCE[args.guidance])
     ctrl.set("cruise_speed_mps", args.speed)
     ctrl.set("calibration", {"paper-offset": 0, "five-coefficient": 1, "none": 2}[args.calibration])
     if args.calibration == "five-coefficient":
+        if tramline is None:
+            sys.exit("the tramline program fits the five coefficients: cargo build --release, or --tramline PATH")
         # The 5-coefficient fit of the paper's Table 1 (`tramline calibrate core/data/paper_table1_calibration.csv`).
         fit = json.loads(subprocess.run(
             [str(tramline), "calibrate", str(ROOT / "core" / "data" / "paper_table1_calibration.csv"), "--json"],
             check=True, capture_output=True, text=True).stdout)["five_coefficient"]
         for k in "abcde":
             ctrl.set(f"compass_deviation_{k}_deg", fit[f"{k}_deg"])
-    plant.set("origin_lat_deg", start_ll[0])
-    plant.set("origin_lon_deg", start_ll[1])
-    plant.set("initial_heading_deg", (args.bearing + 20.0) % 360.0)
+    # The plant starts at the mission's home: the field at 20° off its first line, as
+    # `tramline sim` starts it; a mission facing 20°, the plant's own start.
+    plant.set("origin_lat_deg", lat0)
+    plant.set("origin_lon_deg", lon0)
+    plant.set("initial_heading_deg", (0.0 if args.mission else args.bearing) + 20.0)
     plant.set("seed", args.seed)
     plant.set("terrain", terrain_of(1))
     ctrl.init()
     plant.init()
 
-    # The plant's frame is centred on the first line's start, as the controller's.
-    pframe = Enu(*start_ll)
+    # The plant's frame and the controller's are both centred on home.
+    pframe = Enu(lat0, lon0)
     wall = time.perf_counter()
-    tick, faults, lines = 0, 0, []
-    for s, e, s_ll, e_ll, number in plan:
-        if number:
-            plant.set("terrain", terrain_of(number))
-        set_leg(ctrl, s_ll, e_ll, number)
-        truth, fixes, started = [], [], [None]
-
-        def on_tick(k, t):
-            nonlocal faults
-            state = ctrl.get("state")
-            faults += state == 5
-            if state in (1, 2, 3):
-                if started[0] is None:
-                    started[0] = t
-                truth.append((plant.get("true_east_m"), plant.get("true_north_m")))
-                if plant.get("gps_fix_quality") in (1, 2, 3, 4, 5, 8):
-                    fixes.append(pframe.to_local(plant.get("gps_lat_deg"), plant.get("gps_lon_deg")))
-            if state == 3:
-                started.append(t)  # the arrival tick closes the line
-
-        tick = drive_leg(ctrl, plant, tick, dt, 20000, on_tick)
-        if not number:
-            continue
-        # The leg in the plant's frame (centred on the first line's start).
-        ls, le_ = pframe.to_local(*s_ll), pframe.to_local(*e_ll)
-        entry = line_stats(truth, ls, le_)
-        line = {"line": number, **entry, "duration_s": started[-1] - started[0],
-                "terrain": "rough" if terrain_of(number) == 0 else "smooth"}
-        if len(fixes) >= 3:
-            line["gps"] = line_stats(fixes, ls, le_)
-        lines.append(line)
-        print(f"line {number:2}: mean |XTE| {entry['mean_xte_cm']:5.2f} cm, max {entry['max_xte_cm']:5.2f} cm, "
-              f"R² {entry['r2']:.3f}, {entry['n']} points", flush=True)
+    digest = hashlib.sha256()
+    lines, driven, faults, open_line = [], [], 0, None
+    tick = 0
+    while True:
+        t = tick * dt
+        exchange(ctrl, plant)
+        state = ctrl.get("state")
+        faults += state == 5
+        left, right = ctrl.get("left_wheel_speed_mps"), ctrl.get("right_wheel_speed_mps")
+        digest.update(struct.pack("<dd", left, right))
+        # The line bookkeeping of `tramline sim`: a line's points are its leg's ticks from the
+        # in-place turn to the arrival; the arrival tick closes it.
+        number, line = ctrl.get("leg_number"), ctrl.get("leg_line")
+        if line > 0 and state not in (0, 4):
+            if open_line is None or open_line["leg"] != number:
+                leg = ((ctrl.get("leg_start_east_m"), ctrl.get("leg_start_north_m")),
+                       (ctrl.get("leg_end_east_m"), ctrl.get("leg_end_north_m")))
+                open_line = {"line": line, "leg": number, "start_s": t, "truth": [], "fixes": [],
+                             "ends": leg}
+                plant.set("terrain", terrain_of(line))
+            open_line["truth"].append((plant.get("true_east_m"), plant.get("true_north_m")))
+            if plant.get("gps_fix_quality") in (1, 2, 3, 4, 5, 8):
+                open_line["fixes"].append(pframe.to_local(plant.get("gps_lat_deg"), plant.get("gps_lon_deg")))
+        if state in (3, 4) and open_line is not None:
+            o, open_line = open_line, None
+            entry = line_stats(o["truth"], *o["ends"])
+            rec = {"line": o["line"], **entry, "duration_s": t - o["start_s"],
+                   "terrain": "rough" if terrain_of(o["line"]) == 0 else "smooth"}
+            if len(o["fixes"]) >= 3:
+                rec["gps"] = line_stats(o["fixes"], *o["ends"])
+            lines.append(rec)
+            driven.append(o["ends"])
+            print(f"line {o['line']:2}: mean |XTE| {entry['mean_xte_cm']:5.2f} cm, max {entry['max_xte_cm']:5.2f} cm, "
+                  f"R² {entry['r2']:.3f}, {entry['n']} points", flush=True)
+        if ctrl.get("mission_complete"):
+            break
+        if t >= 7200.0:
+            break
+        ctrl.step(t, dt)
+        plant.step(t, dt)
+        tick += 1
     wall = time.perf_counter() - wall
+    complete = bool(ctrl.get("mission_complete"))
     east, north = plant.get("true_east_m"), plant.get("true_north_m")
-    last_end = plan[-1][1]
-    le = pframe.to_local(*frame.to_geodetic(*last_end))
+    last_end = (ctrl.get("leg_end_east_m"), ctrl.get("leg_end_north_m"))
     mean = lambda xs: sum(xs) / len(xs) if xs else 0.0  # noqa: E731
     report = {
         "config": {
             "fmu": {"fmi": args.fmi, "dir": str(args.fmu_dir), "wall_time_s": wall},
-            "pattern": {"start": {"lat_deg": lat0, "lon_deg": lon0}, "bearing_deg": args.bearing,
-                        "lines": args.lines, "length_m": args.length, "spacing_m": args.spacing,
-                        "side": "right"},
-            "seed": args.seed, "control_dt_s": dt, "terrain": args.terrain,
-            "start_heading_offset_deg": 20.0,
-            "autopilot": {v: ctrl.get(v) for v in ctrl.vars if ctrl.vars[v].causality == "parameter"},
+            "mission": str(plan),
+            "pattern": None if args.mission else {
+                "start": {"lat_deg": lat0, "lon_deg": lon0}, "bearing_deg": args.bearing,
+                "lines": args.lines, "length_m": args.length, "spacing_m": args.spacing,
+                "side": "right"},
+            "seed": args.seed, "control_dt_s": dt, "terrain": terrain, "guidance": args.guidance,
+            "autopilot": {v: ctrl.get(v) for v in ctrl.vars
+                          if ctrl.vars[v].causality == "parameter" and v != "mission_file"},
             "sim": {v: plant.get(v) for v in plant.vars if plant.vars[v].causality == "parameter"},
         },
         "lines": lines,
@@ -258,19 +308,21 @@ def main():
             "max_xte_cm": max((l["max_xte_cm"] for l in lines), default=0.0),
             "total_points": sum(l["n"] for l in lines),
             "duration_s": tick * dt,
-            "completed": len(lines) == args.lines,
+            "completed": complete,
             "lines_completed": len(lines),
-            "final_distance_to_target_m": math.hypot(east - le[0], north - le[1]),
+            "final_distance_to_target_m": math.hypot(east - last_end[0], north - last_end[1]),
             "fault_ticks": faults,
-            "paper": {"mean_of_means_cm": 4.14, "mean_r2": 0.990},
+            **({"paper": {"mean_of_means_cm": 4.14, "mean_r2": 0.990}} if is_paper_field(driven) else {}),
+            # SHA-256 of every step's left then right command, f64 little-endian (16 bytes a
+            # step), from t = 0 to the step the mission completed: `tramline sim`'s digest.
+            "command_digest": digest.hexdigest(),
         },
     }
-    args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
     s = report["summary"]
     print(f"{s['lines_completed']} lines in {s['duration_s']:.1f} s simulated ({wall:.1f} s wall): "
-          f"mean of means {s['mean_of_means_cm']:.2f} cm (paper 4.14), mean R² {s['mean_r2']:.3f} (paper 0.990); "
-          f"{args.out / 'report.json'}")
+          f"mean of means {s['mean_of_means_cm']:.2f} cm, mean R² {s['mean_r2']:.3f}; "
+          f"command digest {s['command_digest'][:16]}…; {args.out / 'report.json'}")
     ctrl.close()
     plant.close()
 

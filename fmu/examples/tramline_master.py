@@ -94,6 +94,15 @@ class Fmu:
         else:
             f.setBoolean(vr, [bool(value)])
 
+    def set_string(self, name, value):
+        """Sets a String variable (the controller's `mission_file`)."""
+        self.fmu.setString([self.vars[name].valueReference], [value])
+
+    def get_string(self, name):
+        """The text of a String variable."""
+        v = self.fmu.getString([self.vars[name].valueReference])[0]
+        return v.decode("utf-8") if isinstance(v, bytes) else v
+
     def get(self, name):
         vr = [self.vars[name].valueReference]
         kind, f = self._kind(name), self.fmu

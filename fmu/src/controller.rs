@@ -269,6 +269,20 @@ pub fn evaluate(
         v.set_real(c!("distance_to_target_m"), t.distance_to_target_m);
     }
     v.set_int(c!("state"), out.state.code());
+    if let Some(l) = step.leg {
+        v.set_int(
+            c!("leg_number"),
+            i32::try_from(l.number).unwrap_or(i32::MAX),
+        );
+        v.set_int(
+            c!("leg_line"),
+            l.line.and_then(|n| i32::try_from(n).ok()).unwrap_or(0),
+        );
+        v.set_real(c!("leg_start_east_m"), l.start.east_m);
+        v.set_real(c!("leg_start_north_m"), l.start.north_m);
+        v.set_real(c!("leg_end_east_m"), l.end.east_m);
+        v.set_real(c!("leg_end_north_m"), l.end.north_m);
+    }
     if next.mission {
         v.set_int(c!("mission_item"), i32::from(step.current));
         v.set_bool(c!("mission_complete"), step.complete);

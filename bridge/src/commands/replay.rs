@@ -72,6 +72,26 @@ fn apply(ap: &mut Option<MissionRunner>, msg: &serde_json::Value) -> Result<()> 
     Ok(())
 }
 
+/// The mission runner as the log's first `/autopilot/state` gives it (`None` without one).
+///
+/// # Errors
+///
+/// A state that does not decode.
+pub fn first_state(log: &LogFile) -> Result<Option<MissionRunner>> {
+    let Some(m) = log
+        .messages
+        .iter()
+        .find(|m| m.topic == Topic::AutopilotState.name())
+    else {
+        return Ok(None);
+    };
+    let v: serde_json::Value = serde_json::from_slice(&m.data)
+        .with_context(|| format!("/autopilot/state #{}", m.sequence))?;
+    let mut r = None;
+    apply(&mut r, &v)?;
+    Ok(r)
+}
+
 /// Replays `log`; `change` (if any) replaces the configuration wherever the log sets it.
 ///
 /// # Errors

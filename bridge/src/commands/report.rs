@@ -8,7 +8,6 @@
 
 use anyhow::{Context as _, Result};
 use tramline_core::analysis::signed_xte_m;
-use tramline_core::autopilot::AutopilotState;
 use tramline_core::autopilot::{AutopilotInput, AutopilotOutput};
 use tramline_core::geo::{En, EnuFrame, LatLon, distance_m};
 use tramline_core::kinematics::Pose;
@@ -161,6 +160,7 @@ fn sim(log: &LogFile, conf: &serde_json::Value) -> Result<FromLog> {
     };
     let mut report = Report::from_trial(config, &result);
     report.summary.command_digest = Some(crate::commands::sim::command_digest(&records));
+    crate::commands::sim::paper_only_on_its_field(&mut report, &records);
     let title = crate::commands::sim::title(&cfg, &report);
     Ok(FromLog {
         report,
@@ -176,12 +176,24 @@ struct GuidanceMsg {
     time_s: f64,
     leg_start: Option<LatLon>,
     leg_end: Option<LatLon>,
+    #[serde(default)]
+    leg: Option<LegOfStep>,
 }
 
 #[derive(serde::Deserialize)]
 struct EstimateMsg {
     time_s: f64,
     position: LatLon,
+}
+
+#[derive(serde::Deserialize)]
+struct TruthMsg {
+    time_s: f64,
+    east_m: f64,
+    north_m: f64,
+    heading_deg: f64,
+    lat_deg: f64,
+    lon_deg: f64,
 }
 
 fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
@@ -191,48 +203,108 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
     if outputs.is_empty() {
         anyhow::bail!("the log has no autopilot steps (/autopilot/output)");
     }
-    // The legs in the order driven; the frame at the first one's start.
-    let mut legs: Vec<(LatLon, LatLon)> = Vec::new();
-    let mut leg_of_step = Vec::with_capacity(outputs.len());
-    for (i, o) in outputs.iter().enumerate() {
-        let g = guidance.get(i).filter(|g| g.time_s == o.time_s);
-        let leg = g.and_then(|g| g.leg_start.zip(g.leg_end));
-        if let Some(l) = leg
-            && legs.last() != Some(&l)
-        {
-            legs.push(l);
-        }
-        leg_of_step.push(leg.map(|_| legs.len() - 1));
-    }
-    let origin = legs
-        .first()
-        .map(|l| l.0)
+    // The autopilot's frame, as the run's mission runner had it (else the first leg's start).
+    let runner = crate::commands::replay::first_state(log)?;
+    // The legs in the order driven, each exactly as the runner drove it when the log has them
+    // (local frame), else from their logged latitudes and longitudes.
+    let origin = runner
+        .as_ref()
+        .map(|r| r.autopilot().frame().origin())
+        .or_else(|| guidance.iter().find_map(|g| g.leg_start))
         .context("the log's guidance has no legs")?;
     let frame = EnuFrame::new(origin)?;
-    let mut numbered = Vec::with_capacity(legs.len());
-    let mut n = 0u32;
-    for (a, b) in &legs {
-        let line = (distance_m(frame.to_local(*a), frame.to_local(*b)) >= min_line_m).then(|| {
-            n += 1;
-            n
-        });
-        numbered.push(Leg {
-            from: *a,
-            to: *b,
-            line,
-        });
+    let mut legs: Vec<(En, En)> = Vec::new();
+    let mut leg_of_step = Vec::with_capacity(outputs.len());
+    let mut last_number = None;
+    for (i, o) in outputs.iter().enumerate() {
+        let g = guidance.get(i).filter(|g| g.time_s == o.time_s);
+        let leg = match g.and_then(|g| g.leg) {
+            Some(l) => {
+                if last_number != Some(l.number) {
+                    legs.push((l.start, l.end));
+                    last_number = Some(l.number);
+                }
+                Some(legs.len() - 1)
+            }
+            None => match g.and_then(|g| g.leg_start.zip(g.leg_end)) {
+                Some((a, b)) => {
+                    let l = (frame.to_local(a), frame.to_local(b));
+                    if legs.last() != Some(&l) {
+                        legs.push(l);
+                    }
+                    Some(legs.len() - 1)
+                }
+                None => None,
+            },
+        };
+        leg_of_step.push(leg);
     }
-    let mission = Mission::from_legs(numbered.clone()).context("the logged legs")?;
-    let local: Vec<(En, En)> = numbered
+    if legs.is_empty() {
+        anyhow::bail!("the log's guidance has no legs");
+    }
+    // Lines: the legs of at least `min_line_m`, numbered in the order driven (the mission
+    // runner's own numbering at the default length).
+    let mut n = 0u32;
+    let numbered: Vec<LegOfStep> = legs
         .iter()
-        .map(|l| (frame.to_local(l.from), frame.to_local(l.to)))
+        .enumerate()
+        .map(|(k, &(start, end))| LegOfStep {
+            number: u32::try_from(k + 1).unwrap_or(u32::MAX),
+            start,
+            end,
+            line: (distance_m(start, end) >= min_line_m).then(|| {
+                n += 1;
+                n
+            }),
+            item: None,
+        })
         .collect();
+    let mission = Mission::from_legs(
+        numbered
+            .iter()
+            .map(|l| Leg {
+                from: frame.to_geodetic(l.start),
+                to: frame.to_geodetic(l.end),
+                line: l.line,
+            })
+            .collect(),
+    )
+    .context("the logged legs")?;
     let estimates: std::collections::HashMap<u64, LatLon> = log
         .decode::<EstimateMsg>("/nav/estimate")?
         .into_iter()
         .map(|e| (e.time_s.to_bits(), e.position))
         .collect();
-    let mut ticks = Vec::with_capacity(outputs.len());
+    // A SITL run's truth: XTE from the true position, as `tramline sim` measures it (the
+    // plant's frame is the autopilot's when both are at the run's home).
+    let same_frame = log
+        .configuration()
+        .ok()
+        .and_then(|c| serde_json::from_value::<LatLon>(c.get("home")?.clone()).ok())
+        == Some(origin);
+    let truth: std::collections::HashMap<u64, Pose> = log
+        .decode::<TruthMsg>("/sim/truth")?
+        .into_iter()
+        .map(|t| {
+            let position = if same_frame {
+                En::new(t.east_m, t.north_m)
+            } else {
+                frame.to_local(LatLon {
+                    lat_deg: t.lat_deg,
+                    lon_deg: t.lon_deg,
+                })
+            };
+            (
+                t.time_s.to_bits(),
+                Pose {
+                    position,
+                    heading_deg: t.heading_deg,
+                },
+            )
+        })
+        .collect();
+    let sitl = !truth.is_empty();
+    let mut book = LineBook::new(false);
     let mut records = Vec::with_capacity(outputs.len());
     let mut last_fix: Option<GpsFix> = None;
     let mut last_compass: Option<CompassReading> = None;
@@ -247,38 +319,49 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
         let fix = input
             .and_then(|x| x.gps)
             .filter(|f| f.quality.is_measurement());
-        let position = match (fix, o.estimate) {
-            (Some(f), _) => frame.to_local(f.position),
+        let pose = match (truth.get(&o.time_s.to_bits()), fix, o.estimate) {
+            (Some(t), _, _) => *t,
+            (None, Some(f), _) => Pose {
+                position: frame.to_local(f.position),
+                heading_deg: o.estimate.map_or(0.0, |e| e.heading_deg),
+            },
             // No fix this tick: the estimate (logged as latitude and longitude).
-            (None, Some(_)) => match estimates.get(&o.time_s.to_bits()) {
-                Some(p) => frame.to_local(*p),
+            (None, None, Some(e)) => match estimates.get(&o.time_s.to_bits()) {
+                Some(p) => Pose {
+                    position: frame.to_local(*p),
+                    heading_deg: e.heading_deg,
+                },
                 None => continue,
             },
-            (None, None) => continue,
+            (None, None, None) => continue,
         };
-        let k = leg_of_step[i];
-        let leg = k.and_then(|k| local.get(k).copied());
-        let line = k.and_then(|k| numbered.get(k)).and_then(|l| l.line);
+        let position = pose.position;
+        let leg = leg_of_step[i].and_then(|k| numbered.get(k).copied());
         let mut output = *o;
-        output.leg_index = k.unwrap_or(0);
-        output.line = line;
-        let xte = leg
-            .and_then(|(a, b)| signed_xte_m(position, a, b).ok())
-            .unwrap_or(f64::NAN);
-        ticks.push(LineTick {
-            time_s: o.time_s,
-            position,
-            gps: fix.map(|f| frame.to_local(f.position)),
-            state: o.state,
-            leg: k.zip(leg).map(|(k, (start, end))| LegOfStep {
-                number: u32::try_from(k + 1).unwrap_or(u32::MAX),
-                start,
-                end,
-                line,
-                item: None,
-            }),
-            fault: o.fault.is_some(),
-        });
+        output.leg_index = leg.map_or(0, |l| l.number as usize);
+        output.line = leg.and_then(|l| l.line);
+        let gps_local = fix.map(|f| frame.to_local(f.position));
+        let xte = |p: En| {
+            leg.and_then(|l| signed_xte_m(p, l.start, l.end).ok())
+                .unwrap_or(f64::NAN)
+        };
+        book.push(
+            &LineTick {
+                time_s: o.time_s,
+                position,
+                gps: gps_local,
+                state: o.state,
+                leg,
+                fault: o.fault.is_some(),
+            },
+            |_| {
+                if sitl {
+                    Terrain::Rough
+                } else {
+                    Terrain::Smooth
+                }
+            },
+        )?;
         let gps = last_fix.unwrap_or(GpsFix {
             position: frame.to_geodetic(position),
             quality: FixQuality::Invalid,
@@ -287,56 +370,45 @@ fn field(log: &LogFile, min_line_m: f64) -> Result<FromLog> {
         });
         records.push(TrialRecord {
             time_s: o.time_s,
-            truth: Pose {
-                position,
-                heading_deg: o.estimate.map_or(0.0, |e| e.heading_deg),
-            },
+            truth: pose,
             gps,
             gps_local: frame.to_local(gps.position),
             compass: last_compass.unwrap_or(CompassReading::alarm()),
             output,
-            leg: k.zip(leg).map(|(k, (start, end))| LegOfStep {
-                number: u32::try_from(k + 1).unwrap_or(u32::MAX),
-                start,
-                end,
-                line,
-                item: None,
-            }),
+            leg,
             current: 0,
             complete: false,
-            xte_true_m: xte,
-            xte_gps_m: if fix.is_some() { xte } else { f64::NAN },
+            xte_true_m: xte(position),
+            xte_gps_m: gps_local.map_or(f64::NAN, xte),
             covariance: None,
         });
     }
-    let mut book = LineBook::new(false);
-    for t in &ticks {
-        book.push(t, |_| Terrain::Smooth)?;
-    }
-    if ticks
-        .last()
-        .is_some_and(|t| t.state == AutopilotState::Done)
-    {
+    let (digest, complete_at) = run_digest(log, &outputs)?;
+    if let Some(t) = complete_at {
+        // The mission completed: the steps after it (HOLD, --exit-on-complete) are not the run.
+        records.retain(|r| r.time_s <= t);
         book.complete();
     }
     let result = book.finish();
     let driven: Vec<(En, En)> = numbered
         .iter()
-        .zip(&local)
-        .filter(|(l, _)| l.line.is_some())
-        .map(|(_, e)| *e)
+        .filter(|l| l.line.is_some())
+        .map(|l| (l.start, l.end))
         .collect();
     let paper_field = is_paper_field(&driven);
     let mut report = Report::from_trial(log.configuration()?, &result).field_log(paper_field);
-    report.summary.command_digest = run_digest(log, &outputs)?;
-    for l in &mut report.lines {
-        // The field's terrain is not known; what the robot's GPS saw is the measure itself.
-        l.terrain = None;
-        l.gps = None;
+    report.summary.command_digest = digest;
+    if !sitl {
+        for l in &mut report.lines {
+            // The field's terrain is not known; what the robot's GPS saw is the measure itself.
+            l.terrain = None;
+            l.gps = None;
+        }
+        report.summary.gps_mean_of_means_cm = None;
     }
-    report.summary.gps_mean_of_means_cm = None;
     let title = format!(
-        "Tramline field log: {} lines — mean of means {:.2} cm{}",
+        "Tramline {} log: {} lines — mean of means {:.2} cm{}",
+        if sitl { "SITL" } else { "field" },
         report.lines.len(),
         report.summary.mean_of_means_cm,
         report
@@ -366,16 +438,17 @@ struct EventMsg {
     to: String,
 }
 
-/// The command digest of a `tramline run` log's mission: the steps from the first in AUTO to
-/// the one at which the mission completed (`None` when the log has no completed mission).
-fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<Option<String>> {
+/// The command digest of a `tramline run` log's mission, over the steps from the first in
+/// AUTO to the one at which the mission completed, and that step's time (`None`s when the log
+/// has no completed mission).
+fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<(Option<String>, Option<f64>)> {
     let events: Vec<EventMsg> = log.decode("/vehicle/event")?;
     let Some(start) = events
         .iter()
         .find(|e| e.kind == "mode" && e.to == "AUTO")
         .map(|e| e.time_s)
     else {
-        return Ok(None);
+        return Ok((None, None));
     };
     let Some(end) = events
         .iter()
@@ -384,14 +457,15 @@ fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<Option<Strin
         })
         .map(|e| e.time_s)
     else {
-        return Ok(None);
+        return Ok((None, None));
     };
-    Ok(Some(crate::report::command_digest(
+    let digest = crate::report::command_digest(
         outputs
             .iter()
             .filter(|o| (start..=end).contains(&o.time_s))
             .map(|o| (o.wheels.left_mps, o.wheels.right_mps)),
-    )))
+    );
+    Ok((Some(digest), Some(end)))
 }
 
 /// `tramline report`.

@@ -589,6 +589,16 @@ async fn run(
                 if let Err(e) = devices.send(t.sim_s, w) {
                     tracing::error!("{e}");
                 }
+                // SITL: the truth, for the report of the log.
+                match &rig {
+                    Rig::Direct(s) => {
+                        flightlog::record_truth(&log, t.sim_s, s.plant().frame(), &s.plant().truth());
+                    }
+                    Rig::Wired(_, Some(f)) => {
+                        flightlog::record_truth(&log, t.sim_s, f.plant().frame(), &f.plant().truth());
+                    }
+                    Rig::Wired(_, None) => {}
+                }
                 if let (Rig::Wired(_, Some(feeder)), None) = (&mut rig, clock.factor()) {
                     // At `max` the next step comes at once: the simulated controller takes this
                     // command first, as it would within the 100 ms of a real step.

@@ -203,7 +203,7 @@ pub fn run_logged(
                 &frame,
                 &input,
                 &r.output,
-                r.leg.map(|l| (l.start, l.end)),
+                r.leg.as_ref(),
                 r.covariance.as_ref(),
             );
             log.log(Topic::SimRecord, r.time_s, r);
@@ -356,6 +356,20 @@ pub fn command_digest(records: &[TrialRecord]) -> String {
     )
 }
 
+/// Leaves the paper's summary out of a report whose lines are not the paper's field (a
+/// `--mission` elsewhere): the comparison would mean nothing.
+pub fn paper_only_on_its_field(report: &mut Report, records: &[TrialRecord]) {
+    let lines: Vec<(tramline_core::geo::En, tramline_core::geo::En)> =
+        tramline_core::trial::driven_legs(records)
+            .iter()
+            .filter(|l| l.line.is_some())
+            .map(|l| (l.start, l.end))
+            .collect();
+    if !crate::commands::report::is_paper_field(&lines) {
+        report.summary.paper = None;
+    }
+}
+
 /// The flight log's name in `--out`.
 pub const LOG_NAME: &str = "flight.mcap";
 
@@ -418,6 +432,7 @@ pub fn main(a: &SimArgs) -> Result<()> {
     flightlog::record_text(&log, result.duration_s, 2, "sim", "trial ended");
     let mut report = Report::from_trial(config, &result);
     report.summary.command_digest = Some(command_digest(&records));
+    paper_only_on_its_field(&mut report, &records);
     let logged = flight.map(FlightLog::finish).transpose()?;
     write_outputs(&a.out, &cfg, &report, &result, &records)?;
     if a.json {

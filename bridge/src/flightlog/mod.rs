@@ -77,11 +77,14 @@ pub enum Topic {
     /// `tramline run`: the stored mission, home and the current item, at start and after
     /// every change (what the what-if of `tramline replay` executes again).
     Mission,
+    /// `tramline run` in SITL: the simulated robot's true pose at each control step (its
+    /// report then measures XTE from the truth, as `tramline sim`'s does).
+    SimTruth,
 }
 
 impl Topic {
     /// Every topic, in channel order.
-    pub const ALL: [Topic; 22] = [
+    pub const ALL: [Topic; 23] = [
         Topic::GpsFix,
         Topic::GpsLocation,
         Topic::CompassHeading,
@@ -104,6 +107,7 @@ impl Topic {
         Topic::Log,
         Topic::SimRecord,
         Topic::Mission,
+        Topic::SimTruth,
     ];
 
     /// The topic's name.
@@ -131,6 +135,7 @@ impl Topic {
             Topic::Log => "/log",
             Topic::SimRecord => "/sim/record",
             Topic::Mission => "/mission",
+            Topic::SimTruth => "/sim/truth",
         }
     }
 
@@ -155,6 +160,7 @@ impl Topic {
             Topic::Log => "foxglove.Log",
             Topic::SimRecord => "tramline.TrialRecord",
             Topic::Mission => "tramline.Mission",
+            Topic::SimTruth => "tramline.Truth",
         }
     }
 
@@ -484,6 +490,8 @@ struct GuidanceMsg {
     line: Option<u32>,
     leg_start: Option<tramline_core::geo::LatLon>,
     leg_end: Option<tramline_core::geo::LatLon>,
+    /// The leg exactly as the mission runner drove it (local frame, number, line, item).
+    leg: Option<tramline_core::runner::LegOfStep>,
     heading_error_deg: Option<f64>,
     xte_m: Option<f64>,
     distance_to_target_m: Option<f64>,
@@ -506,7 +514,7 @@ pub fn record_step(
     frame: &tramline_core::geo::EnuFrame,
     input: &tramline_core::runner::RunnerInput,
     out: &tramline_core::autopilot::AutopilotOutput,
-    leg: Option<(tramline_core::geo::En, tramline_core::geo::En)>,
+    leg: Option<&tramline_core::runner::LegOfStep>,
     covariance: Option<&[f64; 25]>,
 ) {
     if !log.enabled() {
@@ -572,13 +580,36 @@ pub fn record_step(
             state: out.state,
             leg_index: out.leg_index,
             line: out.line,
-            leg_start: leg.map(|l| frame.to_geodetic(l.0)),
-            leg_end: leg.map(|l| frame.to_geodetic(l.1)),
+            leg_start: leg.map(|l| frame.to_geodetic(l.start)),
+            leg_end: leg.map(|l| frame.to_geodetic(l.end)),
+            leg: leg.copied(),
             heading_error_deg: tr.map(|x| x.heading_error_deg),
             xte_m: tr.map(|x| x.xte_m),
             distance_to_target_m: tr.map(|x| x.distance_to_target_m),
             azimuth_deg: tr.map(|x| x.azimuth_deg),
         },
+    );
+}
+
+/// Records the simulated robot's true pose (SITL) at robot time `t_s`: the turning centre in
+/// the local frame `frame` (the autopilot's) and as latitude and longitude, and the heading.
+pub fn record_truth(
+    log: &LogHandle,
+    t_s: f64,
+    frame: &tramline_core::geo::EnuFrame,
+    pose: &tramline_core::kinematics::Pose,
+) {
+    if !log.enabled() {
+        return;
+    }
+    let p = frame.to_geodetic(pose.position);
+    log.log(
+        Topic::SimTruth,
+        t_s,
+        &serde_json::json!({
+            "time_s": t_s, "east_m": pose.position.east_m, "north_m": pose.position.north_m,
+            "heading_deg": pose.heading_deg, "lat_deg": p.lat_deg, "lon_deg": p.lon_deg,
+        }),
     );
 }
 

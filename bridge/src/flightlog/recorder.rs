@@ -116,7 +116,7 @@ impl RunRecorder {
                 replica.autopilot().frame(),
                 &input,
                 o,
-                stepped.leg.map(|l| (l.start, l.end)),
+                stepped.leg.as_ref(),
                 Some(&replica.autopilot().filter().covariance_row_major()),
             );
         }

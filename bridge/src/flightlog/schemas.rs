@@ -220,6 +220,15 @@ pub fn schema(name: &str) -> Value {
                 "time_s": number(), "state": state(), "leg_index": {"type": "integer"},
                 "line": opt(json!({"type": "integer"})),
                 "leg_start": opt(lat_lon()), "leg_end": opt(lat_lon()),
+                "leg": opt(object(
+                    json!({"number": {"type": "integer", "minimum": 0},
+                           "start": object(json!({"east_m": number(), "north_m": number()}),
+                                           &["east_m", "north_m"]),
+                           "end": object(json!({"east_m": number(), "north_m": number()}),
+                                         &["east_m", "north_m"]),
+                           "line": opt(json!({"type": "integer"})),
+                           "item": opt(json!({"type": "integer"}))}),
+                    &["number", "start", "end"])),
                 "heading_error_deg": opt(number()), "xte_m": opt(number()),
                 "distance_to_target_m": opt(number()), "azimuth_deg": opt(number())
             }),
@@ -267,6 +276,18 @@ pub fn schema(name: &str) -> Value {
                 "output": autopilot_output(), "xte_true_m": float(), "xte_gps_m": float()
             }),
             &["time_s", "truth", "gps", "gps_local", "compass", "output"],
+        ),
+        "tramline.Truth" => object(
+            json!({"time_s": number(), "east_m": number(), "north_m": number(),
+                   "heading_deg": number(), "lat_deg": number(), "lon_deg": number()}),
+            &[
+                "time_s",
+                "east_m",
+                "north_m",
+                "heading_deg",
+                "lat_deg",
+                "lon_deg",
+            ],
         ),
         "tramline.Mission" => {
             let int = || json!({"type": "integer"});
