@@ -37,7 +37,7 @@ pub enum Command {
     /// The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot
     /// in real time: prints the three paths, then serves until Ctrl-C; `unplug gps` / `replug
     /// gps` on standard input pull and plug a device.
-    #[command(long_about = crate::commands::devices::ABOUT)]
+    #[command(long_about = DEVICES_ABOUT)]
     Devices(DevicesArgs),
     /// Flight logs (MCAP): what a file holds, and repairing an unfinished one.
     #[command(subcommand)]
@@ -344,7 +344,7 @@ pub struct RunArgs {
     /// or `max`: one control step per loop iteration, as fast as the CPU allows, so that a run
     /// is the same on any machine (telemetry and protocol timeouts stay on the wall clock).
     #[arg(long, default_value = "1")]
-    pub speedup: crate::clock::Speedup,
+    pub speedup: tramline_bridge::clock::Speedup,
     /// A parameter file (`NAME VALUE` lines, `#` comments; ArduPilot's .parm format) applied
     /// at start over the stored parameters, like ArduPilot SITL's `--defaults`; an unknown name
     /// or a value out of range is refused with its line.
@@ -551,3 +551,33 @@ pub struct XteArgs {
     #[arg(long)]
     pub json: bool,
 }
+
+/// The `--help` text of `tramline devices`.
+pub const DEVICES_ABOUT: &str = "\
+The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot (10 Hz
+of robot time; --speedup N runs the robot's clock N times faster than the wall, for `tramline run
+--config robot.toml --speedup N` with `[robot] simulated = true`): prints `gps /dev/pts/N`,
+`compass /dev/pts/N`, `roboteq /dev/pts/N`, then serves until Ctrl-C or SIGTERM.
+
+With --link-dir DIR, DIR/gps, DIR/compass and DIR/roboteq are symbolic links to the current
+ptys (like udev's /dev/serial/by-id links): name them in robot.toml, and they survive an unplug.
+
+Commands on standard input, one per line, each answered with one line on standard output:
+  unplug DEVICE   close DEVICE's pty (the port the other program has open fails or hangs up,
+                  as a pulled USB adapter does) and remove its link -> `unplugged DEVICE`
+  replug DEVICE   a new pty for DEVICE, its simulator started afresh, its link pointed at
+                  it -> `replugged DEVICE /dev/pts/M`
+  where           the simulated robot's true position and heading
+                  -> `robot LAT LON HEADING_DEG` (8 and 2 decimals)
+Faults (T is the world's robot time, seconds, when the fault was taken):
+  gps dropout SECONDS      no fix for SECONDS of robot time (whole 10 Hz epochs): GGA quality 0
+                           -> `injected gps dropout SECONDS at T`
+  compass spike DEG COUNT  the next COUNT HMR3000 readings off by DEG degrees
+                           -> `injected compass spike DEG COUNT at T`
+  roboteq reject COUNT     the next COUNT motor commands (!G, !M) answered `-`, not applied
+                           -> `injected roboteq reject COUNT at T`
+  faults                   what the faults did so far -> `faults gps_epochs_without_fix N
+                           compass_readings_spiked N roboteq_rejected N roboteq_pending N at T`
+--faults FILE runs such commands by robot time: lines `AT_S COMMAND` (e.g. `12.5 gps dropout
+3`), each answered as if typed when the clock reaches AT_S.
+DEVICE is gps, compass or roboteq. A refused command is answered `error: ...`.";

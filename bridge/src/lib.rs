@@ -1,15 +1,14 @@
 //! # tramline-bridge
 //!
-//! The `tramline` program: the simulator and analysis tools now; the robot's companion process
-//! (drivers, MAVLink, flight log) as those land. Everything that steers is in `tramline-core`;
-//! this crate is IO around it.
+//! The library of the `tramline` program: the robot's companion process (drivers, MAVLink,
+//! flight log, SITL) and the simulator's and analysis tools' IO. Everything that steers is in
+//! `tramline-core`; this crate is IO around it. The command line (clap) and the subcommands
+//! live in the binary (`src/main.rs`, `src/cli.rs`, `src/commands/`), not here.
 //!
 //! # Layout
 //!
 //! | module | what |
 //! |---|---|
-//! | [`cli`] | the command line (clap) |
-//! | [`commands`] | one module per subcommand: `sim`, `calibrate`, `xte`, `run`, `mission` |
 //! | [`mavlink`] | MAVLink 2 towards ground stations: links, the vehicle state machine, mission and parameter protocols |
 //! | [`sitl`] | the simulated robot behind those traits |
 //! | [`clock`] | real time or `--speedup N` |
@@ -22,9 +21,7 @@
 //! | [`error`] | the user-input error (exit status 2) |
 //! | [`devices`] | GPS, HMR3000 and RoboteQ: codecs, drivers, device simulators, `robot.toml`; the source/sink traits the control loop polls |
 
-pub mod cli;
 pub mod clock;
-pub mod commands;
 pub mod devices;
 pub mod error;
 pub mod flightlog;

@@ -3,9 +3,12 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use tramline_bridge::cli::{Cli, Command};
-use tramline_bridge::commands;
 use tramline_bridge::error::InputError;
+
+mod cli;
+mod commands;
+
+use cli::{Cli, Command};
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -20,10 +23,10 @@ fn main() -> ExitCode {
         Command::Sim(a) => commands::sim::main(a),
         Command::Calibrate(a) => commands::calibrate::main(a),
         Command::Xte(a) => commands::xte::main(a),
-        Command::Bench(tramline_bridge::cli::BenchCommand::Guidance(a)) => {
+        Command::Bench(cli::BenchCommand::Guidance(a)) => {
             commands::bench::guidance(a)
         }
-        Command::Bench(tramline_bridge::cli::BenchCommand::Latency(a)) => {
+        Command::Bench(cli::BenchCommand::Latency(a)) => {
             commands::bench::latency(a)
         }
         Command::Run(a) => commands::run::main(a),

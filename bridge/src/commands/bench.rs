@@ -19,9 +19,9 @@ use tramline_core::guide::GuidanceKind;
 use tramline_core::mission::{FieldPattern, Side};
 
 use crate::cli::{BenchGuidanceArgs, BenchLatencyArgs};
-use crate::error::InputError;
-use crate::input::parse_numbers;
-use crate::tracks::write_atomic;
+use tramline_bridge::error::InputError;
+use tramline_bridge::input::parse_numbers;
+use tramline_bridge::tracks::write_atomic;
 
 pub mod latency;
 

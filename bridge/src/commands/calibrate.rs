@@ -11,8 +11,8 @@ use tramline_core::calibrate::{
 use tramline_core::geo::LatLon;
 
 use crate::cli::CalibrateArgs;
-use crate::error::InputError;
-use crate::input::Table;
+use tramline_bridge::error::InputError;
+use tramline_bridge::input::Table;
 
 mod swing;
 

@@ -13,12 +13,12 @@ use tramline_core::kinematics::{Pose, WheelSpeeds};
 use tramline_core::sim::{Plant, SimConfig};
 
 use crate::cli::DevicesArgs;
-use crate::clock::{CONTROL_DT_S, Clock};
-use crate::devices::simulators::bench::{BenchDevice, PtyBench, SimOptions};
-use crate::devices::simulators::compass::CompassSample;
-use crate::devices::simulators::gps::GpsEpoch;
-use crate::error::InputError;
-use crate::input::parse_numbers;
+use tramline_bridge::clock::{CONTROL_DT_S, Clock};
+use tramline_bridge::devices::simulators::bench::{BenchDevice, PtyBench, SimOptions};
+use tramline_bridge::devices::simulators::compass::CompassSample;
+use tramline_bridge::devices::simulators::gps::GpsEpoch;
+use tramline_bridge::error::InputError;
+use tramline_bridge::input::parse_numbers;
 
 /// `tramline devices`.
 pub fn main(a: &DevicesArgs) -> Result<()> {
@@ -86,35 +86,6 @@ fn load_schedule(path: &Path) -> Result<Vec<(f64, String)>> {
     Ok(out)
 }
 
-/// The `--help` text of `tramline devices`.
-pub const ABOUT: &str = "\
-The GPS, HMR3000 and RoboteQ simulators on pseudo-terminals, fed by the simulated robot (10 Hz
-of robot time; --speedup N runs the robot's clock N times faster than the wall, for `tramline run
---config robot.toml --speedup N` with `[robot] simulated = true`): prints `gps /dev/pts/N`,
-`compass /dev/pts/N`, `roboteq /dev/pts/N`, then serves until Ctrl-C or SIGTERM.
-
-With --link-dir DIR, DIR/gps, DIR/compass and DIR/roboteq are symbolic links to the current
-ptys (like udev's /dev/serial/by-id links): name them in robot.toml, and they survive an unplug.
-
-Commands on standard input, one per line, each answered with one line on standard output:
-  unplug DEVICE   close DEVICE's pty (the port the other program has open fails or hangs up,
-                  as a pulled USB adapter does) and remove its link -> `unplugged DEVICE`
-  replug DEVICE   a new pty for DEVICE, its simulator started afresh, its link pointed at
-                  it -> `replugged DEVICE /dev/pts/M`
-  where           the simulated robot's true position and heading
-                  -> `robot LAT LON HEADING_DEG` (8 and 2 decimals)
-Faults (T is the world's robot time, seconds, when the fault was taken):
-  gps dropout SECONDS      no fix for SECONDS of robot time (whole 10 Hz epochs): GGA quality 0
-                           -> `injected gps dropout SECONDS at T`
-  compass spike DEG COUNT  the next COUNT HMR3000 readings off by DEG degrees
-                           -> `injected compass spike DEG COUNT at T`
-  roboteq reject COUNT     the next COUNT motor commands (!G, !M) answered `-`, not applied
-                           -> `injected roboteq reject COUNT at T`
-  faults                   what the faults did so far -> `faults gps_epochs_without_fix N
-                           compass_readings_spiked N roboteq_rejected N roboteq_pending N at T`
---faults FILE runs such commands by robot time: lines `AT_S COMMAND` (e.g. `12.5 gps dropout
-3`), each answered as if typed when the clock reaches AT_S.
-DEVICE is gps, compass or roboteq. A refused command is answered `error: ...`.";
 
 /// The longest GPS dropout taken, robot seconds (a day).
 const MAX_DROPOUT_S: f64 = 86_400.0;

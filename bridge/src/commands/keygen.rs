@@ -1,12 +1,12 @@
-//! `tramline keygen`: a MAVLink 2 signing key file (see [`crate::mavlink::signing`] and
+//! `tramline keygen`: a MAVLink 2 signing key file (see [`tramline_bridge::mavlink::signing`] and
 //! docs/signing.md).
 
 use std::path::PathBuf;
 
 use crate::cli::KeygenArgs;
 use crate::commands::run::default_state_dir;
-use crate::error::InputError;
-use crate::mavlink::signing::{KEY_FILE, Key, KeyError, write_key};
+use tramline_bridge::error::InputError;
+use tramline_bridge::mavlink::signing::{KEY_FILE, Key, KeyError, write_key};
 
 /// The file `tramline keygen` writes without `--out`.
 pub fn default_key_file() -> PathBuf {

@@ -6,8 +6,8 @@ use anyhow::Result;
 use serde::Serialize;
 
 use crate::cli::{LogCommand, LogFileArgs};
-use crate::flightlog::read::LogFile;
-use crate::flightlog::recover;
+use tramline_bridge::flightlog::read::LogFile;
+use tramline_bridge::flightlog::recover;
 
 /// What `tramline log info` prints.
 #[derive(Debug, Serialize)]

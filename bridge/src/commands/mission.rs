@@ -9,16 +9,16 @@ use tramline_core::geo::LatLon;
 use tramline_core::mission::{FieldPattern, Side};
 
 use crate::cli::{ExportArgs, FieldArgs, MissionCommand};
-use crate::error::InputError;
-use crate::input::parse_numbers;
-use crate::mavlink::codec::{self, DecodeStats, Decoded};
-use crate::mavlink::dialect::{
+use tramline_bridge::error::InputError;
+use tramline_bridge::input::parse_numbers;
+use tramline_bridge::mavlink::codec::{self, DecodeStats, Decoded};
+use tramline_bridge::mavlink::dialect::{
     MISSION_ACK_DATA, MISSION_REQUEST_INT_DATA, MISSION_REQUEST_LIST_DATA, MavMessage,
     MavMissionResult, MavMissionType,
 };
-use crate::mavlink::mission::Item;
-use crate::mavlink::plan;
-use crate::tracks::write_atomic;
+use tramline_bridge::mavlink::mission::Item;
+use tramline_bridge::mavlink::plan;
+use tramline_bridge::tracks::write_atomic;
 
 /// Runs `tramline mission …`.
 ///
@@ -164,9 +164,9 @@ fn download(g: &mut Gcs, deadline: Instant) -> anyhow::Result<Vec<Item>> {
         mission_type: mt,
     });
     // A heartbeat from us first, so a udpin vehicle link learns where we are.
-    let hb = MavMessage::HEARTBEAT(crate::mavlink::dialect::HEARTBEAT_DATA {
-        mavtype: crate::mavlink::dialect::MavType::MAV_TYPE_GCS,
-        autopilot: crate::mavlink::dialect::MavAutopilot::MAV_AUTOPILOT_INVALID,
+    let hb = MavMessage::HEARTBEAT(tramline_bridge::mavlink::dialect::HEARTBEAT_DATA {
+        mavtype: tramline_bridge::mavlink::dialect::MavType::MAV_TYPE_GCS,
+        autopilot: tramline_bridge::mavlink::dialect::MavAutopilot::MAV_AUTOPILOT_INVALID,
         ..Default::default()
     });
     let mut count = None;
@@ -204,7 +204,7 @@ fn download(g: &mut Gcs, deadline: Instant) -> anyhow::Result<Vec<Item>> {
                     && d.seq == seq
                     && items.len() == usize::from(seq)
                 {
-                    items.push(crate::mavlink::mission::item_from_int(&d));
+                    items.push(tramline_bridge::mavlink::mission::item_from_int(&d));
                 }
             }
         }

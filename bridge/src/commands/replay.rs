@@ -27,11 +27,11 @@ use tramline_core::sim::{Plant, SimConfig, Terrain};
 use tramline_core::trial::{LineBook, LineTick, TrialConfig};
 
 use crate::cli::ReplayArgs;
-use crate::error::InputError;
-use crate::flightlog::Topic;
-use crate::flightlog::read::LogFile;
-use crate::mavlink::mission::Item;
-use crate::report::Report;
+use tramline_bridge::error::InputError;
+use tramline_bridge::flightlog::Topic;
+use tramline_bridge::flightlog::read::LogFile;
+use tramline_bridge::mavlink::mission::Item;
+use tramline_bridge::report::Report;
 
 /// The outcome of a replay.
 #[derive(Debug, Clone, Serialize)]
@@ -411,7 +411,7 @@ pub fn main(a: &ReplayArgs) -> Result<()> {
 /// renamed: no half-written file is left).
 fn write_what_if(dir: &std::path::Path, w: &FieldWhatIf, log: &std::path::Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    crate::tracks::write_atomic(
+    tramline_bridge::tracks::write_atomic(
         &dir.join("whatif.json"),
         &serde_json::to_vec_pretty(w).context("the what-if as JSON")?,
     )?;
@@ -419,7 +419,7 @@ fn write_what_if(dir: &std::path::Path, w: &FieldWhatIf, log: &std::path::Path) 
         || log.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     );
-    crate::plot::render_what_if(
+    tramline_bridge::plot::render_what_if(
         &dir.join("whatif.png"),
         &format!(
             "What-if of {name}: logged run {:.2} cm; over {} grounds {:.2} ± {:.2} cm ({}) and {:.2} ± {:.2} cm ({})",
@@ -1045,7 +1045,7 @@ pub struct FieldWhatIf {
     pub ground: Terrain,
     /// The picture's tracks and legs (local metres; not in the JSON).
     #[serde(skip)]
-    pub plot: crate::plot::WhatIfPlot,
+    pub plot: tramline_bridge::plot::WhatIfPlot,
 }
 
 /// The closed-loop what-if of field log `log` with the autopilot `change` makes of the
@@ -1102,7 +1102,7 @@ pub fn field_what_if(
     let (simulated_logged, simulated_changed, ta, tb) =
         first.context("no what-if ground was driven")?;
     let frame = EnuFrame::new(run.mission.start())?;
-    let plot = crate::plot::WhatIfPlot {
+    let plot = tramline_bridge::plot::WhatIfPlot {
         legs: run
             .mission
             .legs()
@@ -1183,7 +1183,7 @@ mod tests {
         for r in [&w.simulated_logged, &w.simulated_changed] {
             assert!(r.summary.completed);
             assert_eq!(r.lines.iter().map(|l| l.line).collect::<Vec<_>>(), [1, 2]);
-            assert_eq!(r.measured, Some(crate::report::Measured::WhatIf));
+            assert_eq!(r.measured, Some(tramline_bridge::report::Measured::WhatIf));
         }
         // The simulated plant with the logged law and the logged errors drives about as the
         // logged run did (the same plant model, other ground disturbances): within 3 cm.

@@ -20,8 +20,8 @@ use tramline_core::trial::{
 };
 
 use crate::cli::ReportArgs;
-use crate::flightlog::read::LogFile;
-use crate::report::Report;
+use tramline_bridge::flightlog::read::LogFile;
+use tramline_bridge::report::Report;
 
 /// A report made from a log, with what its files are drawn from.
 #[derive(Debug, Clone)]
@@ -459,7 +459,7 @@ fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<(Option<Stri
     else {
         return Ok((None, None));
     };
-    let digest = crate::report::command_digest(
+    let digest = tramline_bridge::report::command_digest(
         outputs
             .iter()
             .filter(|o| (start..=end).contains(&o.time_s))
@@ -471,7 +471,7 @@ fn run_digest(log: &LogFile, outputs: &[AutopilotOutput]) -> Result<(Option<Stri
 /// `tramline report`.
 pub fn main(a: &ReportArgs) -> Result<()> {
     if !(a.min_line_length.is_finite() && a.min_line_length >= 0.0) {
-        return Err(crate::error::InputError::Arg(format!(
+        return Err(tramline_bridge::error::InputError::Arg(format!(
             "--min-line-length must be a non-negative number, got {}",
             a.min_line_length
         ))

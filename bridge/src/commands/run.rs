@@ -21,23 +21,23 @@ use tramline_core::geo::LatLon;
 use tramline_core::sim::SimConfig;
 
 use crate::cli::{RunArgs, SitlArg};
-use crate::clock::{CONTROL_DT_S, Clock};
-use crate::devices::config::RobotToml;
-use crate::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
-use crate::devices::{Devices, MotorSink};
-use crate::error::InputError;
-use crate::flightlog::recorder::RunRecorder;
-use crate::flightlog::tap::{TapConnector, TimeFn};
-use crate::flightlog::writer::Naming;
-use crate::flightlog::{self, FlightLog, LogHandle, LogOptions, Rotation, Topic};
-use crate::input::parse_numbers;
-use crate::mavlink::link::{self, INBOUND_QUEUE, Inbound, LinkCtx, LinkSpec, Router};
-use crate::mavlink::params::ParamStore;
-use crate::mavlink::plan;
-use crate::mavlink::signing::Signing;
-use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
-use crate::mavlink::{Dest, Out, dialect};
-use crate::sitl::{SimFeeder, Sitl};
+use tramline_bridge::clock::{CONTROL_DT_S, Clock};
+use tramline_bridge::devices::config::RobotToml;
+use tramline_bridge::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
+use tramline_bridge::devices::{Devices, MotorSink};
+use tramline_bridge::error::InputError;
+use tramline_bridge::flightlog::recorder::RunRecorder;
+use tramline_bridge::flightlog::tap::{TapConnector, TimeFn};
+use tramline_bridge::flightlog::writer::Naming;
+use tramline_bridge::flightlog::{self, FlightLog, LogHandle, LogOptions, Rotation, Topic};
+use tramline_bridge::input::parse_numbers;
+use tramline_bridge::mavlink::link::{self, INBOUND_QUEUE, Inbound, LinkCtx, LinkSpec, Router};
+use tramline_bridge::mavlink::params::ParamStore;
+use tramline_bridge::mavlink::plan;
+use tramline_bridge::mavlink::signing::Signing;
+use tramline_bridge::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
+use tramline_bridge::mavlink::{Dest, Out, dialect};
+use tramline_bridge::sitl::{SimFeeder, Sitl};
 
 /// The links used when none is given: QGroundControl and MAVSDK on this machine.
 pub const DEFAULT_LINKS: [&str; 2] = ["udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540"];
@@ -93,7 +93,7 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         None => items
             .as_ref()
             .and_then(|i| i.first())
-            .and_then(crate::mavlink::mission::Item::lat_lon)
+            .and_then(tramline_bridge::mavlink::mission::Item::lat_lon)
             .and_then(|(lat, lon)| LatLon::new(lat, lon).ok())
             .unwrap_or(LatLon {
                 lat_deg: DEFAULT_HOME.0,
@@ -281,7 +281,7 @@ async fn run(
     clock: Clock,
     (home, heading): (LatLon, f64),
     (items, defaults): (
-        Option<Vec<crate::mavlink::mission::Item>>,
+        Option<Vec<tramline_bridge::mavlink::mission::Item>>,
         Option<(PathBuf, String)>,
     ),
     state_dir: PathBuf,
@@ -348,7 +348,7 @@ async fn run(
     // The mission: --mission, else the one stored by the last run (moved aside if it does
     // not load, like a refused parameter file).
     let mission_file = state_dir.join("mission.plan");
-    use crate::persist::Outcome;
+    use tramline_bridge::persist::Outcome;
     let mut state_warnings: Vec<&str> = Vec::new();
     let (items, from_state) = match items {
         Some(i) => (Some(i), false),
@@ -516,7 +516,7 @@ async fn run(
             to: Dest::All,
             msg: dialect::MavMessage::STATUSTEXT(dialect::STATUSTEXT_DATA {
                 severity: dialect::MavSeverity::MAV_SEVERITY_ERROR,
-                text: crate::mavlink::chars(if loaded.refused {
+                text: tramline_bridge::mavlink::chars(if loaded.refused {
                     "params.parm refused, defaults used"
                 } else {
                     "params.parm has no check line"
@@ -532,7 +532,7 @@ async fn run(
             to: Dest::All,
             msg: dialect::MavMessage::STATUSTEXT(dialect::STATUSTEXT_DATA {
                 severity: dialect::MavSeverity::MAV_SEVERITY_WARNING,
-                text: crate::mavlink::chars(w),
+                text: tramline_bridge::mavlink::chars(w),
                 id: 0,
                 chunk_seq: 0,
             }),
@@ -646,7 +646,7 @@ async fn run(
         let t_s = step as f64 * CONTROL_DT_S;
         for o in out.drain(..) {
             if let dialect::MavMessage::STATUSTEXT(t) = &o.msg {
-                tracing::info!("{}", crate::mavlink::text(&t.text));
+                tracing::info!("{}", tramline_bridge::mavlink::text(&t.text));
             }
             recorder.mavlink_out(t_s, &o);
             router.send(&o);

@@ -21,13 +21,13 @@ use tramline_core::trial::{
 };
 
 use crate::cli::{CalibrationArg, SimArgs, TerrainArg};
-use crate::error::InputError;
-use crate::flightlog::{self, FlightLog, LogHandle, LogOptions, Topic};
-use crate::full_stack::FullStack;
-use crate::input::parse_numbers;
-use crate::plot::{PlotLine, render};
-use crate::report::Report;
-use crate::tracks::{csv_bytes, geojson, write_atomic};
+use tramline_bridge::error::InputError;
+use tramline_bridge::flightlog::{self, FlightLog, LogHandle, LogOptions, Topic};
+use tramline_bridge::full_stack::FullStack;
+use tramline_bridge::input::parse_numbers;
+use tramline_bridge::plot::{PlotLine, render};
+use tramline_bridge::report::Report;
+use tramline_bridge::tracks::{csv_bytes, geojson, write_atomic};
 
 /// The calibration the robot uses for a `--calibration` choice.
 pub fn calibration(arg: CalibrationArg) -> Result<Calibration> {
@@ -50,7 +50,7 @@ pub fn trial_config(a: &SimArgs) -> Result<TrialConfig> {
         .map_err(|e: String| InputError::Arg(format!("--guidance: {e}")))?;
     let mut cfg = match &a.mission {
         Some(path) => {
-            let items = crate::mavlink::plan::load(path)?;
+            let items = tramline_bridge::mavlink::plan::load(path)?;
             if items.first().and_then(|h| h.lat_lon()).is_none() {
                 return Err(InputError::file(path, "item 0 (home) has no position").into());
             }
@@ -219,20 +219,7 @@ pub fn run_logged(
     Ok((result, records))
 }
 
-/// The lines of the picture.
-pub fn plot_lines(
-    cfg: &TrialConfig,
-    result: &TrialResult,
-    records: &[TrialRecord],
-) -> Result<Vec<PlotLine>> {
-    plot_lines_of(
-        &crate::commands::report::driven_mission(cfg, records)?,
-        result,
-        records,
-    )
-}
-
-/// [`plot_lines`] of any mission (the legs a field log drove).
+/// The lines of the picture of `mission`'s legs (a trial's, or the legs a field log drove).
 pub fn plot_lines_of(
     mission: &Mission,
     result: &TrialResult,
@@ -346,10 +333,10 @@ pub fn write_outputs_of(
     Ok(())
 }
 
-/// The digest of a trial's wheel commands ([`crate::report::command_digest`]): every record is
+/// The digest of a trial's wheel commands ([`tramline_bridge::report::command_digest`]): every record is
 /// a step of the mission, from t = 0 to the step that completed it.
 pub fn command_digest(records: &[TrialRecord]) -> String {
-    crate::report::command_digest(
+    tramline_bridge::report::command_digest(
         records
             .iter()
             .map(|r| (r.output.wheels.left_mps, r.output.wheels.right_mps)),

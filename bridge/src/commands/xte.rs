@@ -8,9 +8,9 @@ use tramline_core::geo::LatLon;
 use tramline_core::geo::utm::{Hemisphere, to_utm, to_utm_in_zone};
 
 use crate::cli::XteArgs;
-use crate::error::InputError;
-use crate::input::{Table, parse_numbers};
-use crate::report::LineReport;
+use tramline_bridge::error::InputError;
+use tramline_bridge::input::{Table, parse_numbers};
+use tramline_bridge::report::LineReport;
 
 /// The statistics of the track in `table` against the line `a`→`b`.
 pub fn analyse(table: &Table, a: LatLon, b: LatLon) -> Result<LineReport, InputError> {

@@ -28,18 +28,18 @@ use tramline_core::geo::{EnuFrame, LatLon};
 use tramline_core::kinematics::{Pose, WheelSpeeds};
 use tramline_core::sim::{Plant, SimConfig};
 
-use crate::clock::CONTROL_DT_S;
-use crate::devices::driver::Once;
-use crate::devices::simulators::compass::{self as compass_sim, CompassSample};
-use crate::devices::simulators::gps::{self as gps_sim, GpsEpoch, GpsSimConfig};
-use crate::devices::simulators::roboteq::{self as roboteq_sim, MotorOutput, RoboteqSimConfig};
-use crate::devices::wired::{DriverOptions, spawn_drivers};
-use crate::devices::{CompassSource, GpsSource, MotorSink};
-use crate::mavlink::dialect::MavCmd;
-use crate::mavlink::link::Router;
-use crate::mavlink::params::Params;
-use crate::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
-use crate::mavlink::{Dest, Out};
+use tramline_bridge::clock::CONTROL_DT_S;
+use tramline_bridge::devices::driver::Once;
+use tramline_bridge::devices::simulators::compass::{self as compass_sim, CompassSample};
+use tramline_bridge::devices::simulators::gps::{self as gps_sim, GpsEpoch, GpsSimConfig};
+use tramline_bridge::devices::simulators::roboteq::{self as roboteq_sim, MotorOutput, RoboteqSimConfig};
+use tramline_bridge::devices::wired::{DriverOptions, spawn_drivers};
+use tramline_bridge::devices::{CompassSource, GpsSource, MotorSink};
+use tramline_bridge::mavlink::dialect::MavCmd;
+use tramline_bridge::mavlink::link::Router;
+use tramline_bridge::mavlink::params::Params;
+use tramline_bridge::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
+use tramline_bridge::mavlink::{Dest, Out};
 use tramline_core::mission::item::waypoint_items;
 
 /// How long a tick waits for the samples (as `tramline run`).

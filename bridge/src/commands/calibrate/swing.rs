@@ -8,7 +8,7 @@ use tramline_core::swing::{SECTORS, SwingPattern, SwingSimConfig, simulate};
 
 use super::{CalibrationReport, print_report, report};
 use crate::cli::CalibrateArgs;
-use crate::error::InputError;
+use tramline_bridge::error::InputError;
 
 /// The output of `tramline calibrate --swing`: every key of `tramline calibrate FILE` (fitted
 /// on the swing's stretches), and what the swing adds.
