@@ -23,12 +23,8 @@ fn main() -> ExitCode {
         Command::Sim(a) => commands::sim::main(a),
         Command::Calibrate(a) => commands::calibrate::main(a),
         Command::Xte(a) => commands::xte::main(a),
-        Command::Bench(cli::BenchCommand::Guidance(a)) => {
-            commands::bench::guidance(a)
-        }
-        Command::Bench(cli::BenchCommand::Latency(a)) => {
-            commands::bench::latency(a)
-        }
+        Command::Bench(cli::BenchCommand::Guidance(a)) => commands::bench::guidance(a),
+        Command::Bench(cli::BenchCommand::Latency(a)) => commands::bench::latency(a),
         Command::Run(a) => commands::run::main(a),
         Command::Devices(a) => commands::devices::main(a),
         Command::Mission(m) => commands::mission::main(m),

@@ -86,7 +86,6 @@ fn load_schedule(path: &Path) -> Result<Vec<(f64, String)>> {
     Ok(out)
 }
 
-
 /// The longest GPS dropout taken, robot seconds (a day).
 const MAX_DROPOUT_S: f64 = 86_400.0;
 

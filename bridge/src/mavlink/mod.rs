@@ -7,6 +7,7 @@
 //! | [`codec`] | frames in and out of bytes (sans-IO; the `mavlink` crate's generated dialect) |
 //! | [`link`] | the transports: `udpout`, `udpin`, `tcpin` (several clients), `tcpout`, `serial` |
 //! | [`vehicle`] | the vehicle state machine: a message and the time in, messages out (sans-IO) |
+//! | [`mode`] | the modes: Rover's numbers and names |
 //! | [`mission`] | the mission protocol (upload with re-requests, download, clear, set current) |
 //! | [`failsafe`] | the failsafes' state and event record (the geofence is `tramline_core::fence`) |
 //! | [`params`] | the parameters and their file |
@@ -22,6 +23,7 @@ pub mod codec;
 pub mod failsafe;
 pub mod link;
 pub mod mission;
+pub mod mode;
 pub mod params;
 pub mod plan;
 pub mod signing;

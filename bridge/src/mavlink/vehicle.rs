@@ -23,6 +23,8 @@ use tramline_core::mission::item::NAV_WAYPOINT;
 use tramline_core::runner::{Directive, MissionRunner, RunnerEvent, RunnerInput, RunnerOutput};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 
+mod failsafes;
+
 use super::dialect::{
     ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA,
     GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
@@ -42,56 +44,7 @@ use crate::devices::wired::{Level, Notice};
 /// The force-arm magic number (ARM_DISARM param2).
 pub const FORCE_ARM: f32 = 21196.0;
 
-/// Rover flight modes (custom_mode numbers).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// 0: sticks drive the wheels.
-    Manual,
-    /// 4: stopped.
-    Hold,
-    /// 10: the mission.
-    Auto,
-    /// 11: straight line home, then HOLD.
-    Rtl,
-    /// 15: to a point given by the ground station.
-    Guided,
-}
-
-impl Mode {
-    /// The Rover custom_mode number.
-    pub fn number(self) -> u32 {
-        match self {
-            Self::Manual => 0,
-            Self::Hold => 4,
-            Self::Auto => 10,
-            Self::Rtl => 11,
-            Self::Guided => 15,
-        }
-    }
-
-    /// The mode of a Rover custom_mode number (only those this vehicle has).
-    pub fn from_number(n: u32) -> Option<Self> {
-        Some(match n {
-            0 => Self::Manual,
-            4 => Self::Hold,
-            10 => Self::Auto,
-            11 => Self::Rtl,
-            15 => Self::Guided,
-            _ => return None,
-        })
-    }
-
-    /// The name ArduPilot shows.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Manual => "MANUAL",
-            Self::Hold => "HOLD",
-            Self::Auto => "AUTO",
-            Self::Rtl => "RTL",
-            Self::Guided => "GUIDED",
-        }
-    }
-}
+pub use super::mode::Mode;
 
 /// Time as the vehicle sees it: the simulated (robot) clock and the wall clock, seconds from
 /// start. In real time they advance together; with `--speedup N` the simulated one runs N×.

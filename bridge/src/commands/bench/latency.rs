@@ -32,7 +32,9 @@ use tramline_bridge::clock::CONTROL_DT_S;
 use tramline_bridge::devices::driver::Once;
 use tramline_bridge::devices::simulators::compass::{self as compass_sim, CompassSample};
 use tramline_bridge::devices::simulators::gps::{self as gps_sim, GpsEpoch, GpsSimConfig};
-use tramline_bridge::devices::simulators::roboteq::{self as roboteq_sim, MotorOutput, RoboteqSimConfig};
+use tramline_bridge::devices::simulators::roboteq::{
+    self as roboteq_sim, MotorOutput, RoboteqSimConfig,
+};
 use tramline_bridge::devices::wired::{DriverOptions, spawn_drivers};
 use tramline_bridge::devices::{CompassSource, GpsSource, MotorSink};
 use tramline_bridge::mavlink::dialect::MavCmd;
