@@ -124,6 +124,68 @@ impl Clock {
     }
 }
 
+/// The control ticks' latency: from the instant a tick was due to the moment its wheel
+/// command was handed to the motors, in a fixed histogram of 10 µs bins up to 1 s (the rest
+/// counted in the last bin), so that a run of any length keeps constant memory.
+#[derive(Debug, Clone)]
+pub struct TickLatency {
+    bins: Vec<u64>,
+    count: u64,
+    max_us: u64,
+}
+
+impl Default for TickLatency {
+    fn default() -> Self {
+        Self {
+            bins: vec![0; Self::BINS],
+            count: 0,
+            max_us: 0,
+        }
+    }
+}
+
+impl TickLatency {
+    const BIN_US: u64 = 10;
+    const BINS: usize = 100_000;
+
+    /// Records one tick's latency.
+    pub fn record(&mut self, latency: Duration) {
+        let us = u64::try_from(latency.as_micros()).unwrap_or(u64::MAX);
+        let bin = usize::try_from(us / Self::BIN_US)
+            .unwrap_or(usize::MAX)
+            .min(Self::BINS - 1);
+        self.bins[bin] += 1;
+        self.count += 1;
+        self.max_us = self.max_us.max(us);
+    }
+
+    /// Ticks recorded.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The `q` quantile (0..=1), microseconds: the upper edge of its bin.
+    pub fn quantile_us(&self, q: f64) -> u64 {
+        if self.count == 0 {
+            return 0;
+        }
+        let rank = ((q.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (k, n) in self.bins.iter().enumerate() {
+            seen += n;
+            if seen >= rank {
+                return ((k as u64 + 1) * Self::BIN_US).min(self.max_us.max(Self::BIN_US));
+            }
+        }
+        self.max_us
+    }
+
+    /// The largest latency, microseconds.
+    pub fn max_us(&self) -> u64 {
+        self.max_us
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,5 +201,19 @@ mod tests {
         assert_eq!(Clock::with(Speedup::Max).period(), None);
         let p = Clock::with(Speedup::Times(10.0)).period();
         assert_eq!(p, Some(Duration::from_millis(10)));
+    }
+
+    #[test]
+    fn tick_latency_quantiles() {
+        let mut t = TickLatency::default();
+        for us in 1..=1000u64 {
+            t.record(Duration::from_micros(us));
+        }
+        t.record(Duration::from_secs(3));
+        assert_eq!(t.count(), 1001);
+        assert_eq!(t.quantile_us(0.5), 510);
+        assert_eq!(t.quantile_us(0.99), 1000);
+        assert_eq!(t.max_us(), 3_000_000);
+        assert_eq!(TickLatency::default().quantile_us(0.99), 0);
     }
 }

@@ -709,6 +709,10 @@ impl MissionRunner {
         // The autopilot's output tells the step as it went out: the runner's command, its leg.
         let mut o = o;
         o.wheels = wheels;
+        // Before its first leg the autopilot has nothing to be done with: it waits.
+        if leg_of_step.is_none() && o.state == AutopilotState::Done {
+            o.state = AutopilotState::Idle;
+        }
         o.leg_index = leg_of_step.map_or(0, |l| l.number as usize);
         o.line = leg_of_step.and_then(|l| l.line);
         RunnerOutput {

@@ -25,9 +25,12 @@ connections "Real", which the container binary does not accept.
 
 import argparse
 import json
+import math
+import re
 import shutil
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 from fmpy import read_model_description
@@ -62,15 +65,21 @@ OUTPUTS = {
 }
 
 
+def e7(deg):
+    """Degrees as a mission item carries them: rounded to 1e-7 (half away from zero, as the
+    core's `Item`), then back to degrees, the same f64 the mission runner reads."""
+    return math.copysign(math.floor(abs(deg) * 1e7 + 0.5), deg) * 1e-7
+
+
 def mission_home(path):
-    """The home (item 0) of a .plan or QGC WPL 110 file, to 1e-7 degree as items carry it."""
+    """The home (item 0) of a .plan or QGC WPL 110 file, exactly as the controller reads it."""
     text = Path(path).read_text()
     if text.lstrip().startswith("{"):
         lat, lon = json.loads(text)["mission"]["plannedHomePosition"][:2]
     else:
         row = text.splitlines()[1].split()
         lat, lon = float(row[8]), float(row[9])
-    return float(f"{round(lat * 1e7) * 1e-7:.7f}"), float(f"{round(lon * 1e7) * 1e-7:.7f}")
+    return e7(lat), e7(lon)
 
 
 def build(fmu_dir, out, mission=None):
@@ -79,8 +88,9 @@ def build(fmu_dir, out, mission=None):
     starts = {}
     if mission is not None:
         lat, lon = mission_home(mission)
+        # Start values travel as text (the shortest that reads back to the same f64).
         starts = {("controller", "mission_file"): str(Path(mission).resolve()),
-                  ("plant", "origin_lat_deg"): lat, ("plant", "origin_lon_deg"): lon}
+                  ("plant", "origin_lat_deg"): repr(lat), ("plant", "origin_lon_deg"): repr(lon)}
     comps, vars_of = {}, {}
     for name in ("controller", "plant"):
         path = Path(fmu_dir) / f"tramline_{name}_fmi3.fmu"
@@ -125,12 +135,36 @@ def build(fmu_dir, out, mission=None):
     md.initialUnknowns = [Unknown(variable=v) for v in outputs]
     config = Configuration(parallelDoStep=False, modelDescription=md, components=[c, p],
                            connections=connections, variableMappings=mappings)
+    md.description = ("The Tramline controller driving the simulated robot through a mission "
+                      "(mission_file) or along one leg (fmpy container)")
     work = Path(tempfile.mkdtemp())
     try:
         create_container_fmu(config, work, Path(out))
     finally:
         shutil.rmtree(work, ignore_errors=True)
+    fix_fmi3_string_starts(Path(out))
     return Path(out)
+
+
+def fix_fmi3_string_starts(fmu):
+    """fmpy 0.3.32 writes an FMI 3 String's start as a `start` attribute, which the FMI 3
+    schema does not allow (fmpy's own validation refuses it): rewrite each as the `<Start
+    value="..."/>` child element the standard defines, in place."""
+    with zipfile.ZipFile(fmu) as z:
+        entries = [(i, z.read(i.filename)) for i in z.infolist()]
+    out = []
+    for info, data in entries:
+        if info.filename == "modelDescription.xml":
+            text = data.decode("utf-8")
+            text = re.sub(r'<String ([^>]*?) start="([^"]*)"([^>]*?)/>',
+                          r'<String \1\3>\n      <Start value="\2"/>\n    </String>', text)
+            data = text.encode("utf-8")
+        out.append((info, data))
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w") as z:
+        for info, data in out:
+            z.writestr(info, data)
+    tmp.replace(fmu)
 
 
 def main():

@@ -32,6 +32,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from container import mission_home  # noqa: E402
 from tramline_master import Fmu, exchange  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -194,14 +195,8 @@ def main():
                         "--length", str(args.length), "--spacing", str(args.spacing),
                         "--bearing", str(args.bearing), "--home", args.home, "--out", str(plan)],
                        check=True, capture_output=True)
-    home = json.loads(plan.read_text())["mission"]["plannedHomePosition"] if plan.suffix == ".plan" else None
-    if home is None:
-        # QGC WPL 110: row 0 is home.
-        row = plan.read_text().splitlines()[1].split()
-        home = [float(row[8]), float(row[9])]
-    # The items carry positions to 1e-7 degree, as the mission runner reads them.
-    lat0, lon0 = round(home[0] * 1e7) * 1e-7, round(home[1] * 1e7) * 1e-7
-    lat0, lon0 = float(f"{lat0:.7f}"), float(f"{lon0:.7f}")
+    # Home as the controller reads it (items carry positions to 1e-7 degree).
+    lat0, lon0 = mission_home(plan)
 
     suffix = "_fmi3" if args.fmi == "3" else ""
     ctrl = Fmu(args.fmu_dir / f"tramline_controller{suffix}.fmu", name="controller")

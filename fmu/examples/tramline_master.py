@@ -5,7 +5,7 @@ The coupling is `tramline sim`'s reference loop: at each communication point t t
 sensor outputs go to the controller's inputs of the same name, the controller's wheel speeds
 (its outputs at t, computed from its inputs at t) go to the plant, then both step to t + h.
 The tests in tests/python use this module, and fmu/examples/field.py drives the paper's field
-with it.
+with it (the controller in `mission_file` mode: `drive_mission`).
 """
 
 from ctypes import byref
@@ -164,3 +164,19 @@ def drive_leg(ctrl, plant, tick, dt, max_ticks, on_tick=None):
         plant.step(t, dt)
         tick += 1
     raise RuntimeError(f"the leg was not done after {max_ticks} ticks (t = {tick * dt:.1f} s)")
+
+
+def drive_mission(ctrl, plant, dt, max_ticks, on_tick=None):
+    """Runs the coupled pair, the controller in `mission_file` mode, from tick 0 until the
+    controller reports the mission complete or `max_ticks` ticks have passed; `on_tick(tick, t)`
+    as in `drive_leg`. Returns the tick at which the mission completed (not yet stepped)."""
+    for tick in range(max_ticks):
+        t = tick * dt
+        exchange(ctrl, plant)
+        if on_tick is not None:
+            on_tick(tick, t)
+        if ctrl.get("mission_complete"):
+            return tick
+        ctrl.step(t, dt)
+        plant.step(t, dt)
+    raise RuntimeError(f"the mission was not complete after {max_ticks} ticks")

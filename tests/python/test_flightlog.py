@@ -134,7 +134,7 @@ def test_sim_log_counts_equal_the_writers_and_messages_validate(sim_out):
     assert meta["robot"]["id"] == "sim" and meta["robot"]["version"]
     conf = json.loads(meta["configuration"]["json"])
     assert conf["kind"] == "sim" and conf["trial"]["pattern"]["lines"] == 2
-    assert set(names) == {"trial.json", "mission.json"}
+    assert set(names) == {"trial.json", "mission.plan"}
     # A fix for the Map panel where the GPS fix was.
     loc = [json.loads(m.data) for _, c, m in msgs if c.topic == "/gps/location"]
     fix = [json.loads(m.data) for _, c, m in msgs if c.topic == "/gps/fix"]

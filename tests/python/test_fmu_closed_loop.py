@@ -1,7 +1,8 @@
-"""Closed loop in fmpy: the controller and plant FMUs drive one 30 m line to within the
-arrival radius, on exactly the trajectory `tramline sim` drives for the same scenario, seed
-and step — through FMU2Slave (FMI 2.0) and through FMU3Slave (FMI 3.0). And two pairs in one
-process, stepping different scenarios, each give their own reference."""
+"""Closed loop in fmpy: the controller FMU, given the one-line field's plan as its
+`mission_file`, and the plant FMU drive it to within the arrival radius, on exactly the
+trajectory `tramline sim --lines 1` drives for the same seed and step — through FMU2Slave
+(FMI 2.0) and through FMU3Slave (FMI 3.0). And two pairs in one process, stepping different
+scenarios, each give their own reference."""
 
 import csv
 import json
@@ -15,7 +16,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "fmu" / "examples"))
 
-from tramline_master import Fmu, drive_leg, set_leg  # noqa: E402
+from container import mission_home  # noqa: E402
+from tramline_master import Fmu, drive_mission  # noqa: E402
 
 DT = 0.1
 
@@ -40,10 +42,18 @@ def reference(tramline_bin, tmp_path, seed, bearing=0.0):
     return rows, (lat0, lon0), (lat1, lon1), report
 
 
-def couple(fmu_dir, suffix, start, end, seed, bearing, name=""):
+def plan(tramline_bin, tmp_path, bearing):
+    """The one-line field's plan, as `tramline sim --lines 1` drives it."""
+    path = tmp_path / f"line-{bearing}.plan"
+    subprocess.run([str(tramline_bin), "mission", "field", "--lines", "1", "--bearing",
+                    str(bearing), "--out", str(path)], check=True, capture_output=True)
+    return path
+
+
+def couple(fmu_dir, suffix, mission, start, seed, bearing, name=""):
     ctrl = Fmu(fmu_dir / f"tramline_controller{suffix}.fmu", name="controller" + name)
     plant = Fmu(fmu_dir / f"tramline_plant{suffix}.fmu", name="plant" + name)
-    set_leg(ctrl, start, end, 1)
+    ctrl.set_string("mission_file", str(mission))
     plant.set("origin_lat_deg", start[0])
     plant.set("origin_lon_deg", start[1])
     plant.set("initial_heading_deg", (bearing + 20.0) % 360.0)  # tramline sim's start offset
@@ -100,9 +110,10 @@ def compare(track, rows):
 def test_closed_loop_drives_the_line_on_tramline_sims_trajectory(fmu_dir, tramline_bin, tmp_path, suffix):
     seed = 4
     rows, start, end, report = reference(tramline_bin, tmp_path, seed)
-    ctrl, plant = couple(fmu_dir, suffix, start, end, seed, 0.0)
+    mission = plan(tramline_bin, tmp_path, 0.0)
+    ctrl, plant = couple(fmu_dir, suffix, mission, mission_home(mission), seed, 0.0)
     track = []
-    done = drive_leg(ctrl, plant, 0, DT, 2000, recorder(ctrl, plant, track))
+    done = drive_mission(ctrl, plant, DT, 2000, recorder(ctrl, plant, track))
     worst = compare(track, rows)
     # tracks.csv prints metres and m/s with 6 decimals: equal to that rounding (5e-7), i.e.
     # the same numbers (fmu/tests/closed_loop.rs checks the bits).
@@ -113,6 +124,7 @@ def test_closed_loop_drives_the_line_on_tramline_sims_trajectory(fmu_dir, tramli
     assert worst["pos"] < 1e-6 and worst["heading"] < 1e-6 and worst["speed"] < 1e-6, worst
     assert worst["exact_latlon_mismatches"] == 0, worst
     # Arrived: within the arrival radius of the line's end, stopped, after about 30 s.
+    # The last waypoint is a stop: it counts as reached at half the radius.
     ctrl_radius = ctrl.get("arrival_radius_m")
     east, north = plant.get("true_east_m"), plant.get("true_north_m")
     # The line runs 30 m north from the plant's origin (its start).
@@ -121,7 +133,8 @@ def test_closed_loop_drives_the_line_on_tramline_sims_trajectory(fmu_dir, tramli
           f"tramline sim: {report['summary']['final_distance_to_target_m']:.3f} m) at t = {done * DT:.1f} s")
     assert dist < ctrl_radius
     assert abs(dist - report["summary"]["final_distance_to_target_m"]) < 1e-6
-    assert ctrl.get("arrived") and ctrl.get("state") == 4
+    assert ctrl.get("mission_complete") and ctrl.get("arrived") and ctrl.get("state") == 3
+    assert ctrl.get("mission_item") == 3  # past the last item (2): complete
     assert ctrl.get("left_wheel_speed_mps") == 0.0 == ctrl.get("right_wheel_speed_mps")
     assert 25.0 < done * DT < 60.0
     assert not [m for m in ctrl.messages + plant.messages if m[0] >= 2], ctrl.messages + plant.messages
@@ -133,8 +146,9 @@ def test_two_pairs_in_one_process_step_different_scenarios_independently(fmu_dir
     rows_a, sa, ea, _ = reference(tramline_bin, tmp_path, 2, 0.0)
     rows_b, sb, eb, _ = reference(tramline_bin, tmp_path, 3, 90.0)
     # Both pairs from the same extracted FMUs: the same library loaded once, four instances.
-    ca, pa = couple(fmu_dir, "", sa, ea, 2, 0.0, "A")
-    cb, pb = couple(fmu_dir, "", sb, eb, 3, 90.0, "B")
+    ma, mb = plan(tramline_bin, tmp_path, 0.0), plan(tramline_bin, tmp_path, 90.0)
+    ca, pa = couple(fmu_dir, "", ma, mission_home(ma), 2, 0.0, "A")
+    cb, pb = couple(fmu_dir, "", mb, mission_home(mb), 3, 90.0, "B")
     ta, tb = [], []
     rec_a, rec_b = recorder(ca, pa, ta), recorder(cb, pb, tb)
     from tramline_master import exchange

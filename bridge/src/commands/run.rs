@@ -21,6 +21,8 @@ use tramline_core::geo::LatLon;
 use tramline_core::sim::SimConfig;
 
 use crate::cli::{RunArgs, SitlArg};
+use tramline_bridge::clock::TickLatency;
+use tramline_bridge::saver::Saver;
 use tramline_bridge::clock::{CONTROL_DT_S, Clock};
 use tramline_bridge::devices::config::RobotToml;
 use tramline_bridge::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
@@ -66,7 +68,7 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .with_ansi(std::io::stderr().is_terminal())
         .with_env_filter(tracing_subscriber::EnvFilter::new(format!(
-            "tramline_bridge={level},warn"
+            "tramline={level},tramline_bridge={level},warn"
         )))
         .try_init();
     let specs: Vec<LinkSpec> = if a.mavlink.is_empty() {
@@ -547,6 +549,11 @@ async fn run(
     });
     let mut step: u64 = 0;
     let mut complete = false;
+    // State files are written by the persistence thread from here on; what they promise goes
+    // out when they are durable.
+    vehicle.defer_saves();
+    let mut saver = Saver::start().context("starting the persistence thread")?;
+    let mut latency = TickLatency::default();
     use tokio::signal::unix::{SignalKind, signal};
     let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
     let mut sigint = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
@@ -561,12 +568,13 @@ async fn run(
         tokio::select! {
             _ = sigint.recv() => { tracing::info!("SIGINT: stopping"); break; }
             _ = sigterm.recv() => { tracing::info!("SIGTERM: stopping"); break; }
-            _ = async {
+            due = async {
                 match interval.as_mut() {
-                    Some(i) => {
-                        i.tick().await;
+                    Some(i) => i.tick().await,
+                    None => {
+                        tokio::task::yield_now().await;
+                        tokio::time::Instant::now()
                     }
-                    None => tokio::task::yield_now().await,
                 }
             } => {
                 let t = now(step);
@@ -589,6 +597,7 @@ async fn run(
                 if let Err(e) = devices.send(t.sim_s, w) {
                     tracing::error!("{e}");
                 }
+                latency.record(due.elapsed());
                 // SITL: the truth, for the report of the log.
                 match &rig {
                     Rig::Direct(s) => {
@@ -642,6 +651,10 @@ async fn run(
                     inbound_open = false;
                 }
             },
+            Some(msgs) = saver.recv() => out.extend(msgs),
+        }
+        for s in vehicle.take_saves() {
+            saver.submit(s);
         }
         let t_s = step as f64 * CONTROL_DT_S;
         for o in out.drain(..) {
@@ -677,6 +690,12 @@ async fn run(
             }
         }
     }
+    // The writes still queued finish, and what they promised goes out before the links close.
+    let t_s = step as f64 * CONTROL_DT_S;
+    for o in saver.finish() {
+        recorder.mavlink_out(t_s, &o);
+        router.send(&o);
+    }
     let _ = sd_tx.send(true);
     for t in tasks {
         let _ = tokio::time::timeout(std::time::Duration::from_secs(1), t).await;
@@ -707,6 +726,13 @@ async fn run(
         s.skipped.load(Ordering::Relaxed),
         s.dropped_in.load(Ordering::Relaxed),
         s.dropped_out.load(Ordering::Relaxed)
+    );
+    eprintln!(
+        "tramline run: control tick latency (due to motor command sent) p50 {} µs, p99 {} µs, max {} µs over {} ticks",
+        latency.quantile_us(0.5),
+        latency.quantile_us(0.99),
+        latency.max_us(),
+        latency.count()
     );
     if let Some(sum) = router.signing.summary() {
         eprintln!("tramline run: {sum}");

@@ -30,7 +30,7 @@ use super::dialect::{
     GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
     MISSION_ITEM_REACHED_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType,
     MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavType,
-    MissionState, NAV_CONTROLLER_OUTPUT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
+    MavMissionResult, MissionState, NAV_CONTROLLER_OUTPUT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
     VFR_HUD_DATA,
 };
 use super::failsafe::{Action, Failsafes, Which};
@@ -65,6 +65,56 @@ pub struct VehicleConfig {
     pub home: LatLon,
     /// The firmware version sent in AUTOPILOT_VERSION (major, minor, patch).
     pub version: (u8, u8, u8),
+}
+
+/// A state file to write, atomically and fsynced ([`crate::persist::save`]), and what to send
+/// once it is durable: "acknowledged means durable" (a PARAM_SET's PARAM_VALUE, an upload's
+/// MISSION_ACK go out only after the write). With deferred saves
+/// ([`Vehicle::defer_saves`]) the run loop hands these to the persistence thread and sends
+/// `then` (or `failed`) when it reports; else the vehicle writes at once.
+#[derive(Debug, Clone)]
+pub struct Save {
+    /// The file.
+    pub path: std::path::PathBuf,
+    /// Its check line's format.
+    pub format: crate::persist::Format,
+    /// The body to write; `None` removes the file.
+    pub body: Option<String>,
+    /// Sent once the write is durable.
+    pub then: Vec<Out>,
+    /// Sent instead when the write failed (the acknowledgement says so).
+    pub failed: Vec<Out>,
+    /// What the file holds, for the log line of a failure ("parameters", "mission", …).
+    pub what: &'static str,
+}
+
+impl Save {
+    /// Performs the save now; returns the messages to send (`then`, or `failed` after logging
+    /// the error).
+    pub fn perform(self) -> Vec<Out> {
+        match self.write() {
+            Ok(()) => self.then,
+            Err(e) => {
+                tracing::error!("saving the {} to {}: {e}", self.what, self.path.display());
+                self.failed
+            }
+        }
+    }
+
+    /// The write alone.
+    ///
+    /// # Errors
+    ///
+    /// The I/O error; the old file is intact.
+    pub fn write(&self) -> std::io::Result<()> {
+        match &self.body {
+            Some(b) => crate::persist::save(&self.path, self.format, b),
+            None => match std::fs::remove_file(&self.path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
+                _ => Ok(()),
+            },
+        }
+    }
 }
 
 /// Manual input: forward and turn in −1..1, and when it came (wall).
@@ -129,6 +179,9 @@ pub struct Vehicle {
     saved_state: Option<StateKey>,
     /// Home as configured (`--home`, robot.toml), before a ground station or a mission moved it.
     cfg_home: LatLon,
+    /// Saves handed to the run loop instead of written here (see [`Save`]); `None`: written at
+    /// once.
+    deferred: Option<Vec<Save>>,
     /// The compass swing in progress (`MAV_CMD_DO_START_MAG_CAL`).
     pub(super) swing: Option<super::swing::SwingRun>,
     /// Held for lost sensors: the mode to resume when they are back (see [`Vehicle::control`]).
@@ -224,11 +277,32 @@ impl Vehicle {
             state_file: None,
             saved_state: None,
             cfg_home: cfg.home,
+            deferred: None,
             swing: None,
             sensor_hold: None,
             motor_status: None,
             text_id: 0,
         })
+    }
+
+    /// Hands the state files' writes to the caller ([`Vehicle::take_saves`]) instead of
+    /// writing them in the call that changed them: the run loop gives them to its persistence
+    /// thread, so that no control step waits for a disk.
+    pub fn defer_saves(&mut self) {
+        self.deferred.get_or_insert_with(Vec::new);
+    }
+
+    /// The saves waiting for the caller, in order (empty unless [`Vehicle::defer_saves`]).
+    pub fn take_saves(&mut self) -> Vec<Save> {
+        self.deferred.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// A save: deferred, or performed now with its messages into `out`.
+    fn save(&mut self, s: Save, out: &mut Vec<Out>) {
+        match self.deferred.as_mut() {
+            Some(q) => q.push(s),
+            None => out.extend(s.perform()),
+        }
     }
 
     /// The mode.
@@ -426,22 +500,25 @@ impl Vehicle {
             }
             MavMessage::PARAM_SET(s) => self.param_set(&text(&s.param_id), s.param_value, out),
             MavMessage::MISSION_COUNT(d) => {
+                let start = out.len();
                 let c = self.list(d.mission_type).on_count(now.wall_s, peer, d, out);
-                self.list_changed(d.mission_type, c, out);
+                self.list_changed(d.mission_type, c, start, out);
             }
             MavMessage::MISSION_ITEM_INT(d) => {
                 let item = super::mission::item_from_int(d);
+                let start = out.len();
                 let c =
                     self.list(d.mission_type)
                         .on_item(now.wall_s, peer, item, d.mission_type, out);
-                self.list_changed(d.mission_type, c, out);
+                self.list_changed(d.mission_type, c, start, out);
             }
             MavMessage::MISSION_ITEM(d) => {
                 let item = super::mission::item_from_float(d);
+                let start = out.len();
                 let c =
                     self.list(d.mission_type)
                         .on_item(now.wall_s, peer, item, d.mission_type, out);
-                self.list_changed(d.mission_type, c, out);
+                self.list_changed(d.mission_type, c, start, out);
             }
             MavMessage::MISSION_REQUEST_LIST(d) => {
                 self.list(d.mission_type)
@@ -456,10 +533,11 @@ impl Vehicle {
                     .on_request(peer, d.seq, d.mission_type, out);
             }
             MavMessage::MISSION_CLEAR_ALL(d) => {
+                let start = out.len();
                 let c = self
                     .list(d.mission_type)
                     .on_clear(peer, d.mission_type, out);
-                self.list_changed(d.mission_type, c, out);
+                self.list_changed(d.mission_type, c, start, out);
             }
             MavMessage::MISSION_SET_CURRENT(d) if self.set_current(d.seq) => {
                 out.push(out_all(self.mission_current()));
@@ -524,25 +602,62 @@ impl Vehicle {
         }
     }
 
+    /// A mission or fence list changed by the messages that put `out[start..]`: a replaced list
+    /// is saved, and its MISSION_ACK there goes out only once the save is durable (with
+    /// `MAV_MISSION_ERROR` and a STATUSTEXT if it fails).
     fn list_changed(
         &mut self,
         mission_type: super::dialect::MavMissionType,
         c: Change,
+        start: usize,
         out: &mut Vec<Out>,
     ) {
-        if mission_type == FENCE {
-            self.fence_changed(c, out);
-        } else {
-            self.mission_changed(c, out);
+        if c != Change::Replaced {
+            return;
         }
+        let what = if mission_type == FENCE {
+            self.fence_changed(out);
+            "fence"
+        } else {
+            // In AUTO the new mission starts at once, from where the robot is.
+            self.runner.set_items(self.mission.items().to_vec());
+            out.push(out_all(self.mission_current()));
+            "mission"
+        };
+        let Some(mut save) = self.mission_save() else {
+            return;
+        };
+        // The acknowledgement waits for the write.
+        let mut k = start;
+        while k < out.len() {
+            if matches!(out[k].msg, MavMessage::MISSION_ACK(_)) {
+                save.then.push(out.remove(k));
+            } else {
+                k += 1;
+            }
+        }
+        save.failed = save
+            .then
+            .iter()
+            .map(|o| {
+                let mut o = o.clone();
+                if let MavMessage::MISSION_ACK(a) = &mut o.msg {
+                    a.mavtype = MavMissionResult::MAV_MISSION_ERROR;
+                }
+                o
+            })
+            .collect();
+        save.failed.push(statustext(
+            MavSeverity::MAV_SEVERITY_ERROR,
+            &format!("{what} not saved"),
+        ));
+        save.what = what;
+        self.save(save, out);
     }
 
     /// A fence upload or clear finished: the fence is its items' (checked whole by the
     /// protocol before it accepted them), saved with the mission.
-    fn fence_changed(&mut self, c: Change, out: &mut Vec<Out>) {
-        if c != Change::Replaced {
-            return;
-        }
+    fn fence_changed(&mut self, out: &mut Vec<Out>) {
         self.fence = super::plan::fence_from_items(self.fence_items.items()).unwrap_or_default();
         let n = self.fence.zones.len();
         out.push(statustext(
@@ -553,50 +668,14 @@ impl Vehicle {
                 format!("Fence: {n} zone{} stored", if n == 1 { "" } else { "s" })
             },
         ));
-        if let Some(path) = &self.mission_file
-            && let Err(e) = self.save_mission()
-        {
-            tracing::error!("saving the fence to {}: {e:#}", path.display());
-            out.push(statustext(
-                MavSeverity::MAV_SEVERITY_ERROR,
-                "fence not saved",
-            ));
-        }
     }
 
-    fn mission_changed(&mut self, c: Change, out: &mut Vec<Out>) {
-        if c == Change::Replaced {
-            if let Some(path) = &self.mission_file {
-                let r = self.save_mission();
-                if let Err(e) = r {
-                    tracing::error!("saving the mission to {}: {e:#}", path.display());
-                    out.push(statustext(
-                        MavSeverity::MAV_SEVERITY_ERROR,
-                        "mission not saved",
-                    ));
-                }
-            }
-            // In AUTO the new mission starts at once, from where the robot is.
-            self.runner.set_items(self.mission.items().to_vec());
-            out.push(out_all(self.mission_current()));
-        }
-    }
-
-    /// Writes the stored mission to [`Vehicle::mission_file`] (removes the file when the
-    /// mission is empty).
-    ///
-    /// # Errors
-    ///
-    /// The I/O error.
-    pub fn save_mission(&self) -> anyhow::Result<()> {
-        let Some(path) = &self.mission_file else {
-            return Ok(());
-        };
-        if self.mission.items().is_empty() && self.fence.is_empty() {
-            match std::fs::remove_file(path) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e.into()),
-                _ => Ok(()),
-            }
+    /// The save of the stored mission (and fence) to [`Vehicle::mission_file`]: its `.plan`,
+    /// or the file's removal when both are empty; `None` without a file.
+    fn mission_save(&self) -> Option<Save> {
+        let path = self.mission_file.clone()?;
+        let body = if self.mission.items().is_empty() && self.fence.is_empty() {
+            None
         } else {
             // A fence without a mission is kept in a plan of home alone.
             let home_only;
@@ -608,13 +687,26 @@ impl Vehicle {
             } else {
                 self.mission.items()
             };
-            let text = super::plan::to_plan_with_fence(items, &self.fence);
-            Ok(crate::persist::save(
-                path,
-                crate::persist::Format::Json,
-                &text,
-            )?)
-        }
+            Some(super::plan::to_plan_with_fence(items, &self.fence))
+        };
+        Some(Save {
+            path,
+            format: crate::persist::Format::Json,
+            body,
+            then: Vec::new(),
+            failed: Vec::new(),
+            what: "mission",
+        })
+    }
+
+    /// Writes the stored mission to [`Vehicle::mission_file`] now (removes the file when the
+    /// mission is empty).
+    ///
+    /// # Errors
+    ///
+    /// The I/O error.
+    pub fn save_mission(&self) -> std::io::Result<()> {
+        self.mission_save().map_or(Ok(()), |s| s.write())
     }
 
     /// Reads a mission stored by [`Vehicle::save_mission`] (see [`crate::persist`]): missing,
@@ -672,15 +764,19 @@ impl Vehicle {
         if self.saved_state.as_ref() == Some(&k) {
             return;
         }
-        let text = self.state_text(&k);
-        if let Err(e) = crate::persist::save(path, crate::persist::Format::Lines, &text) {
-            tracing::error!("saving the vehicle state: {e}");
-            out.push(statustext(
+        let save = Save {
+            path: path.clone(),
+            format: crate::persist::Format::Lines,
+            body: Some(self.state_text(&k)),
+            then: Vec::new(),
+            failed: vec![statustext(
                 MavSeverity::MAV_SEVERITY_ERROR,
                 "vehicle state not saved",
-            ));
-        }
+            )],
+            what: "vehicle state",
+        };
         self.saved_state = Some(k);
+        self.save(save, out);
     }
 
     /// Reads [`Vehicle::state_file`] after the mission is loaded: the current item comes back
@@ -1028,16 +1124,25 @@ impl Vehicle {
                         &format!("{name}: {e}"),
                     ));
                 }
-                if let Some(store) = &self.store
-                    && let Err(e) = store.save(&self.params)
-                {
-                    tracing::error!("saving {}: {e}", store.path().display());
-                    out.push(statustext(
-                        MavSeverity::MAV_SEVERITY_ERROR,
-                        "parameters not saved",
-                    ));
+                let value = self.param_value(i, Dest::All);
+                match &self.store {
+                    // The PARAM_VALUE that confirms the set goes out once the file is durable.
+                    Some(store) => {
+                        let save = Save {
+                            path: store.path().to_path_buf(),
+                            format: crate::persist::Format::Lines,
+                            body: Some(self.params.to_text()),
+                            failed: vec![
+                                statustext(MavSeverity::MAV_SEVERITY_ERROR, "parameters not saved"),
+                                value.clone(),
+                            ],
+                            then: vec![value],
+                            what: "parameters",
+                        };
+                        self.save(save, out);
+                    }
+                    None => out.push(value),
                 }
-                out.push(self.param_value(i, Dest::All));
             }
             Err(e) => {
                 out.push(statustext(
