@@ -16,11 +16,11 @@ are computed with `tramline sim`'s definitions from the controller's own leg out
 report equals `tramline sim --json`'s (and `tramline sim --mission FILE`'s) number for number,
 and its command digest is the same.
 
-With --fmi 3 the FMI 3.0 FMUs are used (FMU3Slave).
+With --fmi 3 the FMI 3.0 FMUs are used (FMU3Slave). `run_mission` drives one mission and
+returns its report without printing (fmu/examples/sweep.py runs many of them).
 """
 
 import argparse
-import csv
 import hashlib
 import json
 import math
@@ -153,47 +153,20 @@ def line_stats(points, start, end):
 GUIDANCE = {"paper": 0, "pure-pursuit": 1, "stanley": 2, "tramline": 3}
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--fmu-dir", type=Path, default=ROOT / "target" / "fmu")
-    ap.add_argument("--fmi", choices=["2", "3"], default="2")
-    ap.add_argument("--mission", type=Path, default=None,
-                    help="a .plan or QGC WPL 110 mission instead of the paper's field (as tramline sim --mission)")
-    ap.add_argument("--lines", type=int, default=18)
-    ap.add_argument("--length", type=float, default=30.0)
-    ap.add_argument("--spacing", type=float, default=0.70)
-    ap.add_argument("--speed", type=float, default=1.08)
-    ap.add_argument("--bearing", type=float, default=0.0)
-    ap.add_argument("--home", default="36.94,30.84")
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--guidance", choices=list(GUIDANCE), default="paper")
-    ap.add_argument("--terrain", choices=["paper", "rough", "smooth"], default=None,
-                    help="default: paper for the field, rough for a --mission")
-    ap.add_argument("--calibration", choices=["paper-offset", "five-coefficient", "none"],
-                    default="paper-offset")
-    ap.add_argument("--tramline", type=Path, default=None,
-                    help="the tramline program, which writes the field's plan (default: target/release or target/debug)")
-    ap.add_argument("--out", type=Path, default=Path("out/fmu-field"))
-    args = ap.parse_args()
-    terrain = args.terrain or ("rough" if args.mission else "paper")
-    if args.mission and terrain == "paper":
-        sys.exit("--terrain paper is the paper's field's; a --mission is driven on one ground: rough or smooth")
+def field_plan(tramline, out, lines=18, length=30.0, spacing=0.70, bearing=0.0, home="36.94,30.84"):
+    """Writes the field as `tramline sim` drives it, the mission `tramline mission field`
+    writes, to out/field.plan, and returns that path."""
+    plan = Path(out) / "field.plan"
+    subprocess.run([str(tramline), "mission", "field", "--lines", str(lines),
+                    "--length", str(length), "--spacing", str(spacing),
+                    "--bearing", str(bearing), "--home", home, "--out", str(plan)],
+                   check=True, capture_output=True)
+    return plan
 
-    tramline = args.tramline or next(
-        (p for p in (ROOT / "target" / "release" / "tramline", ROOT / "target" / "debug" / "tramline")
-         if p.exists()), None)
-    args.out.mkdir(parents=True, exist_ok=True)
-    if args.mission:
-        plan = args.mission
-    else:
-        # The field as `tramline sim` drives it: the mission `tramline mission field` writes.
-        if tramline is None:
-            sys.exit("the tramline program writes the field's plan: cargo build --release, or --tramline PATH")
-        plan = args.out / "field.plan"
-        subprocess.run([str(tramline), "mission", "field", "--lines", str(args.lines),
-                        "--length", str(args.length), "--spacing", str(args.spacing),
-                        "--bearing", str(args.bearing), "--home", args.home, "--out", str(plan)],
-                       check=True, capture_output=True)
+
+def mission_home(plan):
+    """The home of a .plan or QGC WPL 110 file, to 1e-7 degree as the mission runner reads it."""
+    plan = Path(plan)
     home = json.loads(plan.read_text())["mission"]["plannedHomePosition"] if plan.suffix == ".plan" else None
     if home is None:
         # QGC WPL 110: row 0 is home.
@@ -201,11 +174,39 @@ def main():
         home = [float(row[8]), float(row[9])]
     # The items carry positions to 1e-7 degree, as the mission runner reads them.
     lat0, lon0 = round(home[0] * 1e7) * 1e-7, round(home[1] * 1e7) * 1e-7
-    lat0, lon0 = float(f"{lat0:.7f}"), float(f"{lon0:.7f}")
+    return float(f"{lat0:.7f}"), float(f"{lon0:.7f}")
 
-    suffix = "_fmi3" if args.fmi == "3" else ""
-    ctrl = Fmu(args.fmu_dir / f"tramline_controller{suffix}.fmu", name="controller")
-    plant = Fmu(args.fmu_dir / f"tramline_plant{suffix}.fmu", name="plant")
+
+def run_mission(plan, fmu_dir, fmi="2", pattern=None, speed=1.08, seed=1, guidance="paper",
+                terrain=None, calibration="paper-offset", tramline=None, controller=None,
+                unzip_dirs=None, on_line=None):
+    """Drives the mission `plan` with a fresh controller and plant from `fmu_dir` and returns
+    the report (the dict report.json holds); prints nothing.
+
+    `pattern` is the field's {"lines", "length", "spacing", "bearing"} when `plan` is the field
+    `field_plan` wrote, None for any other mission. `controller` sets more controller
+    parameters by name (e.g. {"deadband_deg": 2.0}); `unzip_dirs` is a (controller, plant) pair
+    of folders the FMUs are already extracted to; `on_line(record)` is called as each line
+    closes. `tramline` is needed for calibration "five-coefficient" only.
+    """
+    terrain = terrain or ("paper" if pattern else "rough")
+    lat0, lon0 = mission_home(plan)
+    fmu_dir = Path(fmu_dir)
+    suffix = "_fmi3" if fmi == "3" else ""
+    ctrl_dir, plant_dir = unzip_dirs or (None, None)
+    ctrl = Fmu(fmu_dir / f"tramline_controller{suffix}.fmu", name="controller", unzip_dir=ctrl_dir)
+    plant = Fmu(fmu_dir / f"tramline_plant{suffix}.fmu", name="plant", unzip_dir=plant_dir)
+    try:
+        return _drive(ctrl, plant, plan, fmu_dir, fmi, pattern, speed, seed, guidance, terrain,
+                      calibration, tramline, controller or {}, (lat0, lon0), on_line)
+    finally:
+        ctrl.close()
+        plant.close()
+
+
+def _drive(ctrl, plant, plan, fmu_dir, fmi, pattern, speed, seed, guidance, terrain,
+           calibration, tramline, controller, home, on_line):
+    lat0, lon0 = home
     dt = 0.1  # the DefaultExperiment step: the paper's 10 Hz
 
     def terrain_of(line):
@@ -213,25 +214,27 @@ def main():
             return 0 if line <= 9 else 1
         return 0 if terrain == "rough" else 1
 
-    ctrl.set_string("mission_file", str(plan.resolve()))
-    ctrl.set("guidance", GUIDANCE[args.guidance])
-    ctrl.set("cruise_speed_mps", args.speed)
-    ctrl.set("calibration", {"paper-offset": 0, "five-coefficient": 1, "none": 2}[args.calibration])
-    if args.calibration == "five-coefficient":
+    ctrl.set_string("mission_file", str(Path(plan).resolve()))
+    ctrl.set("guidance", GUIDANCE[guidance])
+    ctrl.set("cruise_speed_mps", speed)
+    ctrl.set("calibration", {"paper-offset": 0, "five-coefficient": 1, "none": 2}[calibration])
+    if calibration == "five-coefficient":
         if tramline is None:
-            sys.exit("the tramline program fits the five coefficients: cargo build --release, or --tramline PATH")
+            raise ValueError("the tramline program fits the five coefficients")
         # The 5-coefficient fit of the paper's Table 1 (`tramline calibrate core/data/paper_table1_calibration.csv`).
         fit = json.loads(subprocess.run(
             [str(tramline), "calibrate", str(ROOT / "core" / "data" / "paper_table1_calibration.csv"), "--json"],
             check=True, capture_output=True, text=True).stdout)["five_coefficient"]
         for k in "abcde":
             ctrl.set(f"compass_deviation_{k}_deg", fit[f"{k}_deg"])
+    for name, value in controller.items():
+        ctrl.set(name, value)
     # The plant starts at the mission's home: the field at 20° off its first line, as
     # `tramline sim` starts it; a mission facing 20°, the plant's own start.
     plant.set("origin_lat_deg", lat0)
     plant.set("origin_lon_deg", lon0)
-    plant.set("initial_heading_deg", (0.0 if args.mission else args.bearing) + 20.0)
-    plant.set("seed", args.seed)
+    plant.set("initial_heading_deg", (pattern["bearing"] if pattern else 0.0) + 20.0)
+    plant.set("seed", seed)
     plant.set("terrain", terrain_of(1))
     ctrl.init()
     plant.init()
@@ -271,8 +274,8 @@ def main():
                 rec["gps"] = line_stats(o["fixes"], *o["ends"])
             lines.append(rec)
             driven.append(o["ends"])
-            print(f"line {o['line']:2}: mean |XTE| {entry['mean_xte_cm']:5.2f} cm, max {entry['max_xte_cm']:5.2f} cm, "
-                  f"R² {entry['r2']:.3f}, {entry['n']} points", flush=True)
+            if on_line is not None:
+                on_line(rec)
         if ctrl.get("mission_complete"):
             break
         if t >= 7200.0:
@@ -285,15 +288,15 @@ def main():
     east, north = plant.get("true_east_m"), plant.get("true_north_m")
     last_end = (ctrl.get("leg_end_east_m"), ctrl.get("leg_end_north_m"))
     mean = lambda xs: sum(xs) / len(xs) if xs else 0.0  # noqa: E731
-    report = {
+    return {
         "config": {
-            "fmu": {"fmi": args.fmi, "dir": str(args.fmu_dir), "wall_time_s": wall},
+            "fmu": {"fmi": fmi, "dir": str(fmu_dir), "wall_time_s": wall},
             "mission": str(plan),
-            "pattern": None if args.mission else {
-                "start": {"lat_deg": lat0, "lon_deg": lon0}, "bearing_deg": args.bearing,
-                "lines": args.lines, "length_m": args.length, "spacing_m": args.spacing,
-                "side": "right"},
-            "seed": args.seed, "control_dt_s": dt, "terrain": terrain, "guidance": args.guidance,
+            "pattern": None if not pattern else {
+                "start": {"lat_deg": lat0, "lon_deg": lon0}, "bearing_deg": pattern["bearing"],
+                "lines": pattern["lines"], "length_m": pattern["length"],
+                "spacing_m": pattern["spacing"], "side": "right"},
+            "seed": seed, "control_dt_s": dt, "terrain": terrain, "guidance": guidance,
             "autopilot": {v: ctrl.get(v) for v in ctrl.vars
                           if ctrl.vars[v].causality == "parameter" and v != "mission_file"},
             "sim": {v: plant.get(v) for v in plant.vars if plant.vars[v].causality == "parameter"},
@@ -318,13 +321,66 @@ def main():
             "command_digest": digest.hexdigest(),
         },
     }
+
+
+def print_line(rec):
+    print(f"line {rec['line']:2}: mean |XTE| {rec['mean_xte_cm']:5.2f} cm, max {rec['max_xte_cm']:5.2f} cm, "
+          f"R² {rec['r2']:.3f}, {rec['n']} points", flush=True)
+
+
+def default_tramline():
+    """target/release/tramline, else target/debug/tramline, else None."""
+    return next((p for p in (ROOT / "target" / "release" / "tramline", ROOT / "target" / "debug" / "tramline")
+                 if p.exists()), None)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--fmu-dir", type=Path, default=ROOT / "target" / "fmu")
+    ap.add_argument("--fmi", choices=["2", "3"], default="2")
+    ap.add_argument("--mission", type=Path, default=None,
+                    help="a .plan or QGC WPL 110 mission instead of the paper's field (as tramline sim --mission)")
+    ap.add_argument("--lines", type=int, default=18)
+    ap.add_argument("--length", type=float, default=30.0)
+    ap.add_argument("--spacing", type=float, default=0.70)
+    ap.add_argument("--speed", type=float, default=1.08)
+    ap.add_argument("--bearing", type=float, default=0.0)
+    ap.add_argument("--home", default="36.94,30.84")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--guidance", choices=list(GUIDANCE), default="paper")
+    ap.add_argument("--terrain", choices=["paper", "rough", "smooth"], default=None,
+                    help="default: paper for the field, rough for a --mission")
+    ap.add_argument("--calibration", choices=["paper-offset", "five-coefficient", "none"],
+                    default="paper-offset")
+    ap.add_argument("--tramline", type=Path, default=None,
+                    help="the tramline program, which writes the field's plan (default: target/release or target/debug)")
+    ap.add_argument("--out", type=Path, default=Path("out/fmu-field"))
+    args = ap.parse_args()
+    terrain = args.terrain or ("rough" if args.mission else "paper")
+    if args.mission and terrain == "paper":
+        sys.exit("--terrain paper is the paper's field's; a --mission is driven on one ground: rough or smooth")
+
+    tramline = args.tramline or default_tramline()
+    args.out.mkdir(parents=True, exist_ok=True)
+    pattern = None
+    if args.mission:
+        plan = args.mission
+    else:
+        if tramline is None:
+            sys.exit("the tramline program writes the field's plan: cargo build --release, or --tramline PATH")
+        pattern = {"lines": args.lines, "length": args.length, "spacing": args.spacing,
+                   "bearing": args.bearing}
+        plan = field_plan(tramline, args.out, args.lines, args.length, args.spacing, args.bearing, args.home)
+    if args.calibration == "five-coefficient" and tramline is None:
+        sys.exit("the tramline program fits the five coefficients: cargo build --release, or --tramline PATH")
+
+    report = run_mission(plan, args.fmu_dir, args.fmi, pattern, args.speed, args.seed, args.guidance,
+                         terrain, args.calibration, tramline, on_line=print_line)
     (args.out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
-    s = report["summary"]
+    s, wall = report["summary"], report["config"]["fmu"]["wall_time_s"]
     print(f"{s['lines_completed']} lines in {s['duration_s']:.1f} s simulated ({wall:.1f} s wall): "
           f"mean of means {s['mean_of_means_cm']:.2f} cm, mean R² {s['mean_r2']:.3f}; "
           f"command digest {s['command_digest'][:16]}…; {args.out / 'report.json'}")
-    ctrl.close()
-    plant.close()
 
 
 if __name__ == "__main__":
