@@ -166,8 +166,10 @@ mod tests {
         for k in 0..50 {
             s.submit(save(p.clone(), &format!("WP_SPEED {k}\n"), &format!("ack {k}")));
         }
-        // A file that cannot be written: its directory does not exist.
-        s.submit(save(dir.path().join("no/such/dir/x"), "x\n", "never"));
+        // A file that cannot be written: its "directory" is a plain file.
+        let blocker = dir.path().join("blocker");
+        std::fs::write(&blocker, "").unwrap();
+        s.submit(save(blocker.join("x"), "x\n", "never"));
         let mut got = Vec::new();
         while got.len() < 51 {
             got.extend(s.recv().await.unwrap());

@@ -221,7 +221,7 @@ fn start_log(
                 x.messages,
                 x.path.display()
             ),
-            Err(e) => eprintln!("tramline run: warning: {e:#}"),
+            Err(e) => tracing::warn!("{e:#}"),
         }
     }
     let mut opts = LogOptions::new(
@@ -308,10 +308,6 @@ async fn run(
             path.display()
         );
     }
-    if let Some(w) = &loaded.warning {
-        tracing::error!("{w}");
-        eprintln!("tramline: warning: {w}");
-    }
     let version = env!("CARGO_PKG_VERSION")
         .split('.')
         .map(|p| p.parse::<u8>().unwrap_or(0))
@@ -329,8 +325,7 @@ async fn run(
     // A log that cannot be started does not keep the robot from running.
     let flight =
         start_log(a, robot.as_ref(), &state_dir, &base, (home, heading)).unwrap_or_else(|e| {
-            tracing::error!("no flight log: {e:#}");
-            eprintln!("tramline run: warning: no flight log: {e:#}");
+            tracing::warn!("no flight log: {e:#}");
             None
         });
     let log = flight
@@ -357,8 +352,7 @@ async fn run(
         None => {
             let o = Vehicle::read_mission_file(&mission_file)?;
             if let Some(w) = o.warning() {
-                tracing::error!("{w}");
-                eprintln!("tramline: warning: {w}");
+                tracing::warn!("{w}");
                 state_warnings.push(if matches!(o, Outcome::Refused(_)) {
                     "mission.plan refused, kept aside"
                 } else {
@@ -392,8 +386,7 @@ async fn run(
     }
     vehicle.state_file = Some(state_dir.join("vehicle.state"));
     if let Some((w, refused)) = vehicle.restore_state()? {
-        tracing::error!("{w}");
-        eprintln!("tramline: warning: {w}");
+        tracing::warn!("{w}");
         state_warnings.push(if refused {
             "vehicle.state refused, kept aside"
         } else {
