@@ -49,3 +49,4 @@ pub mod sensors;
 pub mod sim;
 pub mod swing;
 pub mod trial;
+pub mod tunables;

@@ -216,7 +216,8 @@ def main():
     ctrl.set_string("mission_file", str(plan.resolve()))
     ctrl.set("guidance", GUIDANCE[args.guidance])
     ctrl.set("cruise_speed_mps", args.speed)
-    ctrl.set("calibration", {"paper-offset": 0, "five-coefficient": 1, "none": 2}[args.calibration])
+    # The numbering of TL_CAL_MODE (core/src/tunables.rs): 0 none, 1 the paper's offset, 2 five coefficients.
+    ctrl.set("calibration", {"none": 0, "paper-offset": 1, "five-coefficient": 2}[args.calibration])
     if args.calibration == "five-coefficient":
         if tramline is None:
             sys.exit("the tramline program fits the five coefficients: cargo build --release, or --tramline PATH")

@@ -14,12 +14,13 @@
 
 use serde::{Deserialize, Serialize};
 use tramline_core::autopilot::{AutopilotConfig, AutopilotState, Fault};
-use tramline_core::calibrate::{Calibration, FiveCoefficient};
+use tramline_core::calibrate::FiveCoefficient;
 use tramline_core::estimate::FilterParams;
 use tramline_core::geo::LatLon;
 use tramline_core::guide::{AngularCorrection, AngularCorrectionParams, Guidance, GuidanceKind};
 use tramline_core::runner::{Directive, MissionRunner, RunnerConfig, RunnerInput};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
+use tramline_core::tunables::{CalibrationMode, Laws};
 
 use crate::values::Values;
 
@@ -63,51 +64,74 @@ fn mission_items(path: &str) -> Result<Vec<tramline_core::mission::item::Item>, 
 ///
 /// # Errors
 ///
-/// A message naming the parameter that is out of range.
+/// A message naming the parameter that is out of range, or that was set away from its start
+/// while `guidance` selects a law it does not apply to (the paper's band, ratio, radius and
+/// turn under a line law): the FMU never ignores a variable silently.
 pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
     let kind = GuidanceKind::from_number(i64::from(v.int(c!("guidance"))))
         .map_err(|e| format!("guidance: {e}"))?;
+    for var in crate::vars::CONTROLLER {
+        let Some(t) = crate::vars::tunable(var) else {
+            continue;
+        };
+        let value = v.0.get(var.vr as usize).copied().unwrap_or(var.start);
+        if !t.laws.applies_to(kind) && value != var.start {
+            let choose = match t.laws {
+                Laws::Paper => "set guidance to 0",
+                Laws::Lines => "set guidance to 1, 2 or 3",
+                Laws::All => "",
+            };
+            return Err(format!(
+                "{} is set to {} but applies to the {}, and guidance is {} ({}): leave it at {} or {choose}",
+                var.name,
+                value.xml(),
+                t.laws.note(),
+                kind.number(),
+                kind.name(),
+                var.start.xml(),
+            ));
+        }
+    }
     // The configuration that goes with the law (the line-following laws bring Tramline's
     // estimation); the FMU's variables then override what they name.
     let base = AutopilotConfig::for_guidance(kind);
     let guidance = match kind {
         GuidanceKind::Paper => {
+            let defaults = AngularCorrectionParams::default();
+            let turn_rate_dps = v.real(c!("turn_rate_dps"));
             let params = AngularCorrectionParams {
                 deadband_deg: v.real(c!("deadband_deg")),
                 correction_ratio: v.real(c!("correction_ratio")),
                 arrival_radius_m: v.real(c!("arrival_radius_m")),
                 cruise_speed_mps: v.real(c!("cruise_speed_mps")),
-                turn_rate_dps: v.real(c!("turn_rate_dps")),
+                turn_rate_dps,
                 facing_tolerance_deg: v.real(c!("facing_tolerance_deg")),
                 reorient_threshold_deg: v.real(c!("reorient_threshold_deg")),
-                ..AngularCorrectionParams::default()
+                // As TL_TURN_RATE: a turn rate below the slowest one lowers the slowest.
+                min_turn_rate_dps: defaults.min_turn_rate_dps.min(turn_rate_dps),
+                ..defaults
             };
             Guidance::Paper(AngularCorrection::new(params).map_err(|e| e.to_string())?)
         }
-        // The paper's band, ratio and turn variables do not apply to the line laws; their own
-        // defaults do, at the FMU's cruise speed.
+        // The paper's band, ratio and turn variables do not apply to the line laws (refused
+        // above when set); their own defaults do, at the FMU's cruise speed.
         _ => base
             .guidance
             .with_cruise_speed(v.real(c!("cruise_speed_mps"))),
     };
-    let calibration = match v.int(c!("calibration")) {
-        0 => Calibration::PaperOffset {
-            offset_deg: v.real(c!("compass_offset_deg")),
-        },
-        1 => Calibration::FiveCoefficient(FiveCoefficient {
-            a_deg: v.real(c!("compass_deviation_a_deg")),
-            b_deg: v.real(c!("compass_deviation_b_deg")),
-            c_deg: v.real(c!("compass_deviation_c_deg")),
-            d_deg: v.real(c!("compass_deviation_d_deg")),
-            e_deg: v.real(c!("compass_deviation_e_deg")),
-        }),
-        2 => Calibration::None,
-        n => {
-            return Err(format!(
-                "calibration must be 0 (paper offset), 1 (five-coefficient) or 2 (none), got {n}"
-            ));
-        }
-    };
+    // The numbering of TL_CAL_MODE: 0 none, 1 the paper's offset, 2 five coefficients.
+    let calibration = CalibrationMode::from_code(i64::from(v.int(c!("calibration"))))
+        .map_err(|e| format!("calibration: {e}"))?
+        .calibration(
+            v.real(c!("compass_offset_deg")),
+            FiveCoefficient {
+                a_deg: v.real(c!("compass_deviation_a_deg")),
+                b_deg: v.real(c!("compass_deviation_b_deg")),
+                c_deg: v.real(c!("compass_deviation_c_deg")),
+                d_deg: v.real(c!("compass_deviation_d_deg")),
+                e_deg: v.real(c!("compass_deviation_e_deg")),
+            },
+        );
     calibration.validate().map_err(|e| e.to_string())?;
     let filter = FilterParams {
         gps_sigma_rtk_fixed_m: v.real(c!("gps_sigma_m")),

@@ -476,20 +476,32 @@ impl Instance {
     }
 }
 
-/// Range checks done when a value is set.
+/// Range checks done when a value is set: a controller parameter against its range in the
+/// core's table of tunables ([`tramline_core::tunables`]), the other integer codes against
+/// their own.
 fn check(var: &Var, value: Value) -> Res<()> {
+    let range = crate::vars::tunable(var).map(|t| (t.min, t.max, t.unit));
     match value {
         Value::Real(x) if !x.is_finite() => Err(format!(
             "{} must be a finite number, got {x}; the value was not changed",
             var.name
         )),
+        Value::Real(x) => match range {
+            Some((lo, hi, unit)) if !(lo..=hi).contains(&x) => Err(format!(
+                "{} must be within {lo}..{hi}{}, got {x}; the value was not changed",
+                var.name,
+                tramline_core::tunables::unit_symbol(unit)
+                    .map(|u| format!(" {u}"))
+                    .unwrap_or_default()
+            )),
+            _ => Ok(()),
+        },
         Value::Integer(n) => {
-            let range = match var.name {
-                "gps_fix_quality" => Some((0, 8)),
-                "calibration" => Some((0, 2)),
-                "guidance" => Some((0, 3)),
-                "terrain" => Some((0, 1)),
-                "seed" => Some((0, i32::MAX)),
+            let range = match (range, var.name) {
+                (Some((lo, hi, _)), _) => Some((lo as i32, hi as i32)),
+                (None, "gps_fix_quality") => Some((0, 8)),
+                (None, "terrain") => Some((0, 1)),
+                (None, "seed") => Some((0, i32::MAX)),
                 _ => None,
             };
             match range {

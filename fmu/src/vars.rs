@@ -1,6 +1,10 @@
 //! The variable tables: one per model, the single source of the FMI 2 and FMI 3
 //! `modelDescription.xml`, the documentation page and the C ABI's value references.
 //!
+//! The controller's parameters are the core's tunables ([`tramline_core::tunables`]): their
+//! names, types, starts, units and descriptions come from that table at compile time; only
+//! their positions (the value references) are set here, and they never move.
+//!
 //! A variable's value reference is its position in its model's table (`time` is 0), so the
 //! binary looks a variable up by indexing and the XML cannot name a reference the binary does
 //! not know. Names are a contract: each output of one model feeds the input of the same name
@@ -131,10 +135,11 @@ impl Var {
 }
 
 /// The units the variables use: name, SI base-unit exponents (m, s, rad) and factor.
-pub const UNITS: [(&str, [i32; 3], f64); 4] = [
+pub const UNITS: [(&str, [i32; 3], f64); 5] = [
     ("m", [1, 0, 0], 1.0),
     ("m/s", [1, -1, 0], 1.0),
     ("deg", [0, 0, 1], std::f64::consts::PI / 180.0),
+    ("deg/s", [0, -1, 1], std::f64::consts::PI / 180.0),
     ("s", [0, 1, 0], 1.0),
 ];
 
@@ -248,10 +253,35 @@ macro_rules! vr {
 use Causality::{Independent, Input, Output, Parameter};
 use Value::{Boolean as B, Integer as I, Real as R};
 use Variability::{Continuous, Discrete, Fixed, Tunable};
+use tramline_core::tunables::{self, Kind};
 
-/// The core's default drivetrain's full wheel speed, m/s, computed as the core does
-/// (1440 rpm / 20 · τ · 0.20 m / 60 s).
-pub const MAX_WHEEL_SPEED_MPS: f64 = 1440.0 / 20.0 * std::f64::consts::TAU * 0.20 / 60.0;
+/// The controller's parameter of the core's tunable `name` (its FMU name): type and start
+/// from the tunable's kind and default, its unit and its doc. An unknown name does not
+/// compile.
+const fn param(name: &'static str) -> Var {
+    let Some(t) = tunables::by_fmu(name) else {
+        panic!("no tunable has this FMU name")
+    };
+    let start = match t.kind {
+        Kind::Real => R(t.default),
+        Kind::Whole => I(t.default as i32),
+        Kind::Flag => B(t.default != 0.0),
+    };
+    v(
+        name,
+        Parameter,
+        Fixed,
+        start,
+        tunables::unit_symbol(t.unit),
+        t.doc,
+    )
+}
+
+/// The core's tunable behind `var`, when `var` is one of the controller's parameters.
+pub fn tunable(var: &Var) -> Option<&'static tunables::Tunable> {
+    let own = CONTROLLER.get(var.vr as usize) == Some(var) && var.causality == Parameter;
+    if own { tunables::by_fmu(var.name) } else { None }
+}
 
 const M: Option<&str> = Some("m");
 const MPS: Option<&str> = Some("m/s");
@@ -273,183 +303,29 @@ const fn time() -> Var {
 /// angular correction) for one leg at a time.
 pub const CONTROLLER: &[Var] = &numbered([
     time(),
-    // Parameters.
-    v(
-        "deadband_deg",
-        Parameter,
-        Fixed,
-        R(3.0),
-        DEG,
-        "Half-width of the band of heading error in which both sides run at the same speed (paper: 3)",
-    ),
-    v(
-        "correction_ratio",
-        Parameter,
-        Fixed,
-        R(0.1),
-        None,
-        "Fraction by which the side towards the target is slowed outside the band (paper: 0.1)",
-    ),
-    v(
-        "arrival_radius_m",
-        Parameter,
-        Fixed,
-        R(0.2),
-        M,
-        "The leg is complete within this distance of its end (paper: 0.2)",
-    ),
-    v(
-        "cruise_speed_mps",
-        Parameter,
-        Fixed,
-        R(1.08),
-        MPS,
-        "Forward speed while driving (paper: 1.08)",
-    ),
-    v(
-        "turn_rate_dps",
-        Parameter,
-        Fixed,
-        R(15.0),
-        None,
-        "Highest in-place turn rate, degrees per second",
-    ),
-    v(
-        "facing_tolerance_deg",
-        Parameter,
-        Fixed,
-        R(1.0),
-        DEG,
-        "The in-place turn ends when the heading error is at most this",
-    ),
-    v(
-        "reorient_threshold_deg",
-        Parameter,
-        Fixed,
-        R(90.0),
-        DEG,
-        "While driving, a heading error beyond this means the target was missed: turn in place again",
-    ),
-    v(
-        "track_width_m",
-        Parameter,
-        Fixed,
-        R(1.40),
-        M,
-        "Distance between the left and right wheels",
-    ),
-    v(
-        "max_wheel_speed_mps",
-        Parameter,
-        Fixed,
-        R(MAX_WHEEL_SPEED_MPS),
-        MPS,
-        "Wheel speed at full motor command (RoboteQ 1000)",
-    ),
-    v(
-        "compass_offset_deg",
-        Parameter,
-        Fixed,
-        R(9.21),
-        DEG,
-        "The paper's compass offset, subtracted from every reading when calibration = 0 (paper: 9.21)",
-    ),
-    v(
-        "compass_deviation_a_deg",
-        Parameter,
-        Fixed,
-        R(0.0),
-        DEG,
-        "5-coefficient deviation model, A (constant), used when calibration = 1",
-    ),
-    v(
-        "compass_deviation_b_deg",
-        Parameter,
-        Fixed,
-        R(0.0),
-        DEG,
-        "5-coefficient deviation model, B (sin heading)",
-    ),
-    v(
-        "compass_deviation_c_deg",
-        Parameter,
-        Fixed,
-        R(0.0),
-        DEG,
-        "5-coefficient deviation model, C (cos heading)",
-    ),
-    v(
-        "compass_deviation_d_deg",
-        Parameter,
-        Fixed,
-        R(0.0),
-        DEG,
-        "5-coefficient deviation model, D (sin 2 heading)",
-    ),
-    v(
-        "compass_deviation_e_deg",
-        Parameter,
-        Fixed,
-        R(0.0),
-        DEG,
-        "5-coefficient deviation model, E (cos 2 heading)",
-    ),
-    v(
-        "calibration",
-        Parameter,
-        Fixed,
-        I(0),
-        None,
-        "Compass calibration: 0 the paper's offset, 1 five-coefficient model, 2 none",
-    ),
-    v(
-        "guidance",
-        Parameter,
-        Fixed,
-        I(0),
-        None,
-        "Guidance law: 0 the paper's angular correction, 1 pure pursuit, 2 Stanley, 3 Tramline's line follower (1-3 also bring Tramline's estimation)",
-    ),
-    v(
-        "gps_sigma_m",
-        Parameter,
-        Fixed,
-        R(0.02),
-        M,
-        "Kalman filter: GPS standard deviation per axis for RTK fixed, when the receiver reports none",
-    ),
-    v(
-        "compass_sigma_deg",
-        Parameter,
-        Fixed,
-        R(0.5),
-        DEG,
-        "Kalman filter: standard deviation of a calibrated compass heading",
-    ),
-    v(
-        "use_receiver_sigma",
-        Parameter,
-        Fixed,
-        B(true),
-        None,
-        "Kalman filter: use gps_reported_sigma_m, when given, instead of the per-quality figure",
-    ),
-    v(
-        "gps_timeout_s",
-        Parameter,
-        Fixed,
-        R(1.0),
-        S,
-        "Stop (fault) when no usable GPS fix arrived for this long",
-    ),
-    v(
-        "compass_timeout_s",
-        Parameter,
-        Fixed,
-        R(1.0),
-        S,
-        "Stop (fault) when no valid compass heading arrived for this long",
-    ),
+    // Parameters: the tunables of the core's table, in value-reference order.
+    param("deadband_deg"),
+    param("correction_ratio"),
+    param("arrival_radius_m"),
+    param("cruise_speed_mps"),
+    param("turn_rate_dps"),
+    param("facing_tolerance_deg"),
+    param("reorient_threshold_deg"),
+    param("track_width_m"),
+    param("max_wheel_speed_mps"),
+    param("compass_offset_deg"),
+    param("compass_deviation_a_deg"),
+    param("compass_deviation_b_deg"),
+    param("compass_deviation_c_deg"),
+    param("compass_deviation_d_deg"),
+    param("compass_deviation_e_deg"),
+    param("calibration"),
+    param("guidance"),
+    param("gps_sigma_m"),
+    param("compass_sigma_deg"),
+    param("use_receiver_sigma"),
+    param("gps_timeout_s"),
+    param("compass_timeout_s"),
     // Inputs.
     v(
         "gps_lat_deg",
@@ -1027,10 +903,6 @@ mod tests {
     #[test]
     fn value_references_are_positions_and_names_unique() {
         assert_eq!(
-            MAX_WHEEL_SPEED_MPS,
-            tramline_core::kinematics::Drivetrain::default().max_wheel_speed_mps()
-        );
-        assert_eq!(
             crate::vr!(CONTROLLER, "xte_m"),
             vr_of(CONTROLLER, "xte_m").unwrap() as usize
         );
@@ -1044,6 +916,82 @@ mod tests {
             }
             assert_eq!(table[0].name, "time");
         }
+    }
+
+    /// The controller's parameters are the core's tunables: every tunable with an FMU name is
+    /// a parameter whose type, start, unit and description are the table's, and every
+    /// parameter but the mission file is a tunable.
+    #[test]
+    fn controller_parameters_are_the_core_tunables() {
+        use tramline_core::tunables::TUNABLES;
+        for t in TUNABLES {
+            let Some(name) = t.fmu else { continue };
+            let vr = vr_of(CONTROLLER, name).unwrap_or_else(|| panic!("no variable {name}"));
+            let var = &CONTROLLER[vr as usize];
+            assert_eq!(var.causality, Parameter, "{name}");
+            let start = match var.start {
+                Value::Real(x) => x,
+                Value::Integer(n) => f64::from(n),
+                Value::Boolean(b) => f64::from(u8::from(b)),
+                Value::Text => f64::NAN,
+            };
+            assert_eq!(start, t.default, "{name}: start {start}, table {}", t.default);
+            assert_eq!(var.unit, tunables::unit_symbol(t.unit), "{name}");
+            assert_eq!(var.description, t.doc, "{name}");
+            assert!(tunable(var).is_some(), "{name}");
+        }
+        for var in CONTROLLER.iter().filter(|v| v.causality == Parameter) {
+            assert!(
+                tunable(var).is_some() || var.name == "mission_file",
+                "{} is not in the core's table",
+                var.name
+            );
+        }
+        // The plant's track width is the plant's, not the controller's tunable.
+        let plant_track = &PLANT[vr_of(PLANT, "track_width_m").unwrap() as usize];
+        assert!(tunable(plant_track).is_none());
+        assert_eq!(
+            CONTROLLER[vr_of(CONTROLLER, "turn_rate_dps").unwrap() as usize].unit,
+            Some("deg/s")
+        );
+        assert!(UNITS.contains(&("deg/s", [0, -1, 1], std::f64::consts::PI / 180.0)));
+    }
+
+    /// Value references never move: the parameters keep the positions they had when the
+    /// table moved to the core (masters and saved FMU states use them).
+    #[test]
+    fn parameter_value_references_are_unchanged() {
+        let names: Vec<&str> = CONTROLLER[1..=23].iter().map(|v| v.name).collect();
+        assert_eq!(
+            names,
+            [
+                "deadband_deg",
+                "correction_ratio",
+                "arrival_radius_m",
+                "cruise_speed_mps",
+                "turn_rate_dps",
+                "facing_tolerance_deg",
+                "reorient_threshold_deg",
+                "track_width_m",
+                "max_wheel_speed_mps",
+                "compass_offset_deg",
+                "compass_deviation_a_deg",
+                "compass_deviation_b_deg",
+                "compass_deviation_c_deg",
+                "compass_deviation_d_deg",
+                "compass_deviation_e_deg",
+                "calibration",
+                "guidance",
+                "gps_sigma_m",
+                "compass_sigma_deg",
+                "use_receiver_sigma",
+                "gps_timeout_s",
+                "compass_timeout_s",
+                "gps_lat_deg",
+            ]
+        );
+        assert_eq!(vr_of(CONTROLLER, "mission_file"), Some(55));
+        assert_eq!(CONTROLLER.len(), 58);
     }
 
     #[test]
