@@ -299,6 +299,11 @@ into one container FMU with `fmpy.container_fmu`, which a plain `fmpy simulate` 
 loop on the same trajectory (`tests/python/test_fmu_container.py`); the leg, the plant's\n\
 start and the seed are its parameters. (fmpy 0.3.32 cannot wire the FMI 2.0 pair: its\n\
 container writer labels FMI 2 connections `Real`, which its container binary refuses.)\n\n\
+`fmu/examples/sweep.py` is a parameter study on Dask: each point of a grid (`--deadband 1,2,3\n\
+--speed 0.8,1.08,1.5 --seeds 1-4`) drives the whole field or `--mission` with `field.py`'s\n\
+`run_mission` in a worker of its own FMU pair (a LocalCluster on 127.0.0.1, `--scheduler ADDRESS`,\n\
+or `--serial`), and writes `sweep.csv` (`sweep.parquet` with pyarrow) and `sweep.png`; the rows\n\
+are the same, bit for bit, in a cluster and serially (`tests/python/test_sweep.py`).\n\n\
 The plant's outputs depend on no input directly (`dependencies=\"\"`), so there is no\n\
 algebraic loop. Both FMUs can get, set, serialise and deserialise their state, and take any\n\
 communication step size (the plant integrates in equal sub-steps of at most `plant_dt_s`).\n\
