@@ -205,7 +205,8 @@ def _drive(ctrl, plant, plan, fmu_dir, fmi, pattern, speed, seed, guidance, terr
     ctrl.set_string("mission_file", str(Path(plan).resolve()))
     ctrl.set("guidance", GUIDANCE[guidance])
     ctrl.set("cruise_speed_mps", speed)
-    ctrl.set("calibration", {"paper-offset": 0, "five-coefficient": 1, "none": 2}[calibration])
+    # The numbering of TL_CAL_MODE (core/src/tunables.rs): 0 none, 1 the paper's offset, 2 five coefficients.
+    ctrl.set("calibration", {"none": 0, "paper-offset": 1, "five-coefficient": 2}[calibration])
     if calibration == "five-coefficient":
         if tramline is None:
             raise ValueError("the tramline program fits the five coefficients")

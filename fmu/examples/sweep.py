@@ -196,9 +196,11 @@ def check_args(ap, args):
                      "(it writes the field's plan: cargo build --release, or --tramline PATH)")
     if not args.serial and not args.scheduler:
         args.workers = args.workers or os.cpu_count() or 1
-    if args.guidance != "paper" and len(args.deadband) > 1:
-        print(f"note: only the paper's law has a deadband: with --guidance {args.guidance} "
-              "every --deadband value drives the same runs", file=sys.stderr)
+    if args.guidance != "paper" and args.deadband != [3.0]:
+        # deadband_deg applies to the paper's law only (TL_DEADBAND, core/src/tunables.rs): the
+        # controller FMU refuses it under a line law rather than ignore it.
+        ap.error(f"--deadband: only --guidance paper has a deadband (deadband_deg applies to the "
+                 f"paper's law only), not --guidance {args.guidance}")
 
 
 def run_specs(args, plan, unzip_dirs):
@@ -227,7 +229,8 @@ def run_one(spec):
     wall = time.perf_counter()
     report = run_mission(spec["plan"], spec["fmu_dir"], spec["fmi"], spec["pattern"],
                          speed=spec["cruise_speed_mps"], seed=spec["seed"], guidance=spec["guidance"],
-                         controller={"deadband_deg": spec["deadband_deg"]},
+                         controller=({"deadband_deg": spec["deadband_deg"]}
+                                     if spec["guidance"] == "paper" else {}),
                          unzip_dirs=spec["unzip_dirs"])
     s = report["summary"]
     row = {k: spec[k] for k in COLUMNS if k in spec}
