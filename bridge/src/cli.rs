@@ -1,5 +1,5 @@
 //! The command line: `tramline sim | calibrate | xte | bench | run | mission | devices | log |
-//! replay | report | keygen`.
+//! replay | report | keygen | params`.
 
 use std::path::PathBuf;
 
@@ -51,6 +51,20 @@ pub enum Command {
     /// --signing-key`: random, or from a passphrase the way MAVProxy does.
     #[command(long_about = KEYGEN_ABOUT)]
     Keygen(KeygenArgs),
+    /// The MAVLink parameters of `tramline run`: id, type, unit, range, default and what each
+    /// does (from core's one table of tunables, the same the FMU's variables come from).
+    Params(ParamsArgs),
+}
+
+/// `tramline params`.
+#[derive(Debug, Args)]
+pub struct ParamsArgs {
+    /// Print the table as Markdown (the table of docs/run.md).
+    #[arg(long, conflicts_with = "docs")]
+    pub markdown: bool,
+    /// Rewrite the generated parameter section of this Markdown page (docs/run.md) in place.
+    #[arg(long, value_name = "FILE")]
+    pub docs: Option<PathBuf>,
 }
 
 const KEYGEN_ABOUT: &str = "\

@@ -32,6 +32,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => commands::replay::main(a),
         Command::Report(a) => commands::report::main(a),
         Command::Keygen(a) => commands::keygen::main(a),
+        Command::Params(a) => commands::params::main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

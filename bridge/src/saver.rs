@@ -164,7 +164,11 @@ mod tests {
         let mut s = Saver::start().unwrap();
         let p = dir.path().join("params.parm");
         for k in 0..50 {
-            s.submit(save(p.clone(), &format!("WP_SPEED {k}\n"), &format!("ack {k}")));
+            s.submit(save(
+                p.clone(),
+                &format!("WP_SPEED {k}\n"),
+                &format!("ack {k}"),
+            ));
         }
         // A file that cannot be written: its "directory" is a plain file.
         let blocker = dir.path().join("blocker");
@@ -192,6 +196,10 @@ mod tests {
         s.submit(save(p.clone(), "MISSION_CURRENT 3\n", "saved"));
         let rest = s.finish();
         assert_eq!(said(&rest), ["saved"]);
-        assert!(std::fs::read_to_string(&p).unwrap().contains("MISSION_CURRENT 3"));
+        assert!(
+            std::fs::read_to_string(&p)
+                .unwrap()
+                .contains("MISSION_CURRENT 3")
+        );
     }
 }

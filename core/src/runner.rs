@@ -580,13 +580,7 @@ impl MissionRunner {
                 Exec::Nav {
                     seq: s, stop_there, ..
                 },
-            ) if *seq == s => {
-                if stop_there {
-                    0.5
-                } else {
-                    1.0
-                }
-            }
+            ) if *seq == s && stop_there => 0.5,
             _ => 1.0,
         }
     }

@@ -278,7 +278,9 @@ pub const fn mavlink_count() -> usize {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
 pub enum TunableError {
     /// A calibration code that does not exist.
-    #[error("unknown compass calibration {0}; known: 0 none, 1 the paper's offset, 2 five-coefficient")]
+    #[error(
+        "unknown compass calibration {0}; known: 0 none, 1 the paper's offset, 2 five-coefficient"
+    )]
     UnknownCalibration(i64),
 }
 

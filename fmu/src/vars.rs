@@ -280,7 +280,11 @@ const fn param(name: &'static str) -> Var {
 /// The core's tunable behind `var`, when `var` is one of the controller's parameters.
 pub fn tunable(var: &Var) -> Option<&'static tunables::Tunable> {
     let own = CONTROLLER.get(var.vr as usize) == Some(var) && var.causality == Parameter;
-    if own { tunables::by_fmu(var.name) } else { None }
+    if own {
+        tunables::by_fmu(var.name)
+    } else {
+        None
+    }
 }
 
 const M: Option<&str> = Some("m");
@@ -935,7 +939,11 @@ mod tests {
                 Value::Boolean(b) => f64::from(u8::from(b)),
                 Value::Text => f64::NAN,
             };
-            assert_eq!(start, t.default, "{name}: start {start}, table {}", t.default);
+            assert_eq!(
+                start, t.default,
+                "{name}: start {start}, table {}",
+                t.default
+            );
             assert_eq!(var.unit, tunables::unit_symbol(t.unit), "{name}");
             assert_eq!(var.description, t.doc, "{name}");
             assert!(tunable(var).is_some(), "{name}");

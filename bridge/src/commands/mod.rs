@@ -6,6 +6,7 @@ pub mod devices;
 pub mod keygen;
 pub mod log;
 pub mod mission;
+pub mod params;
 pub mod replay;
 pub mod report;
 pub mod run;

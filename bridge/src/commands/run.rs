@@ -22,7 +22,6 @@ use tramline_core::sim::SimConfig;
 
 use crate::cli::{RunArgs, SitlArg};
 use tramline_bridge::clock::TickLatency;
-use tramline_bridge::saver::Saver;
 use tramline_bridge::clock::{CONTROL_DT_S, Clock};
 use tramline_bridge::devices::config::RobotToml;
 use tramline_bridge::devices::wired::{DriverDevices, DriverOptions, spawn_drivers};
@@ -39,6 +38,7 @@ use tramline_bridge::mavlink::plan;
 use tramline_bridge::mavlink::signing::Signing;
 use tramline_bridge::mavlink::vehicle::{Now, Vehicle, VehicleConfig};
 use tramline_bridge::mavlink::{Dest, Out, dialect};
+use tramline_bridge::saver::Saver;
 use tramline_bridge::sitl::{SimFeeder, Sitl};
 
 /// The links used when none is given: QGroundControl and MAVSDK on this machine.

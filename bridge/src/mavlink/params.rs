@@ -20,9 +20,10 @@ use std::path::{Path, PathBuf};
 
 use crate::persist;
 use tramline_core::autopilot::AutopilotConfig;
-use tramline_core::calibrate::{Calibration, FiveCoefficient, fit_five_coefficient, paper_table1};
+use tramline_core::calibrate::FiveCoefficient;
 use tramline_core::guide::{Guidance, GuidanceKind};
 use tramline_core::runner::RunnerConfig;
+use tramline_core::tunables::{self, CalibrationMode, Kind, TUNABLES, Tunable};
 
 /// How a parameter's value is typed on the wire.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,7 +36,18 @@ pub enum ParamKind {
     Real32,
 }
 
-/// One parameter's definition.
+impl ParamKind {
+    /// The name MAVLink gives the type, without its prefix (`INT8`, `INT32`, `REAL32`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Int8 => "INT8",
+            Self::Int32 => "INT32",
+            Self::Real32 => "REAL32",
+        }
+    }
+}
+
+/// One parameter's definition: a row of core's [`TUNABLES`] that has a MAVLink id.
 #[derive(Debug, Clone, Copy)]
 pub struct ParamDef {
     /// The id as ground stations show it (at most 16 characters).
@@ -46,283 +58,77 @@ pub struct ParamDef {
     pub min: f32,
     /// Highest accepted value.
     pub max: f32,
-    /// What it does, with its unit.
-    pub doc: &'static str,
+    /// The row of the table: unit, default, codes, laws, doc.
+    pub tunable: &'static Tunable,
 }
 
-const fn def(
-    name: &'static str,
-    kind: ParamKind,
-    min: f32,
-    max: f32,
-    doc: &'static str,
-) -> ParamDef {
-    ParamDef {
-        name,
-        kind,
-        min,
-        max,
-        doc,
+/// ArduPilot sends these ids as INT32 (its `AP_Int32`), so Tramline does too; every other
+/// whole number or flag fits an INT8.
+const INT32_IDS: &[&str] = &["ARMING_CHECK"];
+
+const fn wire_kind(name: &str, t: &Tunable) -> ParamKind {
+    let mut i = 0;
+    while i < INT32_IDS.len() {
+        if same(INT32_IDS[i], name) {
+            return ParamKind::Int32;
+        }
+        i += 1;
+    }
+    match t.kind {
+        Kind::Real => ParamKind::Real32,
+        Kind::Whole | Kind::Flag if t.min >= -128.0 && t.max <= 127.0 => ParamKind::Int8,
+        Kind::Whole | Kind::Flag => ParamKind::Int32,
     }
 }
 
-use ParamKind::{Int8, Int32, Real32};
+const fn same(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
 
-/// Every parameter, in index order (the order `PARAM_REQUEST_LIST` sends them in).
-pub const PARAMS: &[ParamDef] = &[
-    def(
-        "WP_SPEED",
-        Real32,
-        0.0,
-        10.0,
-        "cruise speed in AUTO, GUIDED and RTL, m/s",
-    ),
-    def(
-        "WP_RADIUS",
-        Real32,
-        0.01,
-        50.0,
-        "a waypoint is reached within this distance, m",
-    ),
-    def(
-        "FS_GCS_ENABLE",
-        Int8,
-        0.0,
-        2.0,
-        "ground station failsafe: 0 off, 1 FS_ACTION when no heartbeat for FS_TIMEOUT, 2 the same but AUTO continues its mission",
-    ),
-    def(
-        "FS_TIMEOUT",
-        Real32,
-        0.5,
-        120.0,
-        "ground station failsafe timeout, s",
-    ),
-    def(
-        "ARMING_CHECK",
-        Int32,
-        0.0,
-        1.0,
-        "1: run the pre-arm checks, 0: skip them",
-    ),
-    def(
-        "TL_DEADBAND",
-        Real32,
-        0.0,
-        45.0,
-        "angular correction dead band, deg (paper: 3)",
-    ),
-    def(
-        "TL_CORR_RATIO",
-        Real32,
-        0.0,
-        1.0,
-        "fraction the side towards the target slows (paper: 0.1)",
-    ),
-    def(
-        "TL_GUIDANCE",
-        Int8,
-        0.0,
-        3.0,
-        "guidance law: 0 the paper's angular correction, 1 pure pursuit, 2 Stanley, 3 Tramline's line follower",
-    ),
-    def(
-        "TL_TURN_RATE",
-        Real32,
-        0.1,
-        360.0,
-        "highest in-place turn rate, deg/s",
-    ),
-    def(
-        "TL_FACE_TOL",
-        Real32,
-        0.01,
-        45.0,
-        "in-place turn ends within this heading error, deg",
-    ),
-    def(
-        "TL_CAL_MODE",
-        Int8,
-        0.0,
-        2.0,
-        "compass calibration: 0 none, 1 single offset, 2 five coefficients",
-    ),
-    def(
-        "TL_COMPASS_OFS",
-        Real32,
-        -180.0,
-        180.0,
-        "single offset subtracted from compass readings, deg (paper: 9.21)",
-    ),
-    def(
-        "TL_DEV_A",
-        Real32,
-        -90.0,
-        90.0,
-        "deviation model A (constant), deg",
-    ),
-    def(
-        "TL_DEV_B",
-        Real32,
-        -90.0,
-        90.0,
-        "deviation model B (sin h), deg",
-    ),
-    def(
-        "TL_DEV_C",
-        Real32,
-        -90.0,
-        90.0,
-        "deviation model C (cos h), deg",
-    ),
-    def(
-        "TL_DEV_D",
-        Real32,
-        -90.0,
-        90.0,
-        "deviation model D (sin 2h), deg",
-    ),
-    def(
-        "TL_DEV_E",
-        Real32,
-        -90.0,
-        90.0,
-        "deviation model E (cos 2h), deg",
-    ),
-    def(
-        "TL_TRACK_W",
-        Real32,
-        0.1,
-        10.0,
-        "distance between left and right wheels, m",
-    ),
-    def(
-        "TL_MAX_WHEEL",
-        Real32,
-        0.1,
-        20.0,
-        "wheel speed at full motor command, m/s",
-    ),
-    def(
-        "TL_GPS_TMO",
-        Real32,
-        0.1,
-        60.0,
-        "stop when no usable GPS fix for this long, s",
-    ),
-    def(
-        "TL_CMP_TMO",
-        Real32,
-        0.1,
-        60.0,
-        "stop when no valid compass heading for this long, s",
-    ),
-    def(
-        "TL_ARM_FIX",
-        Int8,
-        1.0,
-        5.0,
-        "least GGA fix quality to arm: 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float or fixed",
-    ),
-    def(
-        "TL_MAN_SPEED",
-        Real32,
-        0.0,
-        5.0,
-        "wheel speed at full stick in MANUAL, m/s",
-    ),
-    def(
-        "TL_APPROACH",
-        Real32,
-        0.0,
-        20.0,
-        "slow down over this distance before a waypoint where the robot stops, m (0: off)",
-    ),
-    def(
-        "FS_ACTION",
-        Int8,
-        0.0,
-        2.0,
-        "ground station failsafe action: 0 report only, 1 RTL, 2 HOLD",
-    ),
-    def(
-        "TL_FS_GPS_S",
-        Real32,
-        0.0,
-        60.0,
-        "HOLD when the fix is below TL_ARM_FIX quality for this long, s (0: off)",
-    ),
-    def(
-        "TL_FS_CMP_S",
-        Real32,
-        0.0,
-        60.0,
-        "HOLD when the compass alarms or the filter rejects it for this long, s (0: off)",
-    ),
-    def(
-        "BATT_LOW_VOLT",
-        Real32,
-        0.0,
-        100.0,
-        "low battery failsafe below this, V (0: below robot.toml motors.low_battery_v)",
-    ),
-    def(
-        "BATT_LOW_TIMER",
-        Real32,
-        0.0,
-        120.0,
-        "the battery must stay low this long to trigger, s",
-    ),
-    def(
-        "BATT_FS_LOW_ACT",
-        Int8,
-        0.0,
-        2.0,
-        "low battery action: 0 report only, 1 RTL, 2 HOLD",
-    ),
-    def(
-        "BATT_CRT_VOLT",
-        Real32,
-        0.0,
-        100.0,
-        "critical battery failsafe below this, V (0: off)",
-    ),
-    def(
-        "BATT_FS_CRT_ACT",
-        Int8,
-        0.0,
-        2.0,
-        "critical battery action: 0 report only, 1 RTL, 2 HOLD",
-    ),
-    def(
-        "FENCE_ENABLE",
-        Int8,
-        0.0,
-        1.0,
-        "1: the geofence (the mission's .plan geoFence, FENCE_RADIUS) is enforced",
-    ),
-    def(
-        "FENCE_ACTION",
-        Int8,
-        0.0,
-        2.0,
-        "fence action: 0 report only, 1 RTL, 2 HOLD",
-    ),
-    def(
-        "FENCE_MARGIN",
-        Real32,
-        0.0,
-        100.0,
-        "act when the robot, 1 s ahead, would be closer than this to the fence, m",
-    ),
-    def(
-        "FENCE_RADIUS",
-        Real32,
-        0.0,
-        10000.0,
-        "a circle fence of this radius around home, m (0: none)",
-    ),
-];
+const COUNT: usize = tunables::mavlink_count();
+
+const fn build() -> [ParamDef; COUNT] {
+    let first = &TUNABLES[0];
+    let mut out = [ParamDef {
+        name: "",
+        kind: ParamKind::Real32,
+        min: 0.0,
+        max: 0.0,
+        tunable: first,
+    }; COUNT];
+    let (mut i, mut k) = (0, 0);
+    while i < TUNABLES.len() {
+        let t = &TUNABLES[i];
+        if let Some(name) = t.mavlink {
+            out[k] = ParamDef {
+                name,
+                kind: wire_kind(name, t),
+                min: t.min as f32,
+                max: t.max as f32,
+                tunable: t,
+            };
+            k += 1;
+        }
+        i += 1;
+    }
+    out
+}
+
+/// Every parameter, in index order (the order `PARAM_REQUEST_LIST` sends them in): the rows of
+/// [`TUNABLES`] with a MAVLink id, in the table's order. Nothing here is written twice: names,
+/// ranges and defaults are the table's.
+pub const PARAMS: [ParamDef; COUNT] = build();
 
 /// The index of the parameter called `name`.
 pub fn index_of(name: &str) -> Option<usize> {
@@ -352,7 +158,7 @@ impl std::fmt::Display for ParamError {
             Self::OutOfRange { name, value } => {
                 let d = PARAMS.iter().find(|p| p.name == *name);
                 match d {
-                    Some(d) if d.kind != Real32 => write!(
+                    Some(d) if d.kind != ParamKind::Real32 => write!(
                         f,
                         "{name} must be a whole number in [{}, {}], got {value}",
                         d.min, d.max
@@ -380,52 +186,16 @@ pub fn wide(v: f32) -> f64 {
     v.to_string().parse().unwrap_or(f64::from(v))
 }
 
-fn paper_five() -> FiveCoefficient {
-    fit_five_coefficient(&paper_table1()).unwrap_or(FiveCoefficient {
-        a_deg: 0.0,
-        b_deg: 0.0,
-        c_deg: 0.0,
-        d_deg: 0.0,
-        e_deg: 0.0,
-    })
-}
-
 impl Default for Params {
+    /// Every parameter at the table's default.
     fn default() -> Self {
-        let mut p = Self {
-            values: vec![0.0; PARAMS.len()],
-        };
-        p.put("FS_GCS_ENABLE", 0.0);
-        p.put("FS_TIMEOUT", 5.0);
-        p.put("ARMING_CHECK", 1.0);
-        p.put("TL_ARM_FIX", 5.0);
-        p.put("TL_MAN_SPEED", 1.0);
-        p.put("TL_APPROACH", 1.5);
-        p.put("FS_ACTION", 2.0);
-        p.put("TL_FS_GPS_S", 5.0);
-        p.put("TL_FS_CMP_S", 3.0);
-        p.put("BATT_LOW_TIMER", 10.0);
-        p.put("FENCE_ACTION", 2.0);
-        p.put("FENCE_MARGIN", 2.0);
-        let five = paper_five();
-        p.put("TL_DEV_A", five.a_deg as f32);
-        p.put("TL_DEV_B", five.b_deg as f32);
-        p.put("TL_DEV_C", five.c_deg as f32);
-        p.put("TL_DEV_D", five.d_deg as f32);
-        p.put("TL_DEV_E", five.e_deg as f32);
-        p.put("TL_COMPASS_OFS", 9.21);
-        p.absorb_config(&AutopilotConfig::default());
-        p
+        Self {
+            values: PARAMS.iter().map(|d| d.tunable.default as f32).collect(),
+        }
     }
 }
 
 impl Params {
-    fn put(&mut self, name: &str, v: f32) {
-        if let Some(i) = index_of(name) {
-            self.values[i] = v;
-        }
-    }
-
     /// The value of `name` (0 for an unknown name).
     pub fn get(&self, name: &str) -> f32 {
         index_of(name).map_or(0.0, |i| self.values[i])
@@ -446,39 +216,14 @@ impl Params {
         self.values.is_empty()
     }
 
-    /// Copies the autopilot configuration's values into the parameters.
-    fn absorb_config(&mut self, c: &AutopilotConfig) {
-        self.put("WP_SPEED", c.guidance.cruise_speed_mps() as f32);
-        self.put("WP_RADIUS", c.guidance.arrival_radius_m() as f32);
-        self.put("TL_GUIDANCE", c.guidance.kind().number() as f32);
-        // The band, ratio and in-place turn are the paper's law's own; the line-following laws
-        // leave them as they were.
-        if let Guidance::Paper(a) = c.guidance {
-            let g = a.params;
-            self.put("TL_DEADBAND", g.deadband_deg as f32);
-            self.put("TL_CORR_RATIO", g.correction_ratio as f32);
-            self.put("TL_TURN_RATE", g.turn_rate_dps as f32);
-            self.put("TL_FACE_TOL", g.facing_tolerance_deg as f32);
-        }
-        match c.calibration {
-            Calibration::None => self.put("TL_CAL_MODE", 0.0),
-            Calibration::PaperOffset { offset_deg } => {
-                self.put("TL_CAL_MODE", 1.0);
-                self.put("TL_COMPASS_OFS", offset_deg as f32);
-            }
-            Calibration::FiveCoefficient(m) => {
-                self.put("TL_CAL_MODE", 2.0);
-                self.put("TL_DEV_A", m.a_deg as f32);
-                self.put("TL_DEV_B", m.b_deg as f32);
-                self.put("TL_DEV_C", m.c_deg as f32);
-                self.put("TL_DEV_D", m.d_deg as f32);
-                self.put("TL_DEV_E", m.e_deg as f32);
-            }
-        }
-        self.put("TL_TRACK_W", c.track_width_m as f32);
-        self.put("TL_MAX_WHEEL", c.max_wheel_speed_mps as f32);
-        self.put("TL_GPS_TMO", c.gps_timeout_s as f32);
-        self.put("TL_CMP_TMO", c.compass_timeout_s as f32);
+    /// A note for the operator when `name` is a setting of another law than the one
+    /// `TL_GUIDANCE` chooses: the value is kept (for when that law is chosen) but does nothing
+    /// now. `None` when it applies.
+    pub fn unused_note(&self, name: &str) -> Option<String> {
+        let t = tunables::by_mavlink(name)?;
+        let kind = GuidanceKind::from_number(self.get("TL_GUIDANCE") as i64).ok()?;
+        // Short enough for one STATUSTEXT (50 bytes): "TL_CORR_RATIO kept, unused: paper's law only".
+        (!t.laws.applies_to(kind)).then(|| format!("{name} kept, unused: {}", t.laws.label()))
     }
 
     /// The autopilot configuration these parameters give, starting from `base` for everything
@@ -521,19 +266,18 @@ impl Params {
             a.params.min_turn_rate_dps = a.params.min_turn_rate_dps.min(a.params.turn_rate_dps);
             guidance = Guidance::Paper(a);
         }
-        let calibration = match self.get("TL_CAL_MODE") as i64 {
-            0 => Calibration::None,
-            1 => Calibration::PaperOffset {
-                offset_deg: f("TL_COMPASS_OFS"),
-            },
-            _ => Calibration::FiveCoefficient(FiveCoefficient {
+        let mode = CalibrationMode::from_code(self.get("TL_CAL_MODE") as i64)
+            .map_err(|e| ParamError::Refused(e.to_string()))?;
+        let calibration = mode.calibration(
+            f("TL_COMPASS_OFS"),
+            FiveCoefficient {
                 a_deg: f("TL_DEV_A"),
                 b_deg: f("TL_DEV_B"),
                 c_deg: f("TL_DEV_C"),
                 d_deg: f("TL_DEV_D"),
                 e_deg: f("TL_DEV_E"),
-            }),
-        };
+            },
+        );
         let cfg = AutopilotConfig {
             guidance,
             calibration,
@@ -565,7 +309,7 @@ impl Params {
     /// Checks `value` against `name`'s definition.
     fn check(index: usize, value: f32) -> Result<f32, ParamError> {
         let d = &PARAMS[index];
-        let whole = d.kind == Real32 || value.fract() == 0.0;
+        let whole = d.kind == ParamKind::Real32 || value.fract() == 0.0;
         if !value.is_finite() || value < d.min || value > d.max || !whole {
             return Err(ParamError::OutOfRange {
                 name: d.name,
@@ -668,6 +412,60 @@ impl Params {
         p.to_config(base).map_err(|e| (0, e.to_string()))?;
         Ok(p)
     }
+}
+
+/// The first line of the generated parameter table in docs/run.md.
+pub const DOCS_BEGIN: &str = "<!-- parameters: generated by `tramline params --docs docs/run.md` from core/src/tunables.rs; do not edit -->";
+/// The line after the generated parameter table.
+pub const DOCS_END: &str = "<!-- end of parameters -->";
+
+/// Why a documentation page could not take the parameter table.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum DocsError {
+    /// The page lacks the begin or the end marker (or has them in the wrong order).
+    #[error("the page has no '{DOCS_BEGIN}' ... '{DOCS_END}' section to replace")]
+    NoSection,
+}
+
+/// The parameter table as documentation shows it (Markdown): id, wire type, unit, range,
+/// default, and what it does with its codes and the laws it applies to.
+pub fn markdown_table() -> String {
+    let mut s = String::from(
+        "| name | type | unit | range | default | what |\n|---|---|---|---|---|---|\n",
+    );
+    for d in &PARAMS {
+        let t = d.tunable;
+        let unit = tunables::unit_symbol(t.unit).unwrap_or("");
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} | {} … {} | {} | {} |",
+            d.name,
+            d.kind.name(),
+            unit,
+            d.min,
+            d.max,
+            t.default as f32,
+            t.describe().replace('|', "\\|"),
+        );
+    }
+    s
+}
+
+/// `page` with its generated parameter section (between [`DOCS_BEGIN`] and [`DOCS_END`])
+/// replaced by [`markdown_table`].
+///
+/// # Errors
+///
+/// [`DocsError::NoSection`] when the markers are missing.
+pub fn with_docs_table(page: &str) -> Result<String, DocsError> {
+    let a = page.find(DOCS_BEGIN).ok_or(DocsError::NoSection)? + DOCS_BEGIN.len();
+    let b = page[a..].find(DOCS_END).ok_or(DocsError::NoSection)? + a;
+    Ok(format!(
+        "{}\n\n{}\n{}",
+        &page[..a],
+        markdown_table(),
+        &page[b..]
+    ))
 }
 
 /// Where the parameters live, and what loading them found.
@@ -806,6 +604,90 @@ mod tests {
         assert_eq!(err.0, 2);
         let err = Params::from_text("# c\n\nBOGUS 1\n", &base).unwrap_err();
         assert_eq!(err.0, 3);
+    }
+
+    /// The MAVLink face is core's table: the ids in its order, its ranges and defaults, and
+    /// each parameter that is part of the autopilot's configuration reaches it (set to another
+    /// value, the configuration the table reads changes) under the laws it applies to, and is
+    /// kept but reported unused under the others.
+    #[test]
+    fn the_mavlink_face_is_the_table() {
+        let ids: Vec<_> = TUNABLES.iter().filter_map(|t| t.mavlink).collect();
+        let names: Vec<_> = PARAMS.iter().map(|d| d.name).collect();
+        assert_eq!(names, ids);
+        let base = AutopilotConfig::default();
+        let p = Params::default();
+        let cfg = p.to_runner_config(&base).unwrap();
+        for d in &PARAMS {
+            let t = d.tunable;
+            assert_eq!(p.get(d.name), t.default as f32, "{}", d.name);
+            assert_eq!((d.min, d.max), (t.min as f32, t.max as f32), "{}", d.name);
+            let Some(read) = t.config_value else { continue };
+            let Some(now) = read(&cfg) else { continue };
+            assert!(
+                (now - t.default).abs() < 1e-6,
+                "{}: {now} vs {}",
+                d.name,
+                t.default
+            );
+        }
+        for kind in GuidanceKind::ALL {
+            let mut under = Params::default();
+            under
+                .set("TL_GUIDANCE", kind.number() as f32, &base)
+                .unwrap();
+            for d in &PARAMS {
+                let t = d.tunable;
+                let Some(read) = t.config_value else { continue };
+                if d.name == "TL_GUIDANCE" || d.kind != ParamKind::Real32 {
+                    continue;
+                }
+                let before = under.to_runner_config(&base).unwrap();
+                let v = (t.default + 0.25 * (t.max - t.default)) as f32;
+                let mut next = under.clone();
+                let Ok((_, after)) = next.set(d.name, v, &base) else {
+                    continue; // a combination the autopilot refuses
+                };
+                let applies = t.laws.applies_to(kind);
+                if read(&before).is_some() && applies {
+                    assert_ne!(read(&after), read(&before), "{} under {kind:?}", d.name);
+                }
+                assert_eq!(
+                    next.unused_note(d.name).is_none(),
+                    applies,
+                    "{} under {kind:?}",
+                    d.name
+                );
+                if !applies {
+                    assert_eq!(after, before, "{} changed {kind:?}'s configuration", d.name);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_calibration_codes_are_the_tables() {
+        let base = AutopilotConfig::default();
+        for mode in CalibrationMode::ALL {
+            let mut p = Params::default();
+            let (_, cfg) = p.set("TL_CAL_MODE", mode.code() as f32, &base).unwrap();
+            assert_eq!(CalibrationMode::of(&cfg.autopilot.calibration), mode);
+        }
+        assert_eq!(
+            Params::default().get("TL_COMPASS_OFS"),
+            tramline_core::paper::COMPASS_OFFSET_DEG as f32
+        );
+    }
+
+    #[test]
+    fn the_committed_docs_table_is_the_generated_one() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/run.md");
+        let page = std::fs::read_to_string(path).unwrap();
+        assert!(
+            with_docs_table(&page).unwrap() == page,
+            "docs/run.md's parameter table is stale: run `cargo run -p tramline-bridge -- params --docs docs/run.md`"
+        );
+        assert_eq!(with_docs_table("no markers"), Err(DocsError::NoSection));
     }
 
     #[test]

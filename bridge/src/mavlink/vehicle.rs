@@ -28,10 +28,10 @@ mod failsafes;
 use super::dialect::{
     ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, GLOBAL_POSITION_INT_DATA,
     GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA, HOME_POSITION_DATA, MISSION_CURRENT_DATA,
-    MISSION_ITEM_REACHED_DATA, MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavParamType,
-    MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor, MavType,
-    MavMissionResult, MissionState, NAV_CONTROLLER_OUTPUT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA,
-    VFR_HUD_DATA,
+    MISSION_ITEM_REACHED_DATA, MavAutopilot, MavCmd, MavMessage, MavMissionResult, MavModeFlag,
+    MavParamType, MavProtocolCapability, MavResult, MavSeverity, MavState, MavSysStatusSensor,
+    MavType, MissionState, NAV_CONTROLLER_OUTPUT_DATA, PARAM_VALUE_DATA, STATUSTEXT_DATA,
+    SYS_STATUS_DATA, VFR_HUD_DATA,
 };
 use super::failsafe::{Action, Failsafes, Which};
 use super::mission::{Change, FENCE, Item, MissionProtocol};
@@ -294,7 +294,10 @@ impl Vehicle {
 
     /// The saves waiting for the caller, in order (empty unless [`Vehicle::defer_saves`]).
     pub fn take_saves(&mut self) -> Vec<Save> {
-        self.deferred.as_mut().map(std::mem::take).unwrap_or_default()
+        self.deferred
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// A save: deferred, or performed now with its messages into `out`.
@@ -1123,6 +1126,9 @@ impl Vehicle {
                         MavSeverity::MAV_SEVERITY_ERROR,
                         &format!("{name}: {e}"),
                     ));
+                }
+                if let Some(note) = self.params.unused_note(name) {
+                    out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, &note));
                 }
                 let value = self.param_value(i, Dest::All);
                 match &self.store {

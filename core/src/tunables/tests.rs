@@ -30,7 +30,10 @@ fn every_tunable_is_well_formed() {
         }
         if !t.codes.is_empty() {
             assert_ne!(t.kind, Kind::Real, "{n}: a real with codes");
-            assert!(t.code(t.default as i64).is_some(), "{n}: the default is no code");
+            assert!(
+                t.code(t.default as i64).is_some(),
+                "{n}: the default is no code"
+            );
             for w in t.codes.windows(2) {
                 assert!(w[0].value < w[1].value, "{n}: codes out of order");
             }
@@ -45,14 +48,26 @@ fn every_tunable_is_well_formed() {
         }
         if let Some(m) = t.mavlink {
             assert!(m.len() <= 16, "{m} is longer than 16 bytes");
-            assert_eq!(TUNABLES.iter().filter(|u| u.mavlink == Some(m)).count(), 1, "{m}");
+            assert_eq!(
+                TUNABLES.iter().filter(|u| u.mavlink == Some(m)).count(),
+                1,
+                "{m}"
+            );
         }
         if let Some(f) = t.fmu {
-            assert_eq!(TUNABLES.iter().filter(|u| u.fmu == Some(f)).count(), 1, "{f}");
+            assert_eq!(
+                TUNABLES.iter().filter(|u| u.fmu == Some(f)).count(),
+                1,
+                "{f}"
+            );
         }
         if let Some(c) = t.cli {
             assert!(c.starts_with("--"), "{c}");
-            assert_eq!(TUNABLES.iter().filter(|u| u.cli == Some(c)).count(), 1, "{c}");
+            assert_eq!(
+                TUNABLES.iter().filter(|u| u.cli == Some(c)).count(),
+                1,
+                "{c}"
+            );
         }
     }
     assert_eq!(
@@ -61,7 +76,11 @@ fn every_tunable_is_well_formed() {
     );
     // The MAVLink ones come first, in the parameter list's order.
     let first_fmu_only = TUNABLES.iter().position(|t| t.mavlink.is_none()).unwrap();
-    assert!(TUNABLES[first_fmu_only..].iter().all(|t| t.mavlink.is_none()));
+    assert!(
+        TUNABLES[first_fmu_only..]
+            .iter()
+            .all(|t| t.mavlink.is_none())
+    );
 }
 
 /// Units live in the FMU names (`_deg`, `_m`, `_mps`, `_dps`, `_s`), and the name agrees with
@@ -82,7 +101,10 @@ fn fmu_names_carry_the_unit() {
         .map(|(_, u)| u);
         assert_eq!(t.unit, want, "{f}");
     }
-    assert_eq!(by_fmu("turn_rate_dps").unwrap().unit, Some(Unit::DegreePerSecond));
+    assert_eq!(
+        by_fmu("turn_rate_dps").unwrap().unit,
+        Some(Unit::DegreePerSecond)
+    );
     assert_eq!(Unit::DegreePerSecond.symbol(), "deg/s");
 }
 
@@ -116,7 +138,11 @@ fn defaults_are_what_the_configurations_use() {
             }
             match (read(cfg), t.laws.applies_to(kind)) {
                 (Some(v), true) => {
-                    assert_eq!(v, t.default, "{n}: {what} uses {v}, the table says {}", t.default);
+                    assert_eq!(
+                        v, t.default,
+                        "{n}: {what} uses {v}, the table says {}",
+                        t.default
+                    );
                     checked += 1;
                 }
                 (Some(v), false) => panic!("{n} ({}) is used by {what}: {v}", t.laws.label()),
@@ -126,13 +152,19 @@ fn defaults_are_what_the_configurations_use() {
             }
         }
     }
-    assert!(checked >= 80, "only {checked} (tunable, configuration) pairs checked");
+    assert!(
+        checked >= 80,
+        "only {checked} (tunable, configuration) pairs checked"
+    );
     // The laws' default: the paper's.
     assert_eq!(
         AutopilotConfig::default().guidance.kind().number() as f64,
         guidance.default
     );
-    assert_eq!(AutopilotConfig::default(), AutopilotConfig::for_guidance(GuidanceKind::Paper));
+    assert_eq!(
+        AutopilotConfig::default(),
+        AutopilotConfig::for_guidance(GuidanceKind::Paper)
+    );
 }
 
 /// The default deviation model is the fit to the paper's Table 1 (what `tramline sim
@@ -141,7 +173,10 @@ fn defaults_are_what_the_configurations_use() {
 fn the_calibration_defaults_are_the_papers() {
     let fit = fit_five_coefficient(&paper_table1()).unwrap().to_array();
     for (i, (got, want)) in PAPER_TABLE1_FIT_DEG.iter().zip(fit).enumerate() {
-        assert!((got - want).abs() < 1e-12, "coefficient {i}: {got} vs {want}");
+        assert!(
+            (got - want).abs() < 1e-12,
+            "coefficient {i}: {got} vs {want}"
+        );
     }
     let mode = CalibrationMode::FiveCoefficient;
     let model = FiveCoefficient {
@@ -156,7 +191,12 @@ fn the_calibration_defaults_are_the_papers() {
         ..AutopilotConfig::default()
     });
     for t in TUNABLES.iter().filter(|t| t.name().starts_with("TL_DEV_")) {
-        assert_eq!((t.config_value.unwrap())(&cfg), Some(t.default), "{}", t.name());
+        assert_eq!(
+            (t.config_value.unwrap())(&cfg),
+            Some(t.default),
+            "{}",
+            t.name()
+        );
     }
     assert_eq!(
         Calibration::PAPER,
