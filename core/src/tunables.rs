@@ -213,7 +213,8 @@ impl Tunable {
     }
 }
 
-const fn same(a: &str, b: &str) -> bool {
+/// Whether two strings are equal, usable in constants (`==` on `str` is not `const`).
+pub const fn str_eq(a: &str, b: &str) -> bool {
     let (a, b) = (a.as_bytes(), b.as_bytes());
     if a.len() != b.len() {
         return false;
@@ -233,7 +234,7 @@ pub const fn by_mavlink(name: &str) -> Option<&'static Tunable> {
     let mut i = 0;
     while i < TUNABLES.len() {
         if let Some(n) = TUNABLES[i].mavlink
-            && same(n, name)
+            && str_eq(n, name)
         {
             return Some(&TUNABLES[i]);
         }
@@ -247,7 +248,7 @@ pub const fn by_fmu(name: &str) -> Option<&'static Tunable> {
     let mut i = 0;
     while i < TUNABLES.len() {
         if let Some(n) = TUNABLES[i].fmu
-            && same(n, name)
+            && str_eq(n, name)
         {
             return Some(&TUNABLES[i]);
         }

@@ -213,27 +213,12 @@ const fn numbered<const N: usize>(mut vars: [Var; N]) -> [Var; N] {
     vars
 }
 
-const fn same(a: &str, b: &str) -> bool {
-    let (a, b) = (a.as_bytes(), b.as_bytes());
-    if a.len() != b.len() {
-        return false;
-    }
-    let mut i = 0;
-    while i < a.len() {
-        if a[i] != b[i] {
-            return false;
-        }
-        i += 1;
-    }
-    true
-}
-
 /// The value reference of `name` in `table`, at compile time (an unknown name does not
 /// compile when used through [`vr!`](crate::vr)).
 pub const fn index_of(table: &[Var], name: &str) -> usize {
     let mut i = 0;
     while i < table.len() {
-        if same(table[i].name, name) {
+        if tramline_core::tunables::str_eq(table[i].name, name) {
             return i;
         }
         i += 1;

@@ -36,8 +36,12 @@ def reference(tramline_bin, tmp_path, seed, bearing=0.0):
     line = next(f for f in geo["features"] if f["properties"]["kind"] == "reference")
     (lon0, lat0), (lon1, lat1) = line["geometry"]["coordinates"]
     report = json.load(open(out / "report.json"))
-    track = next(f for f in geo["features"] if f["properties"]["kind"] == "track")
-    for row, (lon, lat) in zip(rows, track["geometry"]["coordinates"]):
+    # The geojson's track holds the ticks on a line only, in order: pair them with those rows.
+    coords = [c for f in geo["features"] if f["properties"]["kind"] == "track"
+              for c in f["geometry"]["coordinates"]]
+    on_line = [row for row in rows if row["line"] != ""]
+    assert len(on_line) == len(coords), (len(on_line), len(coords))
+    for row, (lon, lat) in zip(on_line, coords):
         row["true_lon_exact"], row["true_lat_exact"] = lon, lat
     return rows, (lat0, lon0), (lat1, lon1), report
 
@@ -132,7 +136,9 @@ def test_closed_loop_drives_the_line_on_tramline_sims_trajectory(fmu_dir, tramli
     print(f"{suffix or '_fmi2'}: arrived {dist:.3f} m from the end (radius {ctrl_radius} m; "
           f"tramline sim: {report['summary']['final_distance_to_target_m']:.3f} m) at t = {done * DT:.1f} s")
     assert dist < ctrl_radius
-    assert abs(dist - report["summary"]["final_distance_to_target_m"]) < 1e-6
+    # (0, 30) is the plan's line end up to its 7-decimal degrees (about 1 cm); the positions
+    # were compared bit for bit above.
+    assert abs(dist - report["summary"]["final_distance_to_target_m"]) < 0.01
     assert ctrl.get("mission_complete") and ctrl.get("arrived") and ctrl.get("state") == 3
     assert ctrl.get("mission_item") == 3  # past the last item (2): complete
     assert ctrl.get("left_wheel_speed_mps") == 0.0 == ctrl.get("right_wheel_speed_mps")

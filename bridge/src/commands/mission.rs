@@ -219,29 +219,6 @@ fn download(g: &mut Gcs, deadline: Instant) -> anyhow::Result<Vec<Item>> {
     Ok(items)
 }
 
-fn to_waypoints(items: &[Item]) -> String {
-    let mut s = String::from("QGC WPL 110\n");
-    for it in items {
-        let (lat, lon) = it.lat_lon().unwrap_or((f64::from(it.x), f64::from(it.y)));
-        s.push_str(&format!(
-            "{}\t{}\t{}\t{}\t{}\t{}\t{}\t{}\t{:.7}\t{:.7}\t{}\t{}\n",
-            it.seq,
-            u8::from(it.seq == 0),
-            it.frame,
-            it.command,
-            it.params[0],
-            it.params[1],
-            it.params[2],
-            it.params[3],
-            lat,
-            lon,
-            it.z,
-            it.autocontinue
-        ));
-    }
-    s
-}
-
 fn export(a: &ExportArgs) -> anyhow::Result<()> {
     if !(a.timeout.is_finite() && a.timeout > 0.0) {
         return Err(InputError::Arg("--timeout must be a positive number".into()).into());
@@ -251,7 +228,7 @@ fn export(a: &ExportArgs) -> anyhow::Result<()> {
     let items = download(&mut g, deadline)?;
     let ext = a.file.extension().and_then(|e| e.to_str()).unwrap_or("");
     let text = if ext == "waypoints" || ext == "txt" {
-        to_waypoints(&items)
+        plan::to_waypoints(&items)
     } else {
         plan::to_plan(&items)
     };

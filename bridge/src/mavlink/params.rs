@@ -69,7 +69,7 @@ const INT32_IDS: &[&str] = &["ARMING_CHECK"];
 const fn wire_kind(name: &str, t: &Tunable) -> ParamKind {
     let mut i = 0;
     while i < INT32_IDS.len() {
-        if same(INT32_IDS[i], name) {
+        if tramline_core::tunables::str_eq(INT32_IDS[i], name) {
             return ParamKind::Int32;
         }
         i += 1;
@@ -79,21 +79,6 @@ const fn wire_kind(name: &str, t: &Tunable) -> ParamKind {
         Kind::Whole | Kind::Flag if t.min >= -128.0 && t.max <= 127.0 => ParamKind::Int8,
         Kind::Whole | Kind::Flag => ParamKind::Int32,
     }
-}
-
-const fn same(a: &str, b: &str) -> bool {
-    let (a, b) = (a.as_bytes(), b.as_bytes());
-    if a.len() != b.len() {
-        return false;
-    }
-    let mut i = 0;
-    while i < a.len() {
-        if a[i] != b[i] {
-            return false;
-        }
-        i += 1;
-    }
-    true
 }
 
 const COUNT: usize = tunables::mavlink_count();
@@ -363,22 +348,8 @@ impl Params {
     ) -> Result<usize, (usize, String)> {
         let mut next = self.clone();
         let mut n = 0;
-        for (k, raw) in text.lines().enumerate() {
-            let line = raw.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let mut it = line
-                .split(|c: char| c == ',' || c.is_whitespace())
-                .filter(|t| !t.is_empty());
-            let (Some(name), Some(value), None) = (it.next(), it.next(), it.next()) else {
-                return Err((k + 1, format!("expected 'NAME VALUE', got '{line}'")));
-            };
-            let v: f32 = value
-                .parse()
-                .map_err(|_| (k + 1, format!("{name}: '{value}' is not a number")))?;
-            next.set(name, v, base)
-                .map_err(|e| (k + 1, e.to_string()))?;
+        for (k, name, v) in parm_lines(text) {
+            next.set(name, v?, base).map_err(|e| (k, e.to_string()))?;
             n += 1;
         }
         *self = next;
@@ -392,26 +363,43 @@ impl Params {
     /// `(line, message)` of the first line that is wrong (1-based).
     pub fn from_text(text: &str, base: &AutopilotConfig) -> Result<Self, (usize, String)> {
         let mut p = Self::default();
-        for (n, raw) in text.lines().enumerate() {
-            let line = raw.split('#').next().unwrap_or("").trim();
-            if line.is_empty() {
-                continue;
-            }
-            let mut it = line
-                .split(|c: char| c == ',' || c.is_whitespace())
-                .filter(|t| !t.is_empty());
-            let (Some(name), Some(value), None) = (it.next(), it.next(), it.next()) else {
-                return Err((n + 1, format!("expected 'NAME VALUE', got '{line}'")));
-            };
-            let i = index_of(name).ok_or((n + 1, format!("unknown parameter '{name}'")))?;
-            let v: f32 = value
-                .parse()
-                .map_err(|_| (n + 1, format!("{name}: '{value}' is not a number")))?;
-            p.values[i] = Self::check(i, v).map_err(|e| (n + 1, e.to_string()))?;
+        for (n, name, v) in parm_lines(text) {
+            let v = v?;
+            let i = index_of(name).ok_or((n, format!("unknown parameter '{name}'")))?;
+            p.values[i] = Self::check(i, v).map_err(|e| (n, e.to_string()))?;
         }
         p.to_config(base).map_err(|e| (0, e.to_string()))?;
         Ok(p)
     }
+}
+
+/// The `NAME VALUE` lines of a `.parm` text (a comma also separates; `#` starts a comment;
+/// blank lines skipped), each with its 1-based line number and its value parsed; a line that
+/// is not `NAME VALUE` comes with its name `""` and the error.
+fn parm_lines(
+    text: &str,
+) -> impl Iterator<Item = (usize, &str, Result<f32, (usize, String)>)> + '_ {
+    text.lines().enumerate().filter_map(|(k, raw)| {
+        let n = k + 1;
+        let line = raw.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            return None;
+        }
+        let mut it = line
+            .split(|c: char| c == ',' || c.is_whitespace())
+            .filter(|t| !t.is_empty());
+        let (Some(name), Some(value), None) = (it.next(), it.next(), it.next()) else {
+            return Some((
+                n,
+                "",
+                Err((n, format!("expected 'NAME VALUE', got '{line}'"))),
+            ));
+        };
+        let v = value
+            .parse()
+            .map_err(|_| (n, format!("{name}: '{value}' is not a number")));
+        Some((n, name, v))
+    })
 }
 
 /// The first line of the generated parameter table in docs/run.md.

@@ -618,8 +618,9 @@ impl Vehicle {
         if c != Change::Replaced {
             return;
         }
+        let mut said = None;
         let what = if mission_type == FENCE {
-            self.fence_changed(out);
+            said = Some(self.fence_changed());
             "fence"
         } else {
             // In AUTO the new mission starts at once, from where the robot is.
@@ -628,6 +629,7 @@ impl Vehicle {
             "mission"
         };
         let Some(mut save) = self.mission_save() else {
+            out.extend(said);
             return;
         };
         // The acknowledgement waits for the write.
@@ -654,23 +656,26 @@ impl Vehicle {
             MavSeverity::MAV_SEVERITY_ERROR,
             &format!("{what} not saved"),
         ));
+        // "Fence: N zones stored" is true once the write is: it follows the acknowledgement.
+        save.then.extend(said);
         save.what = what;
         self.save(save, out);
     }
 
     /// A fence upload or clear finished: the fence is its items' (checked whole by the
     /// protocol before it accepted them), saved with the mission.
-    fn fence_changed(&mut self, out: &mut Vec<Out>) {
+    /// Returns the STATUSTEXT that says so.
+    fn fence_changed(&mut self) -> Out {
         self.fence = super::plan::fence_from_items(self.fence_items.items()).unwrap_or_default();
         let n = self.fence.zones.len();
-        out.push(statustext(
+        statustext(
             MavSeverity::MAV_SEVERITY_INFO,
             &if n == 0 {
                 "Fence cleared".to_string()
             } else {
                 format!("Fence: {n} zone{} stored", if n == 1 { "" } else { "s" })
             },
-        ));
+        )
     }
 
     /// The save of the stored mission (and fence) to [`Vehicle::mission_file`]: its `.plan`,
