@@ -18,11 +18,22 @@
 //! | command | what |
 //! |---|---|
 //! | `NAV_WAYPOINT` (16) | drive to the point; param1 = hold there, seconds |
+//! | `NAV_LOITER_UNLIM` (17) | drive to the point and hold there; the mission goes no further |
+//! | `NAV_LOITER_TIME` (19) | drive to the point and hold there param1 seconds |
 //! | `NAV_RETURN_TO_LAUNCH` (20) | drive to home |
+//! | `NAV_DELAY` (93) | stop and wait param1 seconds (a time of day, param1 −1, is skipped: the runner has no UTC clock) |
+//! | `CONDITION_DELAY` (112) | the DO and CONDITION items after it wait param1 seconds; the robot drives on |
+//! | `CONDITION_DISTANCE` (114) | the items after it wait until the robot is within param1 metres of the waypoint it drives to |
+//! | `DO_JUMP` (177) | go on at item param1, param2 times (−1: for ever); counted per jump item, from 0 again when the mission restarts |
 //! | `DO_CHANGE_SPEED` (178) | param2 = cruise speed, m/s (−2 or 0: back to the configured speed); above the robot's top speed it is capped, and said so |
 //! | `DO_SET_HOME` (179) | param1 = 1: here; else the item's position |
-//! | `CONDITION_DELAY` (112) | wait param1 seconds |
 //!
+//! As in ArduPilot's `AP_Mission`, the DO and CONDITION items between two navigation items
+//! run while the robot drives to the second: those before the first CONDITION at once, the
+//! rest when its condition holds; those still waiting when the navigation item is done are
+//! dropped. A navigation item at latitude 0, longitude 0 means where the robot is
+//! (ArduPilot's `Location::sanitize`), and said so. A leg longer than
+//! [`RunnerConfig::max_leg_m`] is refused: the robot stops, and says which item and why.
 //! Anything else is skipped, and said so. Waiting times run on the step's clock.
 //!
 //! A waypoint counts as reached where the autopilot's guidance says it arrived (the paper's
@@ -72,7 +83,8 @@ use crate::error::{InvalidValue, in_range};
 use crate::geo::{En, LatLon, distance_m};
 use crate::kinematics::WheelSpeeds;
 use crate::mission::item::{
-    CONDITION_DELAY, DO_CHANGE_SPEED, DO_SET_HOME, Item, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT,
+    CONDITION_DELAY, CONDITION_DISTANCE, DO_CHANGE_SPEED, DO_JUMP, DO_SET_HOME, Item, NAV_DELAY,
+    NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_WAYPOINT,
 };
 use crate::mission::{Leg, MIN_LEG_LENGTH_M, Mission};
 use crate::sensors::{CompassReading, GpsFix};
@@ -81,6 +93,8 @@ use crate::sensors::{CompassReading, GpsFix};
 pub const MIN_APPROACH_SPEED_MPS: f64 = 0.15;
 /// The default of [`RunnerConfig::approach_m`] (`TL_APPROACH`), metres.
 pub const DEFAULT_APPROACH_M: f64 = 1.5;
+/// The default of [`RunnerConfig::max_leg_m`] (`TL_MAX_LEG`), metres.
+pub const DEFAULT_MAX_LEG_M: f64 = 3000.0;
 /// Legs at least this long are numbered lines in the statistics, metres.
 pub const MIN_LINE_M: f64 = 3.0;
 /// A waypoint this close to the robot, when the leg to it would start from the robot's own
@@ -115,6 +129,8 @@ pub struct RunnerConfig {
     /// Slow down over this distance before a waypoint where the robot stops, metres (0: never;
     /// `TL_APPROACH`).
     pub approach_m: f64,
+    /// The longest leg the mission may start, metres (`TL_MAX_LEG`): a longer one is refused.
+    pub max_leg_m: f64,
 }
 
 impl Default for RunnerConfig {
@@ -122,6 +138,7 @@ impl Default for RunnerConfig {
         Self {
             autopilot: AutopilotConfig::default(),
             approach_m: DEFAULT_APPROACH_M,
+            max_leg_m: DEFAULT_MAX_LEG_M,
         }
     }
 }
@@ -139,6 +156,7 @@ impl RunnerConfig {
     pub fn validate(self) -> Result<Self, RunnerError> {
         self.autopilot.validate()?;
         in_range("approach_m", self.approach_m, 0.0, 1000.0)?;
+        in_range("max_leg_m", self.max_leg_m, 1.0, 1.0e6)?;
         Ok(self)
     }
 }
@@ -239,6 +257,41 @@ pub enum RunnerEvent {
     },
     /// The target of a [`Directive::GoTo`] or [`Directive::Leg`] was reached.
     Arrived,
+    /// A DO_JUMP was taken: item `seq` jumps to `target`, the `times`-th time of `repeat`
+    /// (`repeat` −1: for ever).
+    Jumped {
+        /// The DO_JUMP item.
+        seq: u16,
+        /// Where the mission goes on.
+        target: u16,
+        /// How many times it has jumped now.
+        times: u16,
+        /// How many times it jumps (−1: for ever).
+        repeat: i32,
+    },
+    /// A DO_JUMP whose target is not an item of the mission (0, itself or beyond the last) was
+    /// skipped.
+    BadJump {
+        /// The DO_JUMP item.
+        seq: u16,
+        /// The target it named.
+        target: f32,
+    },
+    /// A navigation item at latitude 0, longitude 0 was taken as the robot's position.
+    AtCurrentPosition {
+        /// The item.
+        seq: u16,
+    },
+    /// The leg to item `seq` is longer than [`RunnerConfig::max_leg_m`]: not driven, the robot
+    /// stopped.
+    LegTooLong {
+        /// The item.
+        seq: u16,
+        /// The leg's length, metres.
+        length_m: f64,
+        /// The longest allowed, metres.
+        max_m: f64,
+    },
 }
 
 /// The leg a step was driven on.
@@ -289,11 +342,28 @@ enum Exec {
         target: LatLon,
         hold_s: f64,
         stop_there: bool,
+        /// NAV_LOITER_UNLIM: once there, hold for ever.
+        #[serde(default)]
+        forever: bool,
     },
     /// Waiting at a waypoint or for a delay, until this time.
     Wait { until_s: f64 },
+    /// Holding at item `seq`'s point for ever (NAV_LOITER_UNLIM).
+    Loiter { seq: u16 },
+    /// Stopped: the leg to item `seq` was refused (re-entering the mission tries it again).
+    Refused { seq: u16 },
     /// The mission is done.
     Complete,
+}
+
+/// What the DO items after a CONDITION wait for.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+enum Condition {
+    /// Until this time, seconds.
+    Until { time_s: f64 },
+    /// Until the robot is within this distance of its waypoint, metres.
+    Within { distance_m: f64 },
 }
 
 /// What the autopilot's current leg is for.
@@ -362,6 +432,13 @@ pub struct MissionRunner {
     speed: Option<f64>,
     /// The approach speed for the next step, while closing in on a stop.
     approach: Option<f64>,
+    /// How many times each DO_JUMP item (by index) has jumped since the mission started.
+    #[serde(default)]
+    jumps: Vec<u16>,
+    /// The next DO or CONDITION item to run while the navigation item executes, and what it
+    /// waits for.
+    #[serde(default)]
+    pending: Option<(u16, Condition)>,
     leg: Option<CurrentLeg>,
     legs_started: u32,
     lines_started: u32,
@@ -388,6 +465,8 @@ impl MissionRunner {
             started: false,
             speed: None,
             approach: None,
+            jumps: Vec::new(),
+            pending: None,
             leg: None,
             legs_started: 0,
             lines_started: 0,
@@ -446,6 +525,7 @@ impl MissionRunner {
         self.exec = Exec::Next;
         self.from = None;
         self.approach = None;
+        self.pending = None;
         Ok(())
     }
 
@@ -554,6 +634,8 @@ impl MissionRunner {
         self.exec = Exec::Next;
         self.from = None;
         self.approach = None;
+        self.jumps = vec![0; self.items.len()];
+        self.pending = None;
     }
 
     /// Entering the mission: a completed one starts again, else the current item resumes with
@@ -561,7 +643,9 @@ impl MissionRunner {
     fn resume(&mut self) {
         if self.exec == Exec::Complete {
             self.current = 1;
+            self.jumps = vec![0; self.items.len()];
         }
+        self.pending = None;
         self.exec = Exec::Next;
         self.from = None;
         self.approach = None;
@@ -790,14 +874,28 @@ impl MissionRunner {
         events: &mut Vec<RunnerEvent>,
     ) -> WheelCommand {
         let estimate = self.position();
-        // Bounded: each pass moves to the next item or returns.
-        for _ in 0..=self.items.len() + 1 {
+        // The DO items of the navigation item in progress, as their conditions allow.
+        if matches!(
+            self.exec,
+            Exec::Nav { .. } | Exec::Wait { .. } | Exec::Loiter { .. }
+        ) {
+            let to_go = match self.exec {
+                Exec::Nav { .. } => o.tracking.map(|t| t.distance_to_target_m),
+                _ => Some(0.0),
+            };
+            self.run_pending(now_s, to_go, estimate, events);
+        }
+        // Bounded: each pass moves to another item or returns (a DO_JUMP loop without a
+        // navigation item goes on at the next step).
+        for _ in 0..=2 * self.items.len() + 2 {
             match self.exec {
                 Exec::Complete => return WheelCommand::STOP,
+                Exec::Loiter { .. } | Exec::Refused { .. } => return WheelCommand::STOP,
                 Exec::Wait { until_s } => {
                     if now_s < until_s {
                         return WheelCommand::STOP;
                     }
+                    self.pending = None;
                     self.current = self.current.saturating_add(1);
                     self.exec = Exec::Next;
                 }
@@ -806,11 +904,12 @@ impl MissionRunner {
                     target,
                     hold_s,
                     stop_there,
+                    forever,
                 } => {
                     let this_leg = self.leg.is_some_and(|l| l.purpose == Purpose::Item { seq });
                     if this_leg && Self::arrived(o) {
                         self.approach = None;
-                        self.reached(seq, target, hold_s, now_s, events);
+                        self.reached(seq, target, hold_s, forever, now_s, events);
                         continue;
                     }
                     if stop_there
@@ -828,95 +927,42 @@ impl MissionRunner {
                 Exec::Next => {
                     let Some(item) = self.items.get(usize::from(self.current)).copied() else {
                         self.exec = Exec::Complete;
+                        self.pending = None;
                         events.push(RunnerEvent::Complete);
                         return WheelCommand::STOP;
                     };
                     let seq = self.current;
                     match item.command {
-                        NAV_WAYPOINT | NAV_RETURN_TO_LAUNCH => {
-                            let target = if item.command == NAV_RETURN_TO_LAUNCH {
-                                self.home
-                            } else {
-                                match item.lat_lon().and_then(|(a, b)| LatLon::new(a, b).ok()) {
-                                    Some(p) => p,
-                                    None => {
-                                        events.push(RunnerEvent::NoPosition { seq });
-                                        self.current = self.current.saturating_add(1);
-                                        continue;
-                                    }
-                                }
-                            };
-                            let hold_s = if item.command == NAV_WAYPOINT {
-                                f64::from(item.params[0])
-                            } else {
-                                0.0
-                            };
-                            let hold_s = if hold_s.is_finite() {
-                                hold_s.max(0.0)
-                            } else {
-                                0.0
-                            };
-                            let from_here = self.from.is_none();
-                            let Some(from) = self.from.or(estimate) else {
-                                // No position yet: wait for one.
-                                return WheelCommand::STOP;
-                            };
-                            if self.worth_driving(from, target, from_here) {
-                                let last_nav = !self
-                                    .items
-                                    .iter()
-                                    .skip(usize::from(seq) + 1)
-                                    .any(Item::is_nav);
-                                self.exec = Exec::Nav {
-                                    seq,
-                                    target,
-                                    hold_s,
-                                    stop_there: hold_s > 0.0 || last_nav,
-                                };
-                                self.start_leg(from, target, Purpose::Item { seq }, None);
-                                return WheelCommand::STOP;
+                        NAV_WAYPOINT | NAV_LOITER_TIME | NAV_LOITER_UNLIM
+                        | NAV_RETURN_TO_LAUNCH => {
+                            if let Some(w) = self.start_nav(&item, estimate, now_s, events) {
+                                return w;
                             }
-                            // Already there.
-                            self.reached(seq, target, hold_s, now_s, events);
                         }
-                        DO_CHANGE_SPEED => {
-                            let v = f64::from(item.params[1]);
-                            let max = self.config.autopilot.max_wheel_speed_mps;
-                            self.speed = if v > 0.0 && v.is_finite() {
-                                if v > max {
-                                    events.push(RunnerEvent::SpeedCapped {
-                                        seq,
-                                        asked_mps: v,
-                                        used_mps: max,
-                                    });
-                                }
-                                Some(v.min(max))
-                            } else {
-                                None
-                            };
-                            self.current = self.current.saturating_add(1);
-                        }
-                        DO_SET_HOME => {
-                            let p = if item.params[0] >= 1.0 {
-                                estimate
-                            } else {
-                                item.lat_lon().and_then(|(a, b)| LatLon::new(a, b).ok())
-                            };
-                            if let Some(p) = p {
-                                self.home = p;
-                                events.push(RunnerEvent::HomeChanged { home: p });
-                            }
-                            self.current = self.current.saturating_add(1);
-                        }
-                        CONDITION_DELAY => {
+                        NAV_DELAY => {
                             let d = f64::from(item.params[0]);
-                            let d = if d.is_finite() { d.max(0.0) } else { 0.0 };
-                            self.exec = Exec::Wait { until_s: now_s + d };
-                            // The delay's item advances when the wait ends.
-                            return WheelCommand::STOP;
+                            if d.is_finite() && d >= 0.0 {
+                                self.exec = Exec::Wait { until_s: now_s + d };
+                                return WheelCommand::STOP;
+                            }
+                            // A time of day (param1 −1) needs a UTC clock the runner has not.
+                            events.push(RunnerEvent::Unsupported {
+                                seq,
+                                command: NAV_DELAY,
+                            });
+                            self.current = self.current.saturating_add(1);
                         }
-                        command => {
+                        DO_JUMP => self.jump(seq, &item, events),
+                        command if item.is_nav() => {
                             events.push(RunnerEvent::Unsupported { seq, command });
+                            self.current = self.current.saturating_add(1);
+                        }
+                        _ => {
+                            // DO and CONDITION items before the next navigation item: those up
+                            // to the first CONDITION now, the rest while it executes.
+                            if self.pending.is_none() {
+                                self.run_item(seq, &item, now_s, estimate, events);
+                            }
                             self.current = self.current.saturating_add(1);
                         }
                     }
@@ -926,21 +972,266 @@ impl MissionRunner {
         WheelCommand::STOP
     }
 
+    /// Starts the navigation item `item` (the current one): its leg, or its arrival where the
+    /// robot already is; `Some(command)` when the step ends here.
+    fn start_nav(
+        &mut self,
+        item: &Item,
+        estimate: Option<LatLon>,
+        now_s: f64,
+        events: &mut Vec<RunnerEvent>,
+    ) -> Option<WheelCommand> {
+        let seq = self.current;
+        let target = if item.command == NAV_RETURN_TO_LAUNCH {
+            self.home
+        } else if item.lat_lon() == Some((0.0, 0.0)) {
+            // ArduPilot's Location::sanitize: 0, 0 is where the vehicle is.
+            let Some(p) = estimate else {
+                return Some(WheelCommand::STOP); // no position yet: wait for one
+            };
+            events.push(RunnerEvent::AtCurrentPosition { seq });
+            p
+        } else {
+            match item.lat_lon().and_then(|(a, b)| LatLon::new(a, b).ok()) {
+                Some(p) => p,
+                None => {
+                    events.push(RunnerEvent::NoPosition { seq });
+                    self.current = self.current.saturating_add(1);
+                    return None;
+                }
+            }
+        };
+        let forever = item.command == NAV_LOITER_UNLIM;
+        let hold_s = match item.command {
+            NAV_WAYPOINT | NAV_LOITER_TIME => {
+                let h = f64::from(item.params[0]);
+                if h.is_finite() { h.max(0.0) } else { 0.0 }
+            }
+            _ => 0.0,
+        };
+        let from_here = self.from.is_none();
+        let Some(from) = self.from.or(estimate) else {
+            // No position yet: wait for one.
+            return Some(WheelCommand::STOP);
+        };
+        let frame = self.ap.frame();
+        let length_m = distance_m(frame.to_local(from), frame.to_local(target));
+        if length_m > self.config.max_leg_m {
+            events.push(RunnerEvent::LegTooLong {
+                seq,
+                length_m,
+                max_m: self.config.max_leg_m,
+            });
+            self.exec = Exec::Refused { seq };
+            self.pending = None;
+            return Some(WheelCommand::STOP);
+        }
+        if self.worth_driving(from, target, from_here) {
+            let stop_there = hold_s > 0.0
+                || forever
+                || item.command == NAV_LOITER_TIME
+                || self
+                    .next_nav_after(seq)
+                    .is_none_or(|next| next.command == NAV_DELAY);
+            self.exec = Exec::Nav {
+                seq,
+                target,
+                hold_s,
+                stop_there,
+                forever,
+            };
+            self.start_leg(from, target, Purpose::Item { seq }, None);
+            return Some(WheelCommand::STOP);
+        }
+        // Already there.
+        self.reached(seq, target, hold_s, forever, now_s, events);
+        None
+    }
+
+    /// The navigation item the mission goes on with after item `seq`, following the DO_JUMPs
+    /// as they would be taken now (`None`: `seq` is the last).
+    fn next_nav_after(&self, seq: u16) -> Option<Item> {
+        let mut jumps = self.jumps.clone();
+        let mut i = usize::from(seq) + 1;
+        for _ in 0..=2 * self.items.len() + 2 {
+            let item = self.items.get(i)?;
+            if item.command == DO_JUMP {
+                match self.jump_target(item, &jumps) {
+                    Some(t) => {
+                        if let Some(n) = jumps.get_mut(i) {
+                            *n = n.saturating_add(1);
+                        }
+                        i = usize::from(t);
+                    }
+                    None => i += 1,
+                }
+            } else if item.is_nav() {
+                return Some(*item);
+            } else {
+                i += 1;
+            }
+        }
+        None
+    }
+
+    /// Where DO_JUMP `item` goes with the counts `jumps`: `None` once it has jumped its
+    /// repeat count (or its target is not an item).
+    fn jump_target(&self, item: &Item, jumps: &[u16]) -> Option<u16> {
+        let target = item.params[0];
+        let n = self.items.len();
+        let valid = target.is_finite()
+            && target >= 1.0
+            && (target as usize) < n
+            && target.fract() == 0.0
+            && target as u16 != item.seq;
+        if !valid {
+            return None;
+        }
+        let repeat = item.params[1];
+        let times = jumps.get(usize::from(item.seq)).copied().unwrap_or(0);
+        (repeat < 0.0 || f32::from(times) < repeat).then_some(target as u16)
+    }
+
+    /// DO_JUMP item `seq`, the current item: jumps (counted) or goes on past it.
+    fn jump(&mut self, seq: u16, item: &Item, events: &mut Vec<RunnerEvent>) {
+        let target = item.params[0];
+        let n = self.items.len();
+        let valid = target.is_finite()
+            && target >= 1.0
+            && (target as usize) < n
+            && target.fract() == 0.0
+            && target as u16 != seq;
+        if !valid {
+            events.push(RunnerEvent::BadJump { seq, target });
+            self.current = self.current.saturating_add(1);
+            return;
+        }
+        match self.jump_target(item, &self.jumps) {
+            Some(t) => {
+                if self.jumps.len() < n {
+                    self.jumps.resize(n, 0);
+                }
+                let times = &mut self.jumps[usize::from(seq)];
+                *times = times.saturating_add(1);
+                let repeat = item.params[1];
+                events.push(RunnerEvent::Jumped {
+                    seq,
+                    target: t,
+                    times: *times,
+                    repeat: if repeat < 0.0 { -1 } else { repeat as i32 },
+                });
+                self.current = t;
+            }
+            None => self.current = self.current.saturating_add(1),
+        }
+    }
+
+    /// Runs the DO or CONDITION item `item` (item `seq`): a DO at once; a CONDITION makes the
+    /// items after it wait ([`MissionRunner::run_pending`]).
+    fn run_item(
+        &mut self,
+        seq: u16,
+        item: &Item,
+        now_s: f64,
+        estimate: Option<LatLon>,
+        events: &mut Vec<RunnerEvent>,
+    ) {
+        match item.command {
+            DO_CHANGE_SPEED => {
+                let v = f64::from(item.params[1]);
+                let max = self.config.autopilot.max_wheel_speed_mps;
+                self.speed = if v > 0.0 && v.is_finite() {
+                    if v > max {
+                        events.push(RunnerEvent::SpeedCapped {
+                            seq,
+                            asked_mps: v,
+                            used_mps: max,
+                        });
+                    }
+                    Some(v.min(max))
+                } else {
+                    None
+                };
+            }
+            DO_SET_HOME => {
+                let p = if item.params[0] >= 1.0 {
+                    estimate
+                } else {
+                    item.lat_lon().and_then(|(a, b)| LatLon::new(a, b).ok())
+                };
+                if let Some(p) = p {
+                    self.home = p;
+                    events.push(RunnerEvent::HomeChanged { home: p });
+                }
+            }
+            CONDITION_DELAY | CONDITION_DISTANCE => {
+                let v = f64::from(item.params[0]);
+                let v = if v.is_finite() { v.max(0.0) } else { 0.0 };
+                let c = if item.command == CONDITION_DELAY {
+                    Condition::Until { time_s: now_s + v }
+                } else {
+                    Condition::Within { distance_m: v }
+                };
+                self.pending = Some((seq.saturating_add(1), c));
+            }
+            command => events.push(RunnerEvent::Unsupported { seq, command }),
+        }
+    }
+
+    /// The DO and CONDITION items waiting behind a CONDITION: those whose condition holds run,
+    /// up to the navigation item (or DO_JUMP) that ends them. `to_go_m` is the distance to the
+    /// current waypoint, if known.
+    fn run_pending(
+        &mut self,
+        now_s: f64,
+        to_go_m: Option<f64>,
+        estimate: Option<LatLon>,
+        events: &mut Vec<RunnerEvent>,
+    ) {
+        for _ in 0..=self.items.len() {
+            let Some((i, c)) = self.pending else { return };
+            let holds = match c {
+                Condition::Until { time_s } => now_s >= time_s,
+                Condition::Within { distance_m } => to_go_m.is_some_and(|d| d < distance_m),
+            };
+            if !holds {
+                return;
+            }
+            self.pending = None;
+            // Run the items from `i` until a CONDITION sets a new wait, or the end of the run.
+            let mut k = i;
+            while let Some(item) = self.items.get(usize::from(k)).copied() {
+                if item.is_nav() || item.command == DO_JUMP {
+                    break;
+                }
+                self.run_item(k, &item, now_s, estimate, events);
+                k = k.saturating_add(1);
+                if self.pending.is_some() {
+                    break;
+                }
+            }
+        }
+    }
+
     fn reached(
         &mut self,
         seq: u16,
         target: LatLon,
         hold_s: f64,
+        forever: bool,
         now_s: f64,
         events: &mut Vec<RunnerEvent>,
     ) {
         events.push(RunnerEvent::Reached { seq });
         self.from = Some(target);
-        if hold_s > 0.0 {
+        if forever {
+            self.exec = Exec::Loiter { seq };
+        } else if hold_s > 0.0 {
             self.exec = Exec::Wait {
                 until_s: now_s + hold_s,
             };
         } else {
+            self.pending = None;
             self.current = self.current.saturating_add(1);
             self.exec = Exec::Next;
         }
@@ -987,3 +1278,6 @@ impl Route {
         self.index
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -169,6 +169,7 @@ impl TrialConfig {
         RunnerConfig {
             autopilot: self.autopilot,
             approach_m: self.approach_m,
+            ..RunnerConfig::default()
         }
     }
 

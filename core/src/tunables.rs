@@ -35,7 +35,7 @@ use thiserror::Error;
 use crate::calibrate::{Calibration, FiveCoefficient};
 use crate::guide::{Guidance, GuidanceKind};
 use crate::paper::COMPASS_OFFSET_DEG;
-use crate::runner::{DEFAULT_APPROACH_M, RunnerConfig};
+use crate::runner::{DEFAULT_APPROACH_M, DEFAULT_MAX_LEG_M, RunnerConfig};
 
 /// How a tunable's value is typed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -791,6 +791,16 @@ pub const TUNABLES: &[Tunable] = &[
         unit: Some(Unit::Metre),
         max: 10_000.0,
         doc: "A circle fence of this radius around home (0: none)",
+        ..BASE
+    },
+    Tunable {
+        mavlink: Some("TL_MAX_LEG"),
+        unit: Some(Unit::Metre),
+        min: 1.0,
+        max: 1.0e6,
+        default: DEFAULT_MAX_LEG_M,
+        doc: "The longest leg a mission may start: a longer one (a waypoint far off by mistake) is refused by name and the robot holds",
+        config_value: Some(|c| Some(c.max_leg_m)),
         ..BASE
     },
     // The FMU's alone.

@@ -830,6 +830,7 @@ fn what_if(
         RunnerConfig {
             autopilot: config,
             approach_m,
+            ..RunnerConfig::default()
         },
         run.mission.start(),
     )

@@ -547,6 +547,7 @@ async fn run(
     vehicle.defer_saves();
     let mut saver = Saver::start().context("starting the persistence thread")?;
     let mut latency = TickLatency::default();
+    let mut log_drops: (u64, Option<f64>) = (0, None);
     use tokio::signal::unix::{SignalKind, signal};
     let mut sigterm = signal(SignalKind::terminate()).context("installing the SIGTERM handler")?;
     let mut sigint = signal(SignalKind::interrupt()).context("installing the SIGINT handler")?;
@@ -584,6 +585,15 @@ async fn run(
                 let compass = devices.take_heading(t.sim_s);
                 let ok = devices.answering();
                 vehicle.comm_errors = router.stats.skipped.load(Ordering::Relaxed);
+                // The log is healthy unless it dropped messages within the last 10 s.
+                let dropped = log.dropped();
+                if dropped != log_drops.0 {
+                    log_drops = (dropped, Some(t.sim_s));
+                }
+                vehicle.set_logging(
+                    log.enabled()
+                        .then(|| log_drops.1.is_none_or(|at| t.sim_s - at > 10.0)),
+                );
                 let before = recorder.before_step(&vehicle, t.sim_s);
                 let w = vehicle.control(t, gps, compass, ok, &mut out);
                 recorder.after_step(&vehicle, before, &w);

@@ -288,6 +288,7 @@ impl Params {
         Ok(RunnerConfig {
             autopilot: self.to_config(base)?,
             approach_m: wide(self.get("TL_APPROACH")),
+            max_leg_m: wide(self.get("TL_MAX_LEG")),
         })
     }
 

@@ -684,6 +684,8 @@ fn mission_commands_hold_speed_delay_skip_home_and_rtl() {
     let mut max_speed_leg2: f64 = 0.0;
     let mut t_reached1 = None;
     let mut t_moving_again = None;
+    let mut t_hold_over = None;
+    let mut t_skipped4 = None;
     for k in 20..4000u64 {
         let outs = drive(&mut v, &mut sitl, k, 1, |_, _, _| {});
         let t = k as f64 * 0.1;
@@ -695,12 +697,21 @@ fn mission_commands_hold_speed_delay_skip_home_and_rtl() {
                         t_reached1 = Some(t);
                     }
                 }
-                MavMessage::STATUSTEXT(s) => texts.push(super::text(&s.text)),
+                MavMessage::STATUSTEXT(s) => {
+                    let text = super::text(&s.text);
+                    if text.contains("#4") {
+                        t_skipped4 = Some(t);
+                    }
+                    texts.push(text);
+                }
                 _ => {}
             }
         }
         let w = v.wheels();
         let moving = w.left_mps != 0.0 || w.right_mps != 0.0;
+        if t_reached1.is_some() && t_hold_over.is_none() && t >= t_reached1.unwrap_or(0.0) + 3.0 {
+            t_hold_over = Some(t);
+        }
         if t_reached1.is_some() && t_moving_again.is_none() && moving {
             t_moving_again = Some(t);
         }
@@ -717,9 +728,18 @@ fn mission_commands_hold_speed_delay_skip_home_and_rtl() {
         "{texts:?}"
     );
     assert!(texts.contains(&"Mission complete".to_string()));
-    // Held 3 s, then waited 2 s, before driving on.
+    // Held 3 s, then drove on at once: as in ArduPilot, CONDITION_DELAY holds back the DO
+    // items after it (the camera item #4 and DO_SET_HOME), not the robot.
     let waited = t_moving_again.unwrap() - t_reached1.unwrap();
-    assert!(waited >= 5.0 - 1e-9, "moved again after {waited} s");
+    assert!(
+        (3.0 - 1e-9..4.0).contains(&waited),
+        "moved again after {waited} s"
+    );
+    let delayed = t_skipped4.unwrap() - t_hold_over.unwrap();
+    assert!(
+        (2.0 - 0.15..2.3).contains(&delayed),
+        "item #4 ran {delayed} s after the hold"
+    );
     // DO_CHANGE_SPEED 0.5 m/s applies to the next leg.
     assert!(max_speed_leg2 <= 0.5 + 1e-9, "{max_speed_leg2}");
     // Home moved to the first waypoint; RTL went back there.
@@ -1851,4 +1871,163 @@ fn fence_rtl_goes_home_without_crossing() {
         home.east_m, home.north_m
     );
     assert!(least >= 0.0, "{least:.2} m inside");
+}
+
+/// A waypoint far off (a mistyped coordinate) is refused by name and the robot holds; one at
+/// 0,0 is where the robot is, and NAV_CONTROLLER_OUTPUT never shows the distance to 0° N 0° E.
+#[test]
+fn a_far_waypoint_is_refused_and_zero_zero_is_here() {
+    let mut v = vehicle();
+    let f = EnuFrame::new(v.home()).unwrap();
+    let p = |e: f64, n: f64| {
+        let g = f.to_geodetic(tramline_core::geo::En {
+            east_m: e,
+            north_m: n,
+        });
+        (g.lat_deg, g.lon_deg)
+    };
+    let mut items = waypoint_items(HOME, &[p(0.0, 4.0), p(0.0, 0.0), p(0.0, 8.0)]);
+    items[2].x = 0;
+    items[2].y = 0;
+    items[3].x += 100_000_000; // 10° further north: about 1100 km
+    v.load_mission(items).unwrap();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 5).unwrap();
+    drive(&mut v, &mut sitl, 0, 20, |_, _, _| {});
+    let mut out = Vec::new();
+    v.handle(at(2.0), GCS, &arm(), &mut out);
+    v.handle(at(2.0), GCS, &set_mode(10.0), &mut out);
+    let mut texts = Vec::new();
+    let mut max_wp_dist = 0u16;
+    for k in 20..1500u64 {
+        for o in drive(&mut v, &mut sitl, k, 1, |_, _, _| {}) {
+            match o.msg {
+                MavMessage::STATUSTEXT(s) => texts.push(super::text(&s.text)),
+                MavMessage::NAV_CONTROLLER_OUTPUT(n) => max_wp_dist = max_wp_dist.max(n.wp_dist),
+                _ => {}
+            }
+        }
+        if v.mode() == Mode::Hold {
+            break;
+        }
+    }
+    assert!(
+        texts.contains(&"Item #2 at 0,0: the current position".to_string()),
+        "{texts:?}"
+    );
+    let refusal = texts.iter().find(|t| t.starts_with("Item #3: ")).unwrap();
+    assert!(refusal.ends_with("m leg > TL_MAX_LEG 3000"), "{refusal}");
+    assert_eq!(v.mode(), Mode::Hold);
+    assert!(max_wp_dist < 10, "wp_dist {max_wp_dist} m");
+    let w = v.wheels();
+    assert_eq!((w.left_mps, w.right_mps), (0.0, 0.0));
+    assert!(distance_m(f.to_local(sitl.truth()), f.to_local(v.home())) < 5.0);
+}
+
+/// SYS_STATUS as ArduPilot sets it, and GPS_RAW_INT that never reports a fix that is gone.
+#[test]
+fn sensor_health_and_a_lost_fix_are_reported_as_ardupilot_does() {
+    use MavSysStatusSensor as S;
+    let mut v = vehicle();
+    let mut sitl = Sitl::new(&SimConfig::paper(), v.home(), 0.0, 5).unwrap();
+    let outs = drive(&mut v, &mut sitl, 0, 30, |_, _, _| {});
+    let last_status = |outs: &[Out]| {
+        outs.iter()
+            .rev()
+            .find_map(|o| match &o.msg {
+                MavMessage::SYS_STATUS(s) => Some(s.clone()),
+                _ => None,
+            })
+            .unwrap()
+    };
+    let last_gps = |outs: &[Out]| {
+        outs.iter()
+            .rev()
+            .find_map(|o| match &o.msg {
+                MavMessage::GPS_RAW_INT(g) => Some(g.clone()),
+                _ => None,
+            })
+            .unwrap()
+    };
+    let s = last_status(&outs);
+    // No fence: not present, but healthy (MAVProxy says "fence breach" when the bit is clear).
+    assert!(
+        !s.onboard_control_sensors_present
+            .contains(S::MAV_SYS_STATUS_GEOFENCE)
+    );
+    assert!(
+        s.onboard_control_sensors_health
+            .contains(S::MAV_SYS_STATUS_GEOFENCE)
+    );
+    for b in [
+        S::MAV_SYS_STATUS_SENSOR_GPS,
+        S::MAV_SYS_STATUS_SENSOR_3D_MAG,
+        S::MAV_SYS_STATUS_AHRS,
+        S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS,
+    ] {
+        assert!(s.onboard_control_sensors_present.contains(b), "{b:?}");
+        assert!(s.onboard_control_sensors_enabled.contains(b), "{b:?}");
+        assert!(s.onboard_control_sensors_health.contains(b), "{b:?}");
+    }
+    assert!(
+        !s.onboard_control_sensors_present
+            .contains(S::MAV_SYS_STATUS_LOGGING)
+    );
+    let g = last_gps(&outs);
+    assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_RTK_FIXED);
+    // A fence radius: present; enabled once FENCE_ENABLE is 1; healthy inside it.
+    let mut out = Vec::new();
+    for (name, value) in [("FENCE_RADIUS", 50.0), ("FENCE_ENABLE", 1.0)] {
+        let mut id = [0u8; 16];
+        id[..name.len()].copy_from_slice(name.as_bytes());
+        v.handle(
+            at(3.0),
+            GCS,
+            &MavMessage::PARAM_SET(PARAM_SET_DATA {
+                param_value: value,
+                target_system: 1,
+                target_component: 1,
+                param_id: id.into(),
+                param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+            }),
+            &mut out,
+        );
+    }
+    v.set_logging(Some(true));
+    let outs = drive(&mut v, &mut sitl, 30, 15, |_, _, _| {});
+    let s = last_status(&outs);
+    for b in [S::MAV_SYS_STATUS_GEOFENCE, S::MAV_SYS_STATUS_LOGGING] {
+        assert!(s.onboard_control_sensors_present.contains(b), "{b:?}");
+        assert!(s.onboard_control_sensors_enabled.contains(b), "{b:?}");
+        assert!(s.onboard_control_sensors_health.contains(b), "{b:?}");
+    }
+    // The receiver goes quiet: within the GPS timeout (1 s) the fix is still reported; after
+    // it, NO_FIX with the last fix's time, and the GPS and AHRS health bits clear.
+    let mut all = Vec::new();
+    let mut out = Vec::new();
+    for k in 45..75u64 {
+        let t = at(k as f64 * 0.1);
+        let c = sitl.take_heading(t.sim_s);
+        let _ = sitl.take_fix(t.sim_s);
+        let w = v.control(t, None, c, sitl.answering(), &mut out);
+        sitl.send(t.sim_s, w).unwrap();
+        v.tick(t, &mut out);
+        all.append(&mut out);
+    }
+    let g = last_gps(&all);
+    assert_eq!(g.fix_type, GpsFixType::GPS_FIX_TYPE_NO_FIX);
+    assert!(g.time_usec <= 4_500_000, "{}", g.time_usec);
+    assert_eq!(g.eph, u16::MAX);
+    let s = last_status(&all);
+    assert!(
+        !s.onboard_control_sensors_health
+            .contains(S::MAV_SYS_STATUS_SENSOR_GPS)
+    );
+    assert!(
+        s.onboard_control_sensors_present
+            .contains(S::MAV_SYS_STATUS_SENSOR_GPS)
+    );
+    assert!(
+        s.onboard_control_sensors_health
+            .contains(S::MAV_SYS_STATUS_SENSOR_3D_MAG)
+    );
 }

@@ -170,6 +170,9 @@ pub struct Vehicle {
     pub(super) now: Now,
     /// Frames decoded and skipped on all links (for SYS_STATUS drop rate).
     pub comm_errors: u64,
+    /// The flight log, for SYS_STATUS: `None` when nothing is recorded, else whether it has
+    /// dropped nothing ([`Vehicle::set_logging`]).
+    logging: Option<bool>,
     /// Where the stored mission is kept across restarts (written on every change).
     pub mission_file: Option<std::path::PathBuf>,
     /// Where the mission's current item and a ground station's home are kept across restarts
@@ -273,6 +276,7 @@ impl Vehicle {
             fence_items: MissionProtocol::new(super::mission::FENCE),
             now: Now::default(),
             comm_errors: 0,
+            logging: None,
             mission_file: None,
             state_file: None,
             saved_state: None,
@@ -306,6 +310,11 @@ impl Vehicle {
             Some(q) => q.push(s),
             None => out.extend(s.perform()),
         }
+    }
+
+    /// What SYS_STATUS says of the flight log: `None` when there is none, `Some(healthy)`.
+    pub fn set_logging(&mut self, logging: Option<bool>) {
+        self.logging = logging;
     }
 
     /// The mode.
@@ -1310,6 +1319,37 @@ impl Vehicle {
             } => out.push(warn(format!(
                 "Item #{seq}: speed {asked_mps:.2} m/s capped to {used_mps:.2}"
             ))),
+            RunnerEvent::Jumped {
+                seq, times, repeat, ..
+            } => out.push(statustext(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &if repeat < 0 {
+                    format!("Mission: {seq} Jump {times}/forever")
+                } else {
+                    // ArduPilot's own words (AP_Mission::increment_jump_times_run).
+                    format!("Mission: {seq} Jump {times}/{repeat}")
+                },
+            )),
+            RunnerEvent::BadJump { seq, target } => {
+                out.push(warn(format!(
+                    "Skipping item #{seq}: no item {target} to jump to"
+                )));
+            }
+            RunnerEvent::AtCurrentPosition { seq } => out.push(statustext(
+                MavSeverity::MAV_SEVERITY_INFO,
+                &format!("Item #{seq} at 0,0: the current position"),
+            )),
+            RunnerEvent::LegTooLong {
+                seq,
+                length_m,
+                max_m,
+            } => {
+                out.push(statustext(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!("Item #{seq}: {length_m:.0} m leg > TL_MAX_LEG {max_m:.0}"),
+                ));
+                let _ = self.set_mode(Mode::Hold, out);
+            }
             RunnerEvent::Arrived if self.swing.is_some() => {}
             RunnerEvent::Arrived => {
                 if self.mode == Mode::Rtl {
@@ -1613,47 +1653,83 @@ impl Vehicle {
         })
     }
 
-    fn sensors(&self) -> (MavSysStatusSensor, MavSysStatusSensor) {
-        let present = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            | MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
-        let mut health = MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
+    /// True while the last usable fix is younger than the GPS timeout (`TL_GPS_TMO`).
+    fn fix_fresh(&self) -> bool {
+        let timeout = self.runner.config().autopilot.gps_timeout_s;
+        self.last_fix
+            .is_some_and(|(f, at)| f.quality.is_measurement() && self.now.sim_s - at <= timeout)
+    }
+
+    /// SYS_STATUS's present, enabled and health bits, as ArduPilot sets them: a sensor that is
+    /// there is present and enabled, and healthy while it works; the geofence is present
+    /// when there is one (a zone or `FENCE_RADIUS`), enabled with `FENCE_ENABLE`, and healthy
+    /// unless breached (a ground station such as MAVProxy says "fence breach" when the bit is
+    /// missing); the AHRS (the estimator) is healthy while it has an estimate without a fault;
+    /// logging is present when the flight log records, healthy while it drops nothing.
+    fn sensors(&self) -> (MavSysStatusSensor, MavSysStatusSensor, MavSysStatusSensor) {
+        use MavSysStatusSensor as S;
+        let mut present = S::MAV_SYS_STATUS_SENSOR_3D_MAG
+            | S::MAV_SYS_STATUS_SENSOR_GPS
+            | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+            | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+            | S::MAV_SYS_STATUS_AHRS;
+        let mut health = S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
         let t = self.now.sim_s;
-        if self
-            .last_fix
-            .is_some_and(|(f, at)| f.quality.is_measurement() && t - at <= 1.0)
-        {
-            health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_GPS;
+        if self.fix_fresh() {
+            health |= S::MAV_SYS_STATUS_SENSOR_GPS;
         }
+        let compass_timeout = self.runner.config().autopilot.compass_timeout_s;
         if self
             .last_compass
-            .is_some_and(|(c, at)| c.valid && t - at <= 1.0)
+            .is_some_and(|(c, at)| c.valid && t - at <= compass_timeout)
         {
-            health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_3D_MAG;
+            health |= S::MAV_SYS_STATUS_SENSOR_3D_MAG;
+        }
+        if self
+            .last_out
+            .is_some_and(|o| o.estimate.is_some() && o.fault.is_none())
+            && !self.fs.is_active(super::failsafe::Which::Estimator)
+        {
+            health |= S::MAV_SYS_STATUS_AHRS;
         }
         let faults = self
             .motor_status
             .and_then(|s| s.faults)
             .is_some_and(|f| f.0 != 0);
         if self.motors_ok && !faults {
-            health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+            health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
         }
-        let mut present = present;
         if let Some(s) = self.motor_status.filter(|s| s.battery_v.is_some()) {
-            present |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+            present |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
             if !s.battery_low {
-                health |= MavSysStatusSensor::MAV_SYS_STATUS_SENSOR_BATTERY;
+                health |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
             }
         }
-        (present, health)
+        let mut enabled = present;
+        if !self.fence.is_empty() || self.params.get("FENCE_RADIUS") > 0.0 {
+            present |= S::MAV_SYS_STATUS_GEOFENCE;
+            if self.fence_enabled() {
+                enabled |= S::MAV_SYS_STATUS_GEOFENCE;
+            }
+        }
+        if !self.fs.is_active(super::failsafe::Which::Fence) {
+            health |= S::MAV_SYS_STATUS_GEOFENCE;
+        }
+        if let Some(ok) = self.logging {
+            present |= S::MAV_SYS_STATUS_LOGGING;
+            enabled |= S::MAV_SYS_STATUS_LOGGING;
+            if ok {
+                health |= S::MAV_SYS_STATUS_LOGGING;
+            }
+        }
+        (present, enabled, health)
     }
 
     fn sys_status(&self) -> MavMessage {
-        let (present, health) = self.sensors();
+        let (present, enabled, health) = self.sensors();
         MavMessage::SYS_STATUS(SYS_STATUS_DATA {
             onboard_control_sensors_present: present,
-            onboard_control_sensors_enabled: present,
+            onboard_control_sensors_enabled: enabled,
             onboard_control_sensors_health: health,
             load: 0,
             // mV; u16::MAX is "unknown" (no controller reading yet, or `--sitl direct`).
@@ -1680,9 +1756,14 @@ impl Vehicle {
         (self.now.wall_s * 1000.0) as u32
     }
 
+    /// GPS_RAW_INT: the last fix, with its own time; once no usable fix has come within the
+    /// GPS timeout, NO_FIX (at the last position, as ArduPilot keeps it), so that no ground
+    /// station shows a fix the robot no longer has.
     fn gps_raw(&self) -> Option<MavMessage> {
-        let (f, _) = self.last_fix?;
+        let (f, at) = self.last_fix?;
+        let fresh = self.fix_fresh();
         let fix_type = match f.quality {
+            _ if !fresh => GpsFixType::GPS_FIX_TYPE_NO_FIX,
             FixQuality::RtkFixed => GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
             FixQuality::RtkFloat => GpsFixType::GPS_FIX_TYPE_RTK_FLOAT,
             FixQuality::Dgps => GpsFixType::GPS_FIX_TYPE_DGPS,
@@ -1692,13 +1773,16 @@ impl Vehicle {
             _ => GpsFixType::GPS_FIX_TYPE_NO_FIX,
         };
         let hacc_mm = f.sigma_m.map_or(0, |s| (s * 1000.0).clamp(0.0, 4e9) as u32);
+        let hacc_mm = if fresh { hacc_mm } else { 0 };
         Some(MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-            time_usec: (self.now.sim_s * 1e6) as u64,
+            // The fix's own time: its age shows against the vehicle's clock.
+            time_usec: (at * 1e6) as u64,
             lat: (f.position.lat_deg * 1e7).round() as i32,
             lon: (f.position.lon_deg * 1e7).round() as i32,
             alt: 0,
             eph: f
                 .hdop
+                .filter(|_| fresh)
                 .map_or(u16::MAX, |h| (h * 100.0).clamp(0.0, 65534.0) as u16),
             epv: u16::MAX,
             vel: (self.speed_mps() * 100.0).clamp(0.0, 65534.0) as u16,

@@ -9,10 +9,23 @@ use serde::{Deserialize, Serialize};
 
 /// `MAV_CMD_NAV_WAYPOINT`: drive to the point; param1 = hold there, seconds.
 pub const NAV_WAYPOINT: u16 = 16;
+/// `MAV_CMD_NAV_LOITER_UNLIM`: drive to the point and hold there for ever.
+pub const NAV_LOITER_UNLIM: u16 = 17;
+/// `MAV_CMD_NAV_LOITER_TURNS`: circle the point (not for a ground vehicle: skipped, as Rover).
+pub const NAV_LOITER_TURNS: u16 = 18;
+/// `MAV_CMD_NAV_LOITER_TIME`: drive to the point and hold there param1 seconds.
+pub const NAV_LOITER_TIME: u16 = 19;
 /// `MAV_CMD_NAV_RETURN_TO_LAUNCH`: drive to home.
 pub const NAV_RETURN_TO_LAUNCH: u16 = 20;
-/// `MAV_CMD_CONDITION_DELAY`: wait param1 seconds.
+/// `MAV_CMD_NAV_DELAY`: stop and wait param1 seconds before the next navigation command.
+pub const NAV_DELAY: u16 = 93;
+/// `MAV_CMD_CONDITION_DELAY`: the commands after it wait param1 seconds (the robot drives on).
 pub const CONDITION_DELAY: u16 = 112;
+/// `MAV_CMD_CONDITION_DISTANCE`: the commands after it wait until the robot is within param1
+/// metres of the next waypoint.
+pub const CONDITION_DISTANCE: u16 = 114;
+/// `MAV_CMD_DO_JUMP`: go on at item param1, param2 times (−1: for ever).
+pub const DO_JUMP: u16 = 177;
 /// `MAV_CMD_DO_CHANGE_SPEED`: param2 = speed, m/s.
 pub const DO_CHANGE_SPEED: u16 = 178;
 /// `MAV_CMD_DO_SET_HOME`: param1 = 1 here, else the item's position.
