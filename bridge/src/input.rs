@@ -203,3 +203,34 @@ mod tests {
         assert!(parse_numbers::<2>("--home", "nan,1").is_err());
     }
 }
+
+/// `s` safe to put in a log line, a STATUSTEXT or a file: every control character (a newline,
+/// an escape sequence) written out as its Rust escape (`\n`, `\u{1b}`), so that text from a
+/// link, a device or a file can never forge a line or drive a terminal.
+pub fn printable(s: &str) -> String {
+    if !s.chars().any(char::is_control) {
+        return s.to_string();
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod printable_tests {
+    use super::printable;
+
+    #[test]
+    fn control_characters_are_written_out() {
+        assert_eq!(printable("WP_SPEED"), "WP_SPEED");
+        assert_eq!(printable("X\nERROR forged"), "X\\nERROR forged");
+        assert_eq!(printable("a\u{1b}[2Jb\r"), "a\\u{1b}[2Jb\\r");
+        assert!(!printable("\n\r\t\u{7}").chars().any(char::is_control));
+    }
+}

@@ -227,6 +227,35 @@ pub fn move_aside(path: &Path) -> std::io::Result<PathBuf> {
     )))
 }
 
+/// Removes the temporary files `.NAME.tmp-PID` beside `path` that an interrupted write left
+/// (one per crash), unless their process still runs.
+pub fn remove_stale_temps(path: &Path) {
+    let (Some(dir), Some(name)) = (path.parent(), path.file_name()) else {
+        return;
+    };
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
+    let prefix = format!(".{}.tmp-", name.to_string_lossy());
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let file = e.file_name();
+        let Some(pid) = file.to_str().and_then(|f| f.strip_prefix(&prefix)) else {
+            continue;
+        };
+        let alive = pid.parse::<u32>().is_ok_and(|p| {
+            p == std::process::id() || Path::new("/proc").join(p.to_string()).exists()
+        });
+        if !alive && e.file_type().is_ok_and(|t| t.is_file()) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// What [`load`] found.
 #[derive(Debug, PartialEq)]
 pub enum Outcome<T> {
@@ -270,16 +299,7 @@ pub fn load<T>(
     format: Format,
     parse: impl FnOnce(&str) -> Result<T, String>,
 ) -> std::io::Result<Outcome<T>> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Outcome::Missing),
-        Err(e) => {
-            return Err(std::io::Error::new(
-                e.kind(),
-                format!("reading {}: {e}", path.display()),
-            ));
-        }
-    };
+    remove_stale_temps(path);
     let refuse = |reason: String| -> std::io::Result<Outcome<T>> {
         let aside = move_aside(path)?;
         Ok(Outcome::Refused(format!(
@@ -287,6 +307,21 @@ pub fn load<T>(
             path.display(),
             aside.display()
         )))
+    };
+    if path.is_dir() {
+        // Not a file at all (made by mistake): treated as a damaged one, moved aside whole.
+        return refuse("a directory, not a file".into());
+    }
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Outcome::Missing),
+        Err(e) => {
+            let named = |e: std::io::Error| {
+                std::io::Error::new(e.kind(), format!("reading {}: {e}", path.display()))
+            };
+            // Unreadable (permissions, a device): aside, when it can be moved.
+            return refuse(format!("unreadable ({e})")).map_err(|_| named(e));
+        }
     };
     let Ok(text) = std::str::from_utf8(&bytes) else {
         return refuse("not UTF-8 text".into());
@@ -324,6 +359,42 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    #[test]
+    fn a_directory_in_the_files_place_is_moved_aside_and_stale_temps_go() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("params.parm");
+        std::fs::create_dir(&path).unwrap();
+        std::fs::write(path.join("inside"), "kept").unwrap();
+        // A temporary file of a process that is gone (pid 0 never is one of ours), and one
+        // of this process's: only the first goes.
+        let stale = dir.path().join(".params.parm.tmp-0");
+        let ours = dir
+            .path()
+            .join(format!(".params.parm.tmp-{}", std::process::id()));
+        std::fs::write(&stale, "half").unwrap();
+        std::fs::write(&ours, "writing").unwrap();
+        let got = load(&path, Format::Lines, lines).unwrap();
+        let Outcome::Refused(w) = got else {
+            panic!("{got:?}")
+        };
+        assert!(w.contains("a directory, not a file"), "{w}");
+        assert!(w.contains("params.parm.bad-1"), "{w}");
+        assert!(!path.exists());
+        let aside = dir.path().join("params.parm.bad-1");
+        assert_eq!(
+            std::fs::read_to_string(aside.join("inside")).unwrap(),
+            "kept"
+        );
+        assert!(!stale.exists());
+        assert!(ours.exists());
+        // The defaults are saved in its place.
+        save(&path, Format::Lines, "A 1\n").unwrap();
+        assert!(matches!(
+            load(&path, Format::Lines, lines).unwrap(),
+            Outcome::Loaded(_)
+        ));
     }
 
     #[test]

@@ -420,9 +420,12 @@ pub const TUNABLES: &[Tunable] = &[
         fmu: Some("cruise_speed_mps"),
         cli: Some("--speed"),
         unit: Some(Unit::MetrePerSecond),
+        // A speed that rounds to nothing (1.4e-45, -0.0) would leave the robot parked in
+        // AUTO without a word: the slowest cruise is the approach's slowest speed.
+        min: crate::runner::MIN_APPROACH_SPEED_MPS,
         max: 10.0,
         default: 1.08,
-        doc: "Cruise speed: the forward speed while driving a leg, in AUTO, GUIDED and RTL (paper: 1.08)",
+        doc: "Cruise speed: the forward speed while driving a leg, in AUTO, GUIDED and RTL (paper: 1.08; to stop, use HOLD)",
         config_value: Some(|c| Some(c.autopilot.guidance.cruise_speed_mps())),
         ..BASE
     },

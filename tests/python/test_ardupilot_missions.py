@@ -5,16 +5,27 @@ robot can do, the loiter-turns item (not a Rover command) skipped by name, a way
 taken as where the robot is (never 0° N 0° E), RTL back home."""
 
 import json
+import math
 import re
 import subprocess
 from pathlib import Path
+
+from mcap.reader import make_reader
 
 from conftest import free_port
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ardupilot"
 
 
-def fly(tramline_bin, name, work):
+def truth(work):
+    """The simulated robot's true positions (`/sim/truth` of the run's log), east/north m."""
+    log = next((work / "logs").glob("run-*.mcap"))
+    with open(log, "rb") as f:
+        return [(d["east_m"], d["north_m"]) for d in
+                (json.loads(m.data) for _, c, m in make_reader(f).iter_messages(topics=["/sim/truth"]))]
+
+
+def fly(tramline_bin, name, work, report=True):
     work.mkdir(parents=True, exist_ok=True)
     cmd = [str(tramline_bin), "run", "--sitl", "direct", "--mission", str(DATA / name),
            "--seed", "3", "--auto-start", "--exit-on-complete", "--speedup", "max",
@@ -24,6 +35,8 @@ def fly(tramline_bin, name, work):
     assert done.returncode == 0, done.stderr[-3000:]
     logs = sorted((work / "logs").glob("run-*.mcap"))
     assert len(logs) == 1, logs
+    if not report:
+        return done.stderr, None
     r = subprocess.run([str(tramline_bin), "report", str(logs[0]), "--out", str(work / "report"),
                         "--json"], check=True, capture_output=True, text=True, timeout=300)
     return done.stderr, json.loads(r.stdout)
@@ -54,14 +67,15 @@ def test_drive_mission_rover1(tramline_bin, tmp_path):
 
 
 def test_end_mission_waypoint_at_zero_zero_is_here(tramline_bin, tmp_path):
-    stderr, report = fly(tramline_bin, "end-mission.txt", tmp_path)
+    # (no leg is driven, so there are no lines to report: the log's truth tells)
+    stderr, _ = fly(tramline_bin, "end-mission.txt", tmp_path, report=False)
     assert "Item #1 at 0,0: the current position" in stderr, stderr[-3000:]
     assert reached(stderr) == [1]
     assert "Mission complete" in stderr
     assert "TL_MAX_LEG" not in stderr
     # It never set off towards 0° N 0° E: it stayed at home.
-    assert report["summary"]["final_distance_to_target_m"] < 0.2
-    assert report["summary"]["duration_s"] < 30
+    track = truth(tmp_path)
+    assert track and max(math.hypot(e, n) for e, n in track) < 0.05, track[-1]
 
 
 def test_drive_rtl(tramline_bin, tmp_path):

@@ -85,7 +85,8 @@ pub fn chars<const N: usize>(s: &str) -> ::mavlink::types::CharArray<N> {
 pub fn text<const N: usize>(c: &::mavlink::types::CharArray<N>) -> String {
     let b: &[u8] = &c[..];
     let end = b.iter().position(|&x| x == 0).unwrap_or(b.len());
-    String::from_utf8_lossy(&b[..end]).into_owned()
+    // Text from the wire reaches STATUSTEXTs and the log: no control characters.
+    crate::input::printable(&String::from_utf8_lossy(&b[..end]))
 }
 
 #[cfg(test)]

@@ -139,7 +139,7 @@ pub enum ParamError {
 impl std::fmt::Display for ParamError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            Self::Unknown(n) => write!(f, "unknown parameter '{n}'"),
+            Self::Unknown(n) => write!(f, "unknown parameter '{}'", crate::input::printable(n)),
             Self::OutOfRange { name, value } => {
                 let d = PARAMS.iter().find(|p| p.name == *name);
                 match d {
@@ -366,7 +366,12 @@ impl Params {
         let mut p = Self::default();
         for (n, name, v) in parm_lines(text) {
             let v = v?;
-            let i = index_of(name).ok_or((n, format!("unknown parameter '{name}'")))?;
+            let i = index_of(name).ok_or_else(|| {
+                (
+                    n,
+                    format!("unknown parameter '{}'", crate::input::printable(name)),
+                )
+            })?;
             p.values[i] = Self::check(i, v).map_err(|e| (n, e.to_string()))?;
         }
         p.to_config(base).map_err(|e| (0, e.to_string()))?;

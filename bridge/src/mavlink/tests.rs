@@ -2031,3 +2031,37 @@ fn sensor_health_and_a_lost_fix_are_reported_as_ardupilot_does() {
             .contains(S::MAV_SYS_STATUS_SENSOR_3D_MAG)
     );
 }
+
+/// A PARAM_SET whose id holds a newline cannot forge a line: the STATUSTEXT (and so the log)
+/// carries it escaped.
+#[test]
+fn text_from_the_wire_is_escaped() {
+    let mut v = vehicle();
+    let mut out = Vec::new();
+    let mut id = [0u8; 16];
+    id[..15].copy_from_slice(b"X\nERROR forged!");
+    v.handle(
+        at(0.0),
+        GCS,
+        &MavMessage::PARAM_SET(PARAM_SET_DATA {
+            param_value: 1.0,
+            target_system: 1,
+            target_component: 1,
+            param_id: id.into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }),
+        &mut out,
+    );
+    let texts: Vec<String> = out
+        .iter()
+        .filter_map(|o| match &o.msg {
+            MavMessage::STATUSTEXT(s) => Some(super::text(&s.text)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        texts,
+        vec!["unknown parameter 'X\\nERROR forged!'".to_string()]
+    );
+    assert!(!texts[0].contains('\n'));
+}

@@ -171,7 +171,8 @@ fn condition_delay_holds_back_the_do_items_not_the_robot() {
     // … and the speed item runs 4 s after the delay began.
     let slow_from = outs
         .iter()
-        .find(|o| o.time_s > t1 && fast(o) <= 0.5 + 1e-9)
+        // (the leg change itself takes a step or two of lower speed)
+        .find(|o| o.time_s > t1 + 0.5 && fast(o) <= 0.5 + 1e-9)
         .unwrap()
         .time_s;
     assert!(
@@ -193,9 +194,14 @@ fn condition_distance_waits_until_the_waypoint_is_that_close() {
     );
     let (outs, poses) = fly(items, RunnerConfig::default(), 200.0);
     assert!(outs.last().unwrap().complete);
-    let k = outs
-        .iter()
-        .position(|o| o.current == 4 && o.wheels.left_mps.max(o.wheels.right_mps) <= 0.4 + 1e-9)
+    // Past the leg change's first steps (north of 4 m), the first step at the new speed.
+    let k = (0..outs.len())
+        .find(|&k| {
+            let o = &outs[k];
+            o.current == 4
+                && poses[k].position.north_m > 4.0
+                && o.wheels.left_mps.max(o.wheels.right_mps) <= 0.41 // 0.4 as an f32 param
+        })
         .unwrap();
     let north = poses[k].position.north_m;
     assert!((19.0..21.5).contains(&north), "slowed at {north} m north");
@@ -227,7 +233,7 @@ fn loiter_time_holds_and_loiter_unlimited_holds_for_ever() {
     assert!(!outs.last().unwrap().complete);
     assert_eq!(reached(&outs), vec![1]);
     assert_eq!(outs.last().unwrap().current, 1);
-    assert!(outs.iter().rev().take(200).all(|o| stopped(o)));
+    assert!(outs.iter().rev().take(200).all(stopped));
     assert!((poses.last().unwrap().position.north_m - 4.0).abs() < 0.3);
 }
 
@@ -309,7 +315,7 @@ fn a_leg_longer_than_the_limit_is_refused_and_the_robot_stops() {
     assert_eq!(refused.len(), 1, "{refused:?}");
     assert_eq!(refused[0].0, 2);
     assert!((refused[0].1 - 56.0).abs() < 0.2 && refused[0].2 == 50.0);
-    assert!(outs.iter().rev().take(100).all(|o| stopped(o)));
+    assert!(outs.iter().rev().take(100).all(stopped));
     assert!(poses.last().unwrap().position.north_m < 5.0);
     assert!(
         RunnerConfig {
