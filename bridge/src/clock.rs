@@ -4,8 +4,11 @@
 //! loop iteration, as fast as the CPU allows, so the run is the same whatever the machine's
 //! load (telemetry rates and protocol timeouts stay on the wall clock).
 
+use std::num::ParseFloatError;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
+
+use thiserror::Error;
 
 /// The robot's control period, seconds (10 Hz, as the paper's GPS and compass).
 pub const CONTROL_DT_S: f64 = 0.1;
@@ -22,6 +25,25 @@ pub enum Speedup {
     Max,
 }
 
+/// Why a speedup was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SpeedupError {
+    /// `--speedup`'s text is neither a number nor `max`.
+    #[error("'{text}' is neither a number nor 'max'")]
+    NotANumber {
+        /// The text given.
+        text: String,
+        /// Why it is not a number.
+        source: ParseFloatError,
+    },
+    /// `--speedup`'s number is not in `(0, 1000]`.
+    #[error("must be in (0, {MAX_FINITE_SPEEDUP}] or 'max', got {0}")]
+    OutOfRange(String),
+    /// A speedup factor not in `(0, 1000]` ([`Clock::new`]).
+    #[error("--speedup must be in (0, {MAX_FINITE_SPEEDUP}], got {0}")]
+    Factor(f64),
+}
+
 impl Default for Speedup {
     fn default() -> Self {
         Self::Times(1.0)
@@ -29,19 +51,18 @@ impl Default for Speedup {
 }
 
 impl FromStr for Speedup {
-    type Err = String;
+    type Err = SpeedupError;
 
-    fn from_str(s: &str) -> Result<Self, String> {
+    fn from_str(s: &str) -> Result<Self, SpeedupError> {
         if s.eq_ignore_ascii_case("max") {
             return Ok(Self::Max);
         }
-        let n: f64 = s
-            .parse()
-            .map_err(|_| format!("'{s}' is neither a number nor 'max'"))?;
+        let n: f64 = s.parse().map_err(|source| SpeedupError::NotANumber {
+            text: s.to_string(),
+            source,
+        })?;
         if !(n.is_finite() && n > 0.0 && n <= MAX_FINITE_SPEEDUP) {
-            return Err(format!(
-                "must be in (0, {MAX_FINITE_SPEEDUP}] or 'max', got {s}"
-            ));
+            return Err(SpeedupError::OutOfRange(s.to_string()));
         }
         Ok(Self::Times(n))
     }
@@ -68,12 +89,11 @@ impl Clock {
     ///
     /// # Errors
     ///
-    /// A speedup that is not a positive finite number of at most 1000.
-    pub fn new(speedup: f64) -> Result<Self, String> {
+    /// [`SpeedupError::Factor`]: a speedup that is not a positive finite number of at most
+    /// 1000.
+    pub fn new(speedup: f64) -> Result<Self, SpeedupError> {
         if !(speedup.is_finite() && speedup > 0.0 && speedup <= MAX_FINITE_SPEEDUP) {
-            return Err(format!(
-                "--speedup must be in (0, {MAX_FINITE_SPEEDUP}], got {speedup}"
-            ));
+            return Err(SpeedupError::Factor(speedup));
         }
         Ok(Self::with(Speedup::Times(speedup)))
     }
@@ -194,9 +214,9 @@ mod tests {
     fn speedups_parse_and_bad_ones_are_named() {
         assert_eq!("max".parse::<Speedup>(), Ok(Speedup::Max));
         assert_eq!("10".parse::<Speedup>(), Ok(Speedup::Times(10.0)));
-        let e = "0".parse::<Speedup>().unwrap_err();
+        let e = "0".parse::<Speedup>().unwrap_err().to_string();
         assert!(e.contains("(0, 1000]"), "{e}");
-        let e = "fast".parse::<Speedup>().unwrap_err();
+        let e = "fast".parse::<Speedup>().unwrap_err().to_string();
         assert!(e.contains("'fast'"), "{e}");
         assert_eq!(Clock::with(Speedup::Max).period(), None);
         let p = Clock::with(Speedup::Times(10.0)).period();

@@ -34,6 +34,8 @@
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
+use thiserror::Error;
+
 /// The format version this build writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -47,6 +49,47 @@ pub enum Format {
     Lines,
     /// A JSON object: a last `tramline_check` field.
     Json,
+}
+
+/// Why a file's check was refused (see [`unseal`]).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum SealError {
+    /// A line file's first line starts like a check line but is not one.
+    #[error("malformed check line '{0}'")]
+    CheckLine(String),
+    /// A JSON file names `tramline_check` but not in the form this build writes.
+    #[error("malformed tramline_check field")]
+    Field,
+    /// The `tramline_check` field's string does not end.
+    #[error("unterminated tramline_check field")]
+    Unterminated,
+    /// The `tramline_check` field's contents are not `vN crc32 XXXXXXXX`.
+    #[error("malformed tramline_check field '{0}'")]
+    FieldContents(String),
+    /// The checksum is not eight hex digits.
+    #[error("malformed checksum '{0}'")]
+    Checksum(String),
+    /// A format version this build does not read.
+    #[error("format version {0}, this build reads version {FORMAT_VERSION}")]
+    Version(u32),
+    /// The format version is not a number.
+    #[error("malformed format version '{text}'")]
+    VersionText {
+        /// The version as written.
+        text: String,
+        /// Why it is not a number.
+        source: std::num::ParseIntError,
+    },
+    /// The contents do not give the checksum the file carries.
+    #[error(
+        "checksum mismatch (file says {found}, contents give {computed}): truncated, damaged or edited"
+    )]
+    Mismatch {
+        /// The checksum in the file.
+        found: String,
+        /// The checksum of its contents.
+        computed: String,
+    },
 }
 
 fn crc_hex(bytes: &[u8]) -> String {
@@ -77,13 +120,12 @@ pub fn seal(format: Format, body: &str) -> String {
 }
 
 /// Checks `text`'s seal. `Ok(Some(body))` when it matches (the body without the check line for
-/// [`Format::Lines`], the whole text for JSON), `Ok(None)` when there is no check, `Err(reason)`
-/// when the version or the CRC does not match.
+/// [`Format::Lines`], the whole text for JSON), `Ok(None)` when there is no check.
 ///
 /// # Errors
 ///
-/// The reason, in words.
-pub fn unseal(format: Format, text: &str) -> Result<Option<&str>, String> {
+/// [`SealError`] when the check is malformed or the version or the CRC does not match.
+pub fn unseal(format: Format, text: &str) -> Result<Option<&str>, SealError> {
     let (version, crc, covered): (&str, &str, Vec<u8>) = match format {
         Format::Lines => {
             let Some(rest) = text.strip_prefix(LINE_PREFIX) else {
@@ -94,28 +136,28 @@ pub fn unseal(format: Format, text: &str) -> Result<Option<&str>, String> {
             let (Some(v), Some("crc32"), Some(c), None) =
                 (it.next(), it.next(), it.next(), it.next())
             else {
-                return Err(format!("malformed check line '{}'", line.trim()));
+                return Err(SealError::CheckLine(line.trim().to_string()));
             };
             return check(v, c, body.as_bytes()).map(|()| Some(body));
         }
         Format::Json => {
             let Some(at) = text.rfind(JSON_KEY) else {
                 if text.contains("\"tramline_check\"") {
-                    return Err("malformed tramline_check field".into());
+                    return Err(SealError::Field);
                 }
                 return Ok(None);
             };
             let start = at + JSON_KEY.len();
             let rest = &text[start..];
-            let end = rest.find('"').ok_or("unterminated tramline_check field")?;
+            let end = rest.find('"').ok_or(SealError::Unterminated)?;
             let mut it = rest[..end].split_whitespace();
             let (Some(v), Some("crc32"), Some(c), None) =
                 (it.next(), it.next(), it.next(), it.next())
             else {
-                return Err(format!("malformed tramline_check field '{}'", &rest[..end]));
+                return Err(SealError::FieldContents(rest[..end].to_string()));
             };
             if c.len() != 8 || !c.is_ascii() {
-                return Err(format!("malformed checksum '{c}'"));
+                return Err(SealError::Checksum(c.to_string()));
             }
             // Where the CRC digits are in the text (`c` is a slice of it).
             let digits = c.as_ptr() as usize - text.as_ptr() as usize;
@@ -127,23 +169,25 @@ pub fn unseal(format: Format, text: &str) -> Result<Option<&str>, String> {
     check(version, crc, &covered).map(|()| Some(text))
 }
 
-fn check(version: &str, crc: &str, covered: &[u8]) -> Result<(), String> {
+fn check(version: &str, crc: &str, covered: &[u8]) -> Result<(), SealError> {
     match version.parse::<u32>() {
         Ok(FORMAT_VERSION) => {}
-        Ok(v) => {
-            return Err(format!(
-                "format version {v}, this build reads version {FORMAT_VERSION}"
-            ));
+        Ok(v) => return Err(SealError::Version(v)),
+        Err(source) => {
+            return Err(SealError::VersionText {
+                text: version.to_string(),
+                source,
+            });
         }
-        Err(_) => return Err(format!("malformed format version '{version}'")),
     }
-    let want = crc_hex(covered);
-    if crc.eq_ignore_ascii_case(&want) {
+    let computed = crc_hex(covered);
+    if crc.eq_ignore_ascii_case(&computed) {
         Ok(())
     } else {
-        Err(format!(
-            "checksum mismatch (file says {crc}, contents give {want}): truncated, damaged or edited"
-        ))
+        Err(SealError::Mismatch {
+            found: crc.to_string(),
+            computed,
+        })
     }
 }
 
@@ -261,14 +305,15 @@ impl<T> Outcome<T> {
 /// Reads `path`, checks its seal and parses it with `parse` (see the module docs). `parse`
 /// gets the whole text, check included: the check is a comment in a line file and an extra
 /// field in JSON, so parsers of either format skip it, and its line numbers are the file's.
+/// `parse`'s error, as it displays, is the reason given in [`Outcome::Refused`].
 ///
 /// # Errors
 ///
 /// An I/O error reading the file or moving it aside (the file is then where it was).
-pub fn load<T>(
+pub fn load<T, E: std::fmt::Display>(
     path: &Path,
     format: Format,
-    parse: impl FnOnce(&str) -> Result<T, String>,
+    parse: impl FnOnce(&str) -> Result<T, E>,
 ) -> std::io::Result<Outcome<T>> {
     let bytes = match std::fs::read(path) {
         Ok(b) => b,
@@ -280,7 +325,7 @@ pub fn load<T>(
             ));
         }
     };
-    let refuse = |reason: String| -> std::io::Result<Outcome<T>> {
+    let refuse = |reason: &dyn std::fmt::Display| -> std::io::Result<Outcome<T>> {
         let aside = move_aside(path)?;
         Ok(Outcome::Refused(format!(
             "{}: {reason}; refused, kept as {}, using defaults",
@@ -289,11 +334,11 @@ pub fn load<T>(
         )))
     };
     let Ok(text) = std::str::from_utf8(&bytes) else {
-        return refuse("not UTF-8 text".into());
+        return refuse(&"not UTF-8 text");
     };
     let checked = match unseal(format, text) {
         Ok(seal) => seal.is_some(),
-        Err(reason) => return refuse(reason),
+        Err(reason) => return refuse(&reason),
     };
     match parse(text) {
         Ok(v) if checked => Ok(Outcome::Loaded(v)),
@@ -304,7 +349,7 @@ pub fn load<T>(
                 path.display()
             ),
         )),
-        Err(reason) => refuse(reason),
+        Err(reason) => refuse(&reason),
     }
 }
 

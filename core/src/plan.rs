@@ -17,14 +17,16 @@ use serde_json::{Value, json};
 use thiserror::Error;
 
 use crate::fence::{Fence, Zone};
-use crate::geo::LatLon;
+use crate::geo::{GeoError, LatLon};
 use crate::mission::item::{
     FENCE_CIRCLE_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_RETURN_POINT, FENCE_VERTEX_EXCLUSION,
     FENCE_VERTEX_INCLUSION, Item, renumber,
 };
 
-/// Why a mission file's text was refused.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
+/// Why a mission file's text was refused. `at` names the item or zone of a `.plan` as a JSON
+/// path (`mission.items[2]`, `geoFence.polygons[0].polygon[1]`); `item` is the index of an
+/// uploaded fence item.
+#[derive(Debug, Clone, PartialEq, Error)]
 pub enum PlanError {
     /// The text is not JSON (a `.plan`).
     #[error("line {line}: {message}")]
@@ -34,17 +36,197 @@ pub enum PlanError {
         /// What the JSON parser said.
         message: String,
     },
-    /// A `.plan`'s content is wrong; the message names the item or zone.
-    #[error("{0}")]
-    Plan(String),
+    /// The JSON is not a QGroundControl plan.
+    #[error("not a QGroundControl plan (fileType is not \"Plan\")")]
+    NotAPlan,
+    /// The plan has no `mission`.
+    #[error("no 'mission'")]
+    NoMission,
+    /// `mission.plannedHomePosition` is missing or too short.
+    #[error("mission.plannedHomePosition must be [lat, lon, alt]")]
+    HomeShape,
+    /// `mission.plannedHomePosition` is not a position.
+    #[error("plannedHomePosition out of range")]
+    HomeOutOfRange,
+    /// `mission.items` is missing or not an array.
+    #[error("mission.items must be an array")]
+    ItemsNotArray,
+    /// An item's `command` is missing or not a `MAV_CMD` number.
+    #[error("{at}: 'command' missing or not a MAV_CMD number")]
+    Command {
+        /// The item.
+        at: String,
+    },
+    /// An item's `frame` is missing or not a `MAV_FRAME` number.
+    #[error("{at}: 'frame' missing or not a MAV_FRAME number")]
+    Frame {
+        /// The item.
+        at: String,
+    },
+    /// An item's `params` is not an array of 7.
+    #[error("{at}: 'params' must be an array of 7 (null for unused)")]
+    Params {
+        /// The item.
+        at: String,
+    },
+    /// An item's latitude or longitude is out of range.
+    #[error("{at}: latitude or longitude out of range")]
+    ItemOutOfRange {
+        /// The item.
+        at: String,
+    },
+    /// A complex item without the simple items QGroundControl stores for it.
+    #[error(
+        "{at}: complex item without TransectStyleComplexItem.Items (QGroundControl stores the survey's waypoints there; re-export the plan from the QGroundControl that made it, or send the mission to tramline run over MAVLink from QGroundControl)"
+    )]
+    ComplexWithoutItems {
+        /// The item.
+        at: String,
+    },
+    /// An item whose `type` is neither `SimpleItem` nor `ComplexItem`.
+    #[error("{at}: unknown item type {found:?}")]
+    UnknownItemType {
+        /// The item.
+        at: String,
+        /// Its `type`, if it has one that is a string.
+        found: Option<String>,
+    },
+    /// A fence polygon's `polygon` is not an array.
+    #[error("{at}: 'polygon' must be an array of [lat, lon]")]
+    PolygonNotArray {
+        /// The zone.
+        at: String,
+    },
+    /// A fence point is not `[lat, lon]`.
+    #[error("{at}: expected [lat, lon]")]
+    NotLatLon {
+        /// The point.
+        at: String,
+    },
+    /// A fence point's latitude is not a number.
+    #[error("{at}: latitude not a number")]
+    LatitudeNotNumber {
+        /// The point.
+        at: String,
+    },
+    /// A fence point's longitude is not a number.
+    #[error("{at}: longitude not a number")]
+    LongitudeNotNumber {
+        /// The point.
+        at: String,
+    },
+    /// A fence point is not a position.
+    #[error("{at}: {source}")]
+    Position {
+        /// The point.
+        at: String,
+        /// What is wrong with it.
+        source: GeoError,
+    },
+    /// A fence polygon of fewer than 3 vertices.
+    #[error("{at}: a polygon needs at least 3 vertices, got {got}")]
+    TooFewVertices {
+        /// The zone.
+        at: String,
+        /// How many it has.
+        got: usize,
+    },
+    /// A fence circle's radius is missing or out of range.
+    #[error(
+        "{at}: circle.radius must be a number of metres from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M}"
+    )]
+    CircleRadius {
+        /// The zone.
+        at: String,
+    },
+    /// A fence vertex item whose param1 is not a vertex count of at least 3.
+    #[error("fence item {item}: a polygon needs a vertex count of at least 3 in param1, got {got}")]
+    FenceVertexCount {
+        /// The item's index.
+        item: usize,
+        /// Its param1.
+        got: f32,
+    },
+    /// A fence polygon with fewer vertex items than its count says.
+    #[error("fence item {item}: polygon of {vertices} vertices cut short after {after}")]
+    FenceCutShort {
+        /// The index of the first item that is not the next vertex.
+        item: usize,
+        /// The vertex count of the polygon.
+        vertices: usize,
+        /// How many vertices came.
+        after: usize,
+    },
+    /// A fence circle item whose radius is out of range.
+    #[error(
+        "fence item {item}: a circle needs a radius from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M} m in param1, got {got}"
+    )]
+    FenceRadius {
+        /// The item's index.
+        item: usize,
+        /// Its param1, metres.
+        got: f64,
+    },
+    /// An item of a command that is not a fence command.
+    #[error("fence item {item}: command {command} is not a fence item")]
+    NotAFenceItem {
+        /// The item's index.
+        item: usize,
+        /// Its command.
+        command: u16,
+    },
+    /// A fence item's position is not a position.
+    #[error("fence item {item}: {source}")]
+    FencePosition {
+        /// The item's index.
+        item: usize,
+        /// What is wrong with it.
+        source: GeoError,
+    },
     /// A line of a `QGC WPL 110` file is wrong.
-    #[error("line {line}: {message}")]
+    #[error("line {line}: {problem}")]
     Line {
         /// The line, 1-based.
         line: usize,
         /// What is wrong with it.
-        message: String,
+        problem: LineError,
     },
+}
+
+/// What is wrong with a line of a `QGC WPL 110` file (see [`PlanError::Line`]).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum LineError {
+    /// The first line is not the header.
+    #[error("the first line must be 'QGC WPL 110'")]
+    Header,
+    /// A row has the wrong number of fields.
+    #[error("expected 12 fields, got {0}")]
+    FieldCount(usize),
+    /// A field that must be a whole number is not.
+    #[error("{field}: '{text}' is not a whole number")]
+    NotWhole {
+        /// The field's name, e.g. `"FRAME"`.
+        field: &'static str,
+        /// Its text.
+        text: String,
+    },
+    /// A field that must be a number is not.
+    #[error("field {field}: '{text}' is not a number")]
+    NotNumber {
+        /// The field, 1-based.
+        field: usize,
+        /// Its text.
+        text: String,
+    },
+    /// A whole number too large for its field.
+    #[error("{0} too large")]
+    TooLarge(&'static str),
+    /// The latitude or longitude is out of range.
+    #[error("latitude or longitude out of range")]
+    OutOfRange,
+    /// The file has no items.
+    #[error("no items (row 0, home, is needed)")]
+    NoItems,
 }
 
 impl PlanError {
@@ -52,7 +234,7 @@ impl PlanError {
     pub fn line(&self) -> Option<usize> {
         match self {
             Self::Json { line, .. } | Self::Line { line, .. } => Some(*line),
-            Self::Plan(_) => None,
+            _ => None,
         }
     }
 }
@@ -105,22 +287,23 @@ fn num(v: &Value) -> f32 {
     v.as_f64().map_or(f32::NAN, |x| x as f32)
 }
 
-fn simple(v: &Value, at: &str) -> Result<Item, String> {
+fn simple(v: &Value, at: &str) -> Result<Item, PlanError> {
+    let here = || at.to_string();
     let command = v
         .get("command")
         .and_then(Value::as_u64)
         .and_then(|c| u16::try_from(c).ok())
-        .ok_or_else(|| format!("{at}: 'command' missing or not a MAV_CMD number"))?;
+        .ok_or_else(|| PlanError::Command { at: here() })?;
     let frame = v
         .get("frame")
         .and_then(Value::as_u64)
         .and_then(|c| u8::try_from(c).ok())
-        .ok_or_else(|| format!("{at}: 'frame' missing or not a MAV_FRAME number"))?;
+        .ok_or_else(|| PlanError::Frame { at: here() })?;
     let params = v
         .get("params")
         .and_then(Value::as_array)
         .filter(|a| a.len() == 7)
-        .ok_or_else(|| format!("{at}: 'params' must be an array of 7 (null for unused)"))?;
+        .ok_or_else(|| PlanError::Params { at: here() })?;
     let mut p = [f64::NAN; 7];
     for (d, s) in p.iter_mut().zip(params) {
         *d = f64::from(num(s));
@@ -133,7 +316,7 @@ fn simple(v: &Value, at: &str) -> Result<Item, String> {
         .and_then(Value::as_bool)
         .unwrap_or(true);
     Item::from_params(command, frame, p, u8::from(ac))
-        .ok_or_else(|| format!("{at}: latitude or longitude out of range"))
+        .ok_or_else(|| PlanError::ItemOutOfRange { at: here() })
 }
 
 /// The items of a `.plan` file's text (item 0 home).
@@ -142,30 +325,29 @@ fn simple(v: &Value, at: &str) -> Result<Item, String> {
 ///
 /// What is wrong, naming the item.
 pub fn parse_plan(text: &str) -> Result<Vec<Item>, PlanError> {
-    plan_items(&json_text(text)?).map_err(PlanError::Plan)
+    plan_items(&json_text(text)?)
 }
 
-// The private readers build the message; the public functions type it.
-fn plan_items(v: &Value) -> Result<Vec<Item>, String> {
+fn plan_items(v: &Value) -> Result<Vec<Item>, PlanError> {
     if v.get("fileType").and_then(Value::as_str) != Some("Plan") {
-        return Err("not a QGroundControl plan (fileType is not \"Plan\")".into());
+        return Err(PlanError::NotAPlan);
     }
-    let m = v.get("mission").ok_or("no 'mission'")?;
+    let m = v.get("mission").ok_or(PlanError::NoMission)?;
     let home = m
         .get("plannedHomePosition")
         .and_then(Value::as_array)
         .filter(|a| a.len() >= 2)
-        .ok_or("mission.plannedHomePosition must be [lat, lon, alt]")?;
+        .ok_or(PlanError::HomeShape)?;
     let (lat, lon) = (
         home[0].as_f64().unwrap_or(f64::NAN),
         home[1].as_f64().unwrap_or(f64::NAN),
     );
     let alt = home.get(2).and_then(Value::as_f64).unwrap_or(0.0);
-    let mut items = vec![Item::home(lat, lon, alt).ok_or("plannedHomePosition out of range")?];
+    let mut items = vec![Item::home(lat, lon, alt).ok_or(PlanError::HomeOutOfRange)?];
     let list = m
         .get("items")
         .and_then(Value::as_array)
-        .ok_or("mission.items must be an array")?;
+        .ok_or(PlanError::ItemsNotArray)?;
     for (i, it) in list.iter().enumerate() {
         let at = format!("mission.items[{i}]");
         match it.get("type").and_then(Value::as_str) {
@@ -174,9 +356,7 @@ fn plan_items(v: &Value) -> Result<Vec<Item>, String> {
                 let inner = it
                     .pointer("/TransectStyleComplexItem/Items")
                     .and_then(Value::as_array)
-                    .ok_or_else(|| {
-                        format!("{at}: complex item without TransectStyleComplexItem.Items (QGroundControl stores the survey's waypoints there; re-export the plan from the QGroundControl that made it, or send the mission to tramline run over MAVLink from QGroundControl)")
-                    })?;
+                    .ok_or_else(|| PlanError::ComplexWithoutItems { at: at.clone() })?;
                 for (j, s) in inner.iter().enumerate() {
                     items.push(simple(
                         s,
@@ -184,7 +364,12 @@ fn plan_items(v: &Value) -> Result<Vec<Item>, String> {
                     )?);
                 }
             }
-            other => return Err(format!("{at}: unknown item type {other:?}")),
+            other => {
+                return Err(PlanError::UnknownItemType {
+                    at,
+                    found: other.map(str::to_string),
+                });
+            }
         }
     }
     Ok(renumber(items))
@@ -196,14 +381,14 @@ fn plan_items(v: &Value) -> Result<Vec<Item>, String> {
 ///
 /// The first bad line and what is wrong with it.
 pub fn parse_waypoints(text: &str) -> Result<Vec<Item>, PlanError> {
-    waypoint_rows(text).map_err(|(line, message)| PlanError::Line { line, message })
+    waypoint_rows(text).map_err(|(line, problem)| PlanError::Line { line, problem })
 }
 
-fn waypoint_rows(text: &str) -> Result<Vec<Item>, (usize, String)> {
+fn waypoint_rows(text: &str) -> Result<Vec<Item>, (usize, LineError)> {
     let mut lines = text.lines().enumerate();
     match lines.next() {
         Some((_, l)) if l.trim().starts_with("QGC WPL 110") => {}
-        _ => return Err((1, "the first line must be 'QGC WPL 110'".into())),
+        _ => return Err((1, LineError::Header)),
     }
     let mut items = Vec::new();
     for (n, l) in lines {
@@ -218,33 +403,32 @@ fn waypoint_rows(text: &str) -> Result<Vec<Item>, (usize, String)> {
             l.split_whitespace().collect()
         };
         if f.len() != 12 {
-            return Err((n + 1, format!("expected 12 fields, got {}", f.len())));
+            return Err((n + 1, LineError::FieldCount(f.len())));
         }
-        let int = |k: usize, what: &str| -> Result<u64, (usize, String)> {
-            f[k].parse::<u64>()
-                .map_err(|_| (n + 1, format!("{what}: '{}' is not a whole number", f[k])))
-        };
-        let fl = |k: usize| -> Result<f64, (usize, String)> {
-            f[k].parse::<f64>().map_err(|_| {
-                (
-                    n + 1,
-                    format!("field {}: '{}' is not a number", k + 1, f[k]),
-                )
+        let int = |k: usize, field: &'static str| -> Result<u64, (usize, LineError)> {
+            f[k].parse::<u64>().map_err(|_| {
+                let text = f[k].to_string();
+                (n + 1, LineError::NotWhole { field, text })
             })
         };
-        let frame =
-            u8::try_from(int(2, "FRAME")?).map_err(|_| (n + 1, "FRAME too large".into()))?;
-        let command =
-            u16::try_from(int(3, "COMMAND")?).map_err(|_| (n + 1, "COMMAND too large".into()))?;
+        let fl = |k: usize| -> Result<f64, (usize, LineError)> {
+            f[k].parse::<f64>().map_err(|_| {
+                let text = f[k].to_string();
+                (n + 1, LineError::NotNumber { field: k + 1, text })
+            })
+        };
+        let too_large = |what| (n + 1, LineError::TooLarge(what));
+        let frame = u8::try_from(int(2, "FRAME")?).map_err(|_| too_large("FRAME"))?;
+        let command = u16::try_from(int(3, "COMMAND")?).map_err(|_| too_large("COMMAND"))?;
         let p = [fl(4)?, fl(5)?, fl(6)?, fl(7)?, fl(8)?, fl(9)?, fl(10)?];
         let ac = u8::from(int(11, "AUTOCONTINUE")? != 0);
-        let mut it = Item::from_params(command, frame, p, ac)
-            .ok_or((n + 1, "latitude or longitude out of range".to_string()))?;
+        let mut it =
+            Item::from_params(command, frame, p, ac).ok_or((n + 1, LineError::OutOfRange))?;
         it.current = u8::from(int(1, "CURRENT")? != 0);
         items.push(it);
     }
     if items.is_empty() {
-        return Err((1, "no items (row 0, home, is needed)".into()));
+        return Err((1, LineError::NoItems));
     }
     Ok(renumber(items))
 }
@@ -263,18 +447,17 @@ fn params_json(it: &Item) -> Value {
     ])
 }
 
-fn lat_lon_of(v: &Value, at: &str) -> Result<LatLon, String> {
-    let a = v
-        .as_array()
-        .filter(|a| a.len() >= 2)
-        .ok_or_else(|| format!("{at}: expected [lat, lon]"))?;
-    let (lat, lon) = (
-        a[0].as_f64()
-            .ok_or_else(|| format!("{at}: latitude not a number"))?,
-        a[1].as_f64()
-            .ok_or_else(|| format!("{at}: longitude not a number"))?,
-    );
-    LatLon::new(lat, lon).map_err(|e| format!("{at}: {e}"))
+fn lat_lon_of(v: &Value, at: String) -> Result<LatLon, PlanError> {
+    let Some(a) = v.as_array().filter(|a| a.len() >= 2) else {
+        return Err(PlanError::NotLatLon { at });
+    };
+    let Some(lat) = a[0].as_f64() else {
+        return Err(PlanError::LatitudeNotNumber { at });
+    };
+    let Some(lon) = a[1].as_f64() else {
+        return Err(PlanError::LongitudeNotNumber { at });
+    };
+    LatLon::new(lat, lon).map_err(|source| PlanError::Position { at, source })
 }
 
 /// The largest fence circle, metres (a quarter of the Earth's circumference; the mission
@@ -296,10 +479,10 @@ pub fn fence_radius_ok(param1: f32) -> bool {
 ///
 /// What is wrong, naming the zone (`geoFence.polygons[1].polygon[3]: latitude not a number`).
 pub fn parse_fence(text: &str) -> Result<Fence, PlanError> {
-    plan_fence(&json_text(text)?).map_err(PlanError::Plan)
+    plan_fence(&json_text(text)?)
 }
 
-fn plan_fence(v: &Value) -> Result<Fence, String> {
+fn plan_fence(v: &Value) -> Result<Fence, PlanError> {
     let Some(g) = v.get("geoFence") else {
         return Ok(Fence::default());
     };
@@ -311,17 +494,15 @@ fn plan_fence(v: &Value) -> Result<Fence, String> {
         let pts = p
             .get("polygon")
             .and_then(Value::as_array)
-            .ok_or_else(|| format!("{at}: 'polygon' must be an array of [lat, lon]"))?;
+            .ok_or_else(|| PlanError::PolygonNotArray { at: at.clone() })?;
         let points = pts
             .iter()
             .enumerate()
-            .map(|(j, q)| lat_lon_of(q, &format!("{at}.polygon[{j}]")))
+            .map(|(j, q)| lat_lon_of(q, format!("{at}.polygon[{j}]")))
             .collect::<Result<Vec<_>, _>>()?;
         if points.len() < 3 {
-            return Err(format!(
-                "{at}: a polygon needs at least 3 vertices, got {}",
-                points.len()
-            ));
+            let got = points.len();
+            return Err(PlanError::TooFewVertices { at, got });
         }
         zones.push(Zone::Polygon { inclusion, points });
     }
@@ -330,17 +511,13 @@ fn plan_fence(v: &Value) -> Result<Fence, String> {
         let inclusion = c.get("inclusion").and_then(Value::as_bool).unwrap_or(true);
         let centre = lat_lon_of(
             c.pointer("/circle/center").unwrap_or(&Value::Null),
-            &format!("{at}.circle.center"),
+            format!("{at}.circle.center"),
         )?;
         let radius_m = c
             .pointer("/circle/radius")
             .and_then(Value::as_f64)
             .filter(|r| (MIN_FENCE_RADIUS_M..=MAX_FENCE_RADIUS_M).contains(r))
-            .ok_or_else(|| {
-                format!(
-                    "{at}: circle.radius must be a number of metres from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M}"
-                )
-            })?;
+            .ok_or_else(|| PlanError::CircleRadius { at: at.clone() })?;
         zones.push(Zone::Circle {
             inclusion,
             centre,
@@ -358,13 +535,13 @@ fn plan_fence(v: &Value) -> Result<Fence, String> {
 ///
 /// What is wrong, naming the item (`fence item 4: polygon of 4 vertices cut short after 2`).
 pub fn fence_from_items(items: &[Item]) -> Result<Fence, PlanError> {
-    fence_zones(items).map_err(PlanError::Plan)
+    fence_zones(items)
 }
 
-fn fence_zones(items: &[Item]) -> Result<Fence, String> {
-    let pos = |i: usize, it: &Item| {
+fn fence_zones(items: &[Item]) -> Result<Fence, PlanError> {
+    let pos = |item: usize, it: &Item| {
         LatLon::new(f64::from(it.x) * 1e-7, f64::from(it.y) * 1e-7)
-            .map_err(|e| format!("fence item {i}: {e}"))
+            .map_err(|source| PlanError::FencePosition { item, source })
     };
     let mut zones = Vec::new();
     let mut i = 0;
@@ -374,9 +551,7 @@ fn fence_zones(items: &[Item]) -> Result<Fence, String> {
             FENCE_VERTEX_INCLUSION | FENCE_VERTEX_EXCLUSION => {
                 let p1 = it.params[0];
                 if !(p1.is_finite() && p1 >= 3.0 && p1.fract() == 0.0) {
-                    return Err(format!(
-                        "fence item {i}: a polygon needs a vertex count of at least 3 in param1, got {p1}"
-                    ));
+                    return Err(PlanError::FenceVertexCount { item: i, got: p1 });
                 }
                 let n = p1 as usize;
                 let mut points = Vec::with_capacity(n);
@@ -385,10 +560,11 @@ fn fence_zones(items: &[Item]) -> Result<Fence, String> {
                         .get(i + k)
                         .filter(|v| v.command == it.command && v.params[0] == it.params[0]);
                     let Some(v) = v else {
-                        return Err(format!(
-                            "fence item {}: polygon of {n} vertices cut short after {k}",
-                            i + k
-                        ));
+                        return Err(PlanError::FenceCutShort {
+                            item: i + k,
+                            vertices: n,
+                            after: k,
+                        });
                     };
                     points.push(pos(i + k, v)?);
                 }
@@ -401,9 +577,7 @@ fn fence_zones(items: &[Item]) -> Result<Fence, String> {
             FENCE_CIRCLE_INCLUSION | FENCE_CIRCLE_EXCLUSION => {
                 let r = f64::from(it.params[0]);
                 if !fence_radius_ok(it.params[0]) {
-                    return Err(format!(
-                        "fence item {i}: a circle needs a radius from {MIN_FENCE_RADIUS_M} to {MAX_FENCE_RADIUS_M} m in param1, got {r}"
-                    ));
+                    return Err(PlanError::FenceRadius { item: i, got: r });
                 }
                 zones.push(Zone::Circle {
                     inclusion: it.command == FENCE_CIRCLE_INCLUSION,
@@ -414,9 +588,10 @@ fn fence_zones(items: &[Item]) -> Result<Fence, String> {
             }
             FENCE_RETURN_POINT => i += 1,
             other => {
-                return Err(format!(
-                    "fence item {i}: command {other} is not a fence item"
-                ));
+                return Err(PlanError::NotAFenceItem {
+                    item: i,
+                    command: other,
+                });
             }
         }
     }

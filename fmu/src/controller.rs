@@ -13,21 +13,123 @@
 //! let the plant run with the command until the next tick.
 
 use serde::{Deserialize, Serialize};
-use tramline_core::autopilot::{AutopilotConfig, AutopilotState, Fault};
-use tramline_core::calibrate::FiveCoefficient;
+use thiserror::Error;
+use tramline_core::autopilot::{AutopilotConfig, AutopilotError, AutopilotState, Fault};
+use tramline_core::calibrate::{CalibrationError, FiveCoefficient};
 use tramline_core::estimate::FilterParams;
-use tramline_core::geo::LatLon;
-use tramline_core::guide::{AngularCorrection, AngularCorrectionParams, Guidance, GuidanceKind};
-use tramline_core::runner::{Directive, MissionRunner, RunnerConfig, RunnerInput};
+use tramline_core::geo::{GeoError, LatLon};
+use tramline_core::guide::{
+    AngularCorrection, AngularCorrectionParams, Guidance, GuidanceKind, GuideError,
+};
+use tramline_core::mission::MissionError;
+use tramline_core::plan::PlanError;
+use tramline_core::runner::{Directive, MissionRunner, RunnerConfig, RunnerError, RunnerInput};
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
-use tramline_core::tunables::{CalibrationMode, Laws};
+use tramline_core::tunables::{CalibrationMode, Laws, TunableError};
 
 use crate::values::Values;
+use crate::vars::Value;
 
 macro_rules! c {
     ($n:literal) => {
         crate::vr!(CONTROLLER, $n)
     };
+}
+
+/// Why the controller could not be configured, built or stepped.
+#[derive(Debug, Error)]
+pub enum ControllerError {
+    /// The `mission_file` cannot be read.
+    #[error("mission_file '{path}': cannot read it: {source}")]
+    MissionRead {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The `mission_file` is not a mission file.
+    #[error("mission_file '{path}': {source}")]
+    MissionParse {
+        /// The file.
+        path: String,
+        /// What is wrong with it.
+        source: PlanError,
+    },
+    /// The `mission_file`'s mission has only its home.
+    #[error("mission_file '{path}': the mission has no item after home")]
+    MissionEmpty {
+        /// The file.
+        path: String,
+    },
+    /// The runner refused the `mission_file`'s mission.
+    #[error("mission_file '{path}': {source}")]
+    MissionRunner {
+        /// The file.
+        path: String,
+        /// Why.
+        source: RunnerError,
+    },
+    /// The `guidance` code is not a law.
+    #[error("guidance: {0}")]
+    Guidance(#[source] GuideError),
+    /// A variable set away from its start under a law it does not apply to.
+    #[error(
+        "{name} is set to {} but applies to the {}, and guidance is {} ({}): leave it at {} or {}",
+        .value.xml(),
+        .laws.note(),
+        .kind.number(),
+        .kind.name(),
+        .start.xml(),
+        choose(*.laws)
+    )]
+    NotApplicable {
+        /// The variable.
+        name: &'static str,
+        /// Its value.
+        value: Value,
+        /// The laws it applies to.
+        laws: Laws,
+        /// The law `guidance` selects.
+        kind: GuidanceKind,
+        /// Its start value.
+        start: Value,
+    },
+    /// The paper's law refused its parameters.
+    #[error(transparent)]
+    Law(GuideError),
+    /// The `calibration` code is not a calibration mode.
+    #[error("calibration: {0}")]
+    CalibrationMode(#[source] TunableError),
+    /// The calibration's coefficients are out of range.
+    #[error(transparent)]
+    Calibration(#[from] CalibrationError),
+    /// The autopilot's configuration is out of range.
+    #[error(transparent)]
+    Autopilot(#[from] AutopilotError),
+    /// The leg's start is not a position.
+    #[error("line_start_lat_deg / _lon_deg: {0}")]
+    LegStart(#[source] GeoError),
+    /// The leg's end is not a position.
+    #[error("line_end_lat_deg / _lon_deg: {0}")]
+    LegEnd(#[source] GeoError),
+    /// The leg is not one the autopilot can drive.
+    #[error("the leg (line_start_*, line_end_*): {0}")]
+    Leg(#[source] MissionError),
+    /// The leg inputs gave no leg (a bug).
+    #[error("internal: the leg inputs give no leg")]
+    NoLeg,
+    /// The runner refused the configuration or the start.
+    #[error(transparent)]
+    Runner(RunnerError),
+}
+
+/// What to set `guidance` to for a variable of `laws`.
+fn choose(laws: Laws) -> &'static str {
+    match laws {
+        Laws::Paper => "set guidance to 0",
+        Laws::Lines => "set guidance to 1, 2 or 3",
+        Laws::All => "",
+    }
 }
 
 /// Everything the controller carries from one step to the next.
@@ -46,16 +148,20 @@ pub struct ControllerState {
 ///
 /// # Errors
 ///
-/// A message naming the file and what is wrong with it.
-fn mission_items(path: &str) -> Result<Vec<tramline_core::mission::item::Item>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("mission_file '{path}': cannot read it: {e}"))?;
+/// [`ControllerError`] naming the file and what is wrong with it.
+fn mission_items(path: &str) -> Result<Vec<tramline_core::mission::item::Item>, ControllerError> {
+    let file = || path.to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ControllerError::MissionRead {
+        path: file(),
+        source,
+    })?;
     let items =
-        tramline_core::plan::parse(&text).map_err(|e| format!("mission_file '{path}': {e}"))?;
+        tramline_core::plan::parse(&text).map_err(|source| ControllerError::MissionParse {
+            path: file(),
+            source,
+        })?;
     if items.len() < 2 {
-        return Err(format!(
-            "mission_file '{path}': the mission has no item after home"
-        ));
+        return Err(ControllerError::MissionEmpty { path: file() });
     }
     Ok(items)
 }
@@ -64,32 +170,25 @@ fn mission_items(path: &str) -> Result<Vec<tramline_core::mission::item::Item>, 
 ///
 /// # Errors
 ///
-/// A message naming the parameter that is out of range, or that was set away from its start
-/// while `guidance` selects a law it does not apply to (the paper's band, ratio, radius and
-/// turn under a line law): the FMU never ignores a variable silently.
-pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
+/// [`ControllerError`] naming the parameter that is out of range, or that was set away from
+/// its start while `guidance` selects a law it does not apply to (the paper's band, ratio,
+/// radius and turn under a line law): the FMU never ignores a variable silently.
+pub fn config(v: &Values) -> Result<AutopilotConfig, ControllerError> {
     let kind = GuidanceKind::from_number(i64::from(v.int(c!("guidance"))))
-        .map_err(|e| format!("guidance: {e}"))?;
+        .map_err(ControllerError::Guidance)?;
     for var in crate::vars::CONTROLLER {
         let Some(t) = crate::vars::tunable(var) else {
             continue;
         };
         let value = v.0.get(var.vr as usize).copied().unwrap_or(var.start);
         if !t.laws.applies_to(kind) && value != var.start {
-            let choose = match t.laws {
-                Laws::Paper => "set guidance to 0",
-                Laws::Lines => "set guidance to 1, 2 or 3",
-                Laws::All => "",
-            };
-            return Err(format!(
-                "{} is set to {} but applies to the {}, and guidance is {} ({}): leave it at {} or {choose}",
-                var.name,
-                value.xml(),
-                t.laws.note(),
-                kind.number(),
-                kind.name(),
-                var.start.xml(),
-            ));
+            return Err(ControllerError::NotApplicable {
+                name: var.name,
+                value,
+                laws: t.laws,
+                kind,
+                start: var.start,
+            });
         }
     }
     // The configuration that goes with the law (the line-following laws bring Tramline's
@@ -111,7 +210,7 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
                 min_turn_rate_dps: defaults.min_turn_rate_dps.min(turn_rate_dps),
                 ..defaults
             };
-            Guidance::Paper(AngularCorrection::new(params).map_err(|e| e.to_string())?)
+            Guidance::Paper(AngularCorrection::new(params).map_err(ControllerError::Law)?)
         }
         // The paper's band, ratio and turn variables do not apply to the line laws (refused
         // above when set); their own defaults do, at the FMU's cruise speed.
@@ -121,7 +220,7 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
     };
     // The numbering of TL_CAL_MODE: 0 none, 1 the paper's offset, 2 five coefficients.
     let calibration = CalibrationMode::from_code(i64::from(v.int(c!("calibration"))))
-        .map_err(|e| format!("calibration: {e}"))?
+        .map_err(ControllerError::CalibrationMode)?
         .calibration(
             v.real(c!("compass_offset_deg")),
             FiveCoefficient {
@@ -132,7 +231,7 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
                 e_deg: v.real(c!("compass_deviation_e_deg")),
             },
         );
-    calibration.validate().map_err(|e| e.to_string())?;
+    calibration.validate()?;
     let filter = FilterParams {
         gps_sigma_rtk_fixed_m: v.real(c!("gps_sigma_m")),
         compass_sigma_deg: v.real(c!("compass_sigma_deg")),
@@ -150,7 +249,7 @@ pub fn config(v: &Values) -> Result<AutopilotConfig, String> {
         ..base
     }
     .validate()
-    .map_err(|e| e.to_string())
+    .map_err(ControllerError::from)
 }
 
 fn leg_inputs(v: &Values) -> ([f64; 4], i32) {
@@ -168,17 +267,17 @@ fn leg_inputs(v: &Values) -> ([f64; 4], i32) {
 /// The directive of the leg inputs: the leg from the start to the end, numbered as a line when
 /// `line_number` is positive. `check`: the autopilot's own check of a leg (a new leg), whose
 /// error names what is wrong.
-fn leg_directive(leg: ([f64; 4], i32), check: bool) -> Result<Directive, String> {
+fn leg_directive(leg: ([f64; 4], i32), check: bool) -> Result<Directive, ControllerError> {
     let ([a, b, c, d], n) = leg;
-    let from = LatLon::new(a, b).map_err(|e| format!("line_start_lat_deg / _lon_deg: {e}"))?;
-    let to = LatLon::new(c, d).map_err(|e| format!("line_end_lat_deg / _lon_deg: {e}"))?;
+    let from = LatLon::new(a, b).map_err(ControllerError::LegStart)?;
+    let to = LatLon::new(c, d).map_err(ControllerError::LegEnd)?;
     if check {
         tramline_core::mission::Mission::from_legs(vec![tramline_core::mission::Leg {
             from,
             to,
             line: None,
         }])
-        .map_err(|e| format!("the leg (line_start_*, line_end_*): {e}"))?;
+        .map_err(ControllerError::Leg)?;
     }
     Ok(Directive::Leg {
         from,
@@ -191,15 +290,19 @@ fn leg_directive(leg: ([f64; 4], i32), check: bool) -> Result<Directive, String>
 ///
 /// # Errors
 ///
-/// A message naming the bad parameter or leg.
-pub fn build(v: &Values) -> Result<ControllerState, String> {
+/// [`ControllerError`] naming the bad parameter or leg.
+pub fn build(v: &Values) -> Result<ControllerState, ControllerError> {
     let leg = leg_inputs(v);
     let config = RunnerConfig::with_autopilot(config(v)?);
     let path = v.text(c!("mission_file"));
     if !path.is_empty() {
         let items = mission_items(path)?;
-        let runner = MissionRunner::for_items(config, items)
-            .map_err(|e| format!("mission_file '{path}': {e}"))?;
+        let runner = MissionRunner::for_items(config, items).map_err(|source| {
+            ControllerError::MissionRunner {
+                path: path.to_string(),
+                source,
+            }
+        })?;
         return Ok(ControllerState {
             runner,
             leg,
@@ -207,9 +310,9 @@ pub fn build(v: &Values) -> Result<ControllerState, String> {
         });
     }
     let Directive::Leg { from, .. } = leg_directive(leg, true)? else {
-        return Err("internal: the leg inputs give no leg".into());
+        return Err(ControllerError::NoLeg);
     };
-    let runner = MissionRunner::new(config, from).map_err(|e| e.to_string())?;
+    let runner = MissionRunner::new(config, from).map_err(ControllerError::Runner)?;
     Ok(ControllerState {
         runner,
         leg,
@@ -234,12 +337,12 @@ fn fault_code(f: Option<Fault>) -> i32 {
 ///
 /// # Errors
 ///
-/// A message when a changed leg is not a valid one (the inputs are then not used).
+/// [`ControllerError`] when a changed leg is not a valid one (the inputs are then not used).
 pub fn evaluate(
     committed: &ControllerState,
     v: &mut Values,
     time_s: f64,
-) -> Result<ControllerState, String> {
+) -> Result<ControllerState, ControllerError> {
     let mut next = committed.clone();
     let leg = leg_inputs(v);
     // A changed leg replaces the one driven at this step (the runner keeps the filter).

@@ -1,11 +1,102 @@
 //! What the FMI 2 and FMI 3 C ABIs share: the instance behind the opaque pointer, the host's
-//! logger, and [`call`], which every export goes through (null check, `catch_unwind`, the
-//! error message to the logger, the status code).
+//! logger, [`CallError`], and [`call`], which every export goes through (null check,
+//! `catch_unwind`, the error message to the logger, the status code).
 
 use std::ffi::{CStr, CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::str::Utf8Error;
 
-use crate::instance::Instance;
+use thiserror::Error;
+
+use crate::instance::{Instance, InstanceError};
+
+/// Why an FMI call failed: its arguments, or the instance's refusal. [`call`] logs it as
+/// `"{function}: {error}"` and returns Error.
+#[derive(Debug, Error)]
+pub enum CallError {
+    /// The instance refused (the variable, the value or the state is wrong).
+    #[error(transparent)]
+    Instance(#[from] InstanceError),
+    /// A string argument is NULL.
+    #[error("{0} is NULL")]
+    Null(&'static str),
+    /// A string argument is not UTF-8.
+    #[error("{what} is not UTF-8")]
+    NotUtf8 {
+        /// The argument.
+        what: &'static str,
+        /// Where the bytes stop being UTF-8.
+        source: Utf8Error,
+    },
+    /// An array argument is NULL with elements.
+    #[error("{what} is NULL with {n} elements")]
+    NullArray {
+        /// The argument.
+        what: &'static str,
+        /// The count given.
+        n: usize,
+    },
+    /// A text of a set-String call is NULL.
+    #[error("the text for value reference {0} is NULL")]
+    NullText(u32),
+    /// A text of a set-String call is not UTF-8.
+    #[error("the text for value reference {vr} is not UTF-8")]
+    TextNotUtf8 {
+        /// The value reference.
+        vr: u32,
+        /// Where the bytes stop being UTF-8.
+        source: Utf8Error,
+    },
+    /// The pointer to an FMU-state handle is NULL.
+    #[error("the FMU state pointer is NULL")]
+    NullStateSlot,
+    /// An FMU-state handle is NULL.
+    #[error("the FMU state is NULL")]
+    NullState,
+    /// An FMU state of the other model.
+    #[error("the FMU state belongs to another model")]
+    OtherModel,
+    /// A getter of another type than the variable's.
+    #[error("{name} is {is}, not {want}")]
+    WrongType {
+        /// The variable.
+        name: &'static str,
+        /// Its type in the standard of the call.
+        is: &'static str,
+        /// The getter's type.
+        want: &'static str,
+    },
+    /// A value reference outside the model's table (FMI 3 getters of a type no variable has).
+    #[error("value reference {0} does not exist")]
+    NoSuchReference(u32),
+    /// A serialisation buffer too small for the state.
+    #[error("the buffer holds {size} bytes, the state needs {needed}")]
+    BufferTooSmall {
+        /// The buffer's size, bytes.
+        size: usize,
+        /// The state's size, bytes.
+        needed: usize,
+    },
+    /// An FMI 2 function the FMUs do not support.
+    #[error("{0} is not supported by this FMU")]
+    Unsupported(&'static str),
+    /// An FMI 3 function the FMUs do not support, and why.
+    #[error("not supported by this FMU: {0}")]
+    NotSupported(&'static str),
+    /// FMI 3 counts of values and references that differ.
+    #[error(
+        "nValues ({n_values}) must equal nValueReferences ({nvr}): the models have only scalars"
+    )]
+    Counts {
+        /// `nValueReferences`.
+        nvr: usize,
+        /// `nValues`.
+        n_values: usize,
+    },
+    /// References to variables of a type the models do not have.
+    #[error("the models have no {0} variables")]
+    NoVariables(&'static str),
+}
 
 /// Status codes, equal in FMI 2 and FMI 3.
 pub const OK: c_int = 0;
@@ -95,7 +186,15 @@ pub struct Wrapper {
 impl Wrapper {
     /// Get-String for both standards: each variable's text into `out`, as pointers into
     /// [`Wrapper::strings`].
-    pub fn get_strings(&mut self, vr: &[u32], out: &mut [*const c_char]) -> Result<c_int, String> {
+    ///
+    /// # Errors
+    ///
+    /// [`CallError::Instance`] when a variable is not a String or cannot be read now.
+    pub fn get_strings(
+        &mut self,
+        vr: &[u32],
+        out: &mut [*const c_char],
+    ) -> Result<c_int, CallError> {
         let mut held = Vec::with_capacity(vr.len());
         for r in vr {
             held.push(c_string(self.inst.get_text(*r)?));
@@ -112,20 +211,24 @@ impl Wrapper {
     /// # Safety
     ///
     /// Each non-null pointer of `vals` points to a NUL-terminated string.
+    ///
+    /// # Errors
+    ///
+    /// [`CallError`] for a NULL or non-UTF-8 text, or the instance's refusal.
     pub unsafe fn set_strings(
         &mut self,
         vr: &[u32],
         vals: &[*const c_char],
-    ) -> Result<c_int, String> {
-        for (r, p) in vr.iter().zip(vals) {
+    ) -> Result<c_int, CallError> {
+        for (&r, p) in vr.iter().zip(vals) {
             if p.is_null() {
-                return Err(format!("the text for value reference {r} is NULL"));
+                return Err(CallError::NullText(r));
             }
             // SAFETY: non-null, NUL-terminated per the contract.
             let text = unsafe { CStr::from_ptr(*p) }
                 .to_str()
-                .map_err(|_| format!("the text for value reference {r} is not UTF-8"))?;
-            self.inst.set_text(*r, text)?;
+                .map_err(|source| CallError::TextNotUtf8 { vr: r, source })?;
+            self.inst.set_text(r, text)?;
         }
         Ok(OK)
     }
@@ -167,7 +270,7 @@ pub fn panic_text(p: &(dyn std::any::Any + Send)) -> String {
 pub unsafe fn call(
     ptr: *mut c_void,
     function: &str,
-    f: impl FnOnce(&mut Wrapper) -> Result<c_int, String>,
+    f: impl FnOnce(&mut Wrapper) -> Result<c_int, CallError>,
 ) -> c_int {
     if ptr.is_null() {
         return ERROR;
@@ -178,7 +281,7 @@ pub unsafe fn call(
     let result = catch_unwind(AssertUnwindSafe(|| f(&mut *w)));
     let message = match result {
         Ok(Ok(status)) => return status,
-        Ok(Err(m)) => m,
+        Ok(Err(e)) => e.to_string(),
         Err(p) => format!("internal error (please report): {}", panic_text(&*p)),
     };
     w.inst.fail();
@@ -191,12 +294,16 @@ pub unsafe fn call(
 /// # Safety
 ///
 /// When `n > 0`, `p` points to `n` readable elements.
-pub unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T], String> {
+pub unsafe fn slice<'a, T>(
+    p: *const T,
+    n: usize,
+    what: &'static str,
+) -> Result<&'a [T], CallError> {
     if n == 0 {
         return Ok(&[]);
     }
     if p.is_null() {
-        return Err(format!("{what} is NULL with {n} elements"));
+        return Err(CallError::NullArray { what, n });
     }
     // SAFETY: non-null and, by the caller's contract, `n` readable elements.
     Ok(unsafe { std::slice::from_raw_parts(p, n) })
@@ -207,30 +314,34 @@ pub unsafe fn slice<'a, T>(p: *const T, n: usize, what: &str) -> Result<&'a [T],
 /// # Safety
 ///
 /// When `n > 0`, `p` points to `n` writable elements.
-pub unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, what: &str) -> Result<&'a mut [T], String> {
+pub unsafe fn slice_mut<'a, T>(
+    p: *mut T,
+    n: usize,
+    what: &'static str,
+) -> Result<&'a mut [T], CallError> {
     if n == 0 {
         return Ok(&mut []);
     }
     if p.is_null() {
-        return Err(format!("{what} is NULL with {n} elements"));
+        return Err(CallError::NullArray { what, n });
     }
     // SAFETY: non-null and, by the caller's contract, `n` writable elements.
     Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
 }
 
-/// A C string argument, or a message naming it.
+/// A C string argument, or [`CallError::Null`] / [`CallError::NotUtf8`] naming it.
 ///
 /// # Safety
 ///
 /// `p` is NULL or a NUL-terminated string.
-pub unsafe fn c_str<'a>(p: *const c_char, what: &str) -> Result<&'a str, String> {
+pub unsafe fn c_str<'a>(p: *const c_char, what: &'static str) -> Result<&'a str, CallError> {
     if p.is_null() {
-        return Err(format!("{what} is NULL"));
+        return Err(CallError::Null(what));
     }
     // SAFETY: non-null and NUL-terminated by the caller's contract.
     unsafe { CStr::from_ptr(p) }
         .to_str()
-        .map_err(|_| format!("{what} is not UTF-8"))
+        .map_err(|source| CallError::NotUtf8 { what, source })
 }
 
 /// Moves `state` into a new FMU-state handle, or over the one `*slot` already holds.
@@ -238,9 +349,9 @@ pub unsafe fn c_str<'a>(p: *const c_char, what: &str) -> Result<&'a str, String>
 /// # Safety
 ///
 /// `*slot` is NULL or a handle from this function not yet freed.
-pub unsafe fn store_state(slot: *mut *mut c_void, state: Instance) -> Result<(), String> {
+pub unsafe fn store_state(slot: *mut *mut c_void, state: Instance) -> Result<(), CallError> {
     if slot.is_null() {
-        return Err("the FMU state pointer is NULL".into());
+        return Err(CallError::NullStateSlot);
     }
     // SAFETY: `slot` is non-null and writable by the FMI contract.
     let current = unsafe { *slot };
@@ -259,9 +370,9 @@ pub unsafe fn store_state(slot: *mut *mut c_void, state: Instance) -> Result<(),
 /// # Safety
 ///
 /// `state` is NULL or a live handle from [`store_state`].
-pub unsafe fn load_state<'a>(state: *const c_void) -> Result<&'a Instance, String> {
+pub unsafe fn load_state<'a>(state: *const c_void) -> Result<&'a Instance, CallError> {
     if state.is_null() {
-        return Err("the FMU state is NULL".into());
+        return Err(CallError::NullState);
     }
     // SAFETY: a non-null handle is a live `Box<Instance>` made by `store_state`.
     Ok(unsafe { &*state.cast::<Instance>() })
@@ -287,9 +398,13 @@ pub unsafe fn free_state(slot: *mut *mut c_void) {
 }
 
 /// Copies a model's state into another instance of the same model.
-pub fn restore(w: &mut Wrapper, s: &Instance) -> Result<(), String> {
+///
+/// # Errors
+///
+/// [`CallError::OtherModel`] for a state of the other model.
+pub fn restore(w: &mut Wrapper, s: &Instance) -> Result<(), CallError> {
     if s.model != w.inst.model {
-        return Err("the FMU state belongs to another model".into());
+        return Err(CallError::OtherModel);
     }
     w.inst = s.clone();
     Ok(())

@@ -11,8 +11,8 @@ use std::ffi::{CString, c_char, c_double, c_int, c_uint, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use crate::ffi::{
-    DISCARD, ERROR, Fmi2Logger, Logger, OK, Wrapper, c_str, call, free_state, load_state, restore,
-    slice, slice_mut, store_state,
+    CallError, DISCARD, ERROR, Fmi2Logger, Logger, OK, Wrapper, c_str, call, free_state,
+    load_state, restore, slice, slice_mut, store_state,
 };
 use crate::instance::Instance;
 use crate::model::Model;
@@ -261,17 +261,15 @@ fn get_all<T>(
     w: &mut Wrapper,
     vr: &[ValueRef],
     out: &mut [T],
-    want: &str,
+    want: &'static str,
     conv: impl Fn(Value) -> Option<T>,
-) -> Result<c_int, String> {
+) -> Result<c_int, CallError> {
     for (r, o) in vr.iter().zip(out.iter_mut()) {
         let v = w.inst.get(*r)?;
-        *o = conv(v).ok_or_else(|| {
-            format!(
-                "{} is {}, not {want}",
-                w.inst.model.table()[*r as usize].name,
-                v.fmi2_type()
-            )
+        *o = conv(v).ok_or_else(|| CallError::WrongType {
+            name: w.inst.model.table()[*r as usize].name,
+            is: v.fmi2_type(),
+            want,
         })?;
     }
     Ok(OK)
@@ -282,7 +280,7 @@ fn set_all<T: Copy>(
     vr: &[ValueRef],
     vals: &[T],
     conv: impl Fn(T) -> Value,
-) -> Result<c_int, String> {
+) -> Result<c_int, CallError> {
     for (r, v) in vr.iter().zip(vals) {
         w.inst.set(*r, conv(*v))?;
     }
@@ -496,10 +494,10 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
             let data = load_state(state)?.serialise()?;
             let out = slice_mut(bytes, size, "serializedState")?;
             if out.len() < data.len() {
-                return Err(format!(
-                    "the buffer holds {size} bytes, the state needs {}",
-                    data.len()
-                ));
+                return Err(CallError::BufferTooSmall {
+                    size,
+                    needed: data.len(),
+                });
             }
             out[..data.len()].copy_from_slice(&data);
             Ok(OK)
@@ -531,8 +529,8 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     }
 }
 
-fn unsupported(what: &str) -> Result<c_int, String> {
-    Err(format!("{what} is not supported by this FMU"))
+fn unsupported(what: &'static str) -> Result<c_int, CallError> {
+    Err(CallError::Unsupported(what))
 }
 
 /// `fmi2GetDirectionalDerivative`: not supported (Error).

@@ -12,8 +12,8 @@ use std::ffi::{CString, c_char, c_int, c_void};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use crate::ffi::{
-    ERROR, Fmi3Logger, Logger, OK, Wrapper, c_str, call, free_state, load_state, restore, slice,
-    slice_mut, store_state,
+    CallError, ERROR, Fmi3Logger, Logger, OK, Wrapper, c_str, call, free_state, load_state,
+    restore, slice, slice_mut, store_state,
 };
 use crate::instance::Instance;
 use crate::model::Model;
@@ -303,13 +303,11 @@ pub unsafe extern "C" fn fmi3DoStep(
     }
 }
 
-fn check_counts(nvr: usize, n_values: usize) -> Result<(), String> {
+fn check_counts(nvr: usize, n_values: usize) -> Result<(), CallError> {
     if nvr == n_values {
         Ok(())
     } else {
-        Err(format!(
-            "nValues ({n_values}) must equal nValueReferences ({nvr}): the models have only scalars"
-        ))
+        Err(CallError::Counts { nvr, n_values })
     }
 }
 
@@ -337,13 +335,10 @@ macro_rules! getter {
                     for (r, o) in vr.iter().zip(out.iter_mut()) {
                         let v = w.inst.get(*r)?;
                         let conv: fn(Value) -> Option<$t> = $conv;
-                        *o = conv(v).ok_or_else(|| {
-                            format!(
-                                "{} is {}, not {}",
-                                w.inst.model.table()[*r as usize].name,
-                                v.fmi3_type(),
-                                $want
-                            )
+                        *o = conv(v).ok_or_else(|| CallError::WrongType {
+                            name: w.inst.model.table()[*r as usize].name,
+                            is: v.fmi3_type(),
+                            want: $want,
                         })?;
                     }
                     Ok(OK)
@@ -427,8 +422,12 @@ macro_rules! no_such_type {
                         Some(r) => {
                             let table = w.inst.model.table();
                             Err(match table.get(*r as usize) {
-                                Some(v) => format!("{} is {}, not {}", v.name, v.start.fmi3_type(), $want),
-                                None => format!("value reference {r} does not exist"),
+                                Some(v) => CallError::WrongType {
+                                    name: v.name,
+                                    is: v.start.fmi3_type(),
+                                    want: $want,
+                                },
+                                None => CallError::NoSuchReference(*r),
                             })
                         }
                     }
@@ -579,14 +578,14 @@ pub unsafe extern "C" fn fmi3SetClock(
 /// # Safety
 ///
 /// `inst` is NULL or a live instance.
-unsafe fn no_refs(inst: Fmi3Instance, function: &str, nvr: usize, what: &str) -> Status {
+unsafe fn no_refs(inst: Fmi3Instance, function: &str, nvr: usize, what: &'static str) -> Status {
     // SAFETY: per the contract.
     unsafe {
         call(inst, function, |_| {
             if nvr == 0 {
                 Ok(OK)
             } else {
-                Err(format!("the models have no {what} variables"))
+                Err(CallError::NoVariables(what))
             }
         })
     }
@@ -681,10 +680,10 @@ pub unsafe extern "C" fn fmi3SerializeFMUState(
             let data = load_state(state)?.serialise()?;
             let out = slice_mut(bytes, size, "serializedState")?;
             if out.len() < data.len() {
-                return Err(format!(
-                    "the buffer holds {size} bytes, the state needs {}",
-                    data.len()
-                ));
+                return Err(CallError::BufferTooSmall {
+                    size,
+                    needed: data.len(),
+                });
             }
             out[..data.len()].copy_from_slice(&data);
             Ok(OK)
@@ -731,7 +730,7 @@ macro_rules! unsupported {
             // SAFETY: per the contract.
             unsafe {
                 call(inst, stringify!($name), |_| {
-                    Err(concat!("not supported by this FMU: ", $why).to_string())
+                    Err(CallError::NotSupported($why))
                 })
             }
         }

@@ -1,21 +1,160 @@
 //! One FMU instance, independent of the FMI version: its model, values, phase (the standard's
 //! state machine), time and simulation state. The C ABI modules translate calls into these
-//! methods and their `Err(message)` into a status and a logger message.
+//! methods and their [`InstanceError`] into a status and a logger message.
 //!
 //! Nothing here is global: two instances in one process share only the constant tables.
 
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 use tramline_core::sim::Plant;
 
-use crate::controller::{self, ControllerState};
+use crate::controller::{self, ControllerError, ControllerState};
 use crate::model::Model;
-use crate::plant::{self, PlantState};
+use crate::plant::{self, PlantError, PlantState};
 use crate::values::Values;
 use crate::vars::{Causality, Value, Var, Variability};
 
 /// The longest communication step, seconds: the plant integrates in substeps of at most
 /// `plant_dt_s`, so a step of 1e13 s would hang the host (found by the `fmu` fuzz target).
 pub const MAX_STEP_S: f64 = 3_600.0;
+/// Why a call on an instance was refused; the message names the variable, the value or the
+/// state, and the instance is unchanged.
+#[derive(Debug, Error)]
+pub enum InstanceError {
+    /// A value reference outside the model's table.
+    #[error("value reference {vr} does not exist in {model} (0..{len})")]
+    NoSuchVariable {
+        /// The value reference.
+        vr: u32,
+        /// The model's name.
+        model: &'static str,
+        /// How many variables it has.
+        len: usize,
+    },
+    /// A call the standard does not allow in the current state.
+    #[error("{what} is not allowed in state {}", .phase.name())]
+    NotAllowed {
+        /// The call, e.g. `"doStep"`.
+        what: &'static str,
+        /// The state it was made in.
+        phase: Phase,
+    },
+    /// A value of the wrong type.
+    #[error("{name} is {fmi2} (FMI 2) / {fmi3} (FMI 3), not {given}")]
+    WrongType {
+        /// The variable.
+        name: &'static str,
+        /// Its FMI 2 type.
+        fmi2: &'static str,
+        /// Its FMI 3 type.
+        fmi3: &'static str,
+        /// The type given.
+        given: &'static str,
+    },
+    /// An output or the time, which cannot be set.
+    #[error("{name} is {causality}: it cannot be set")]
+    NotSettable {
+        /// The variable.
+        name: &'static str,
+        /// Its causality.
+        causality: &'static str,
+    },
+    /// A fixed parameter set after initialisation.
+    #[error("{name} is a fixed parameter: it cannot be set after initialisation")]
+    Fixed {
+        /// The variable.
+        name: &'static str,
+    },
+    /// A real that is NaN or infinite.
+    #[error("{name} must be a finite number, got {value}; the value was not changed")]
+    NotFinite {
+        /// The variable.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+    },
+    /// A real outside its range.
+    #[error(
+        "{name} must be within {min}..{max}{}, got {value}; the value was not changed",
+        .unit.map(|u| format!(" {u}")).unwrap_or_default()
+    )]
+    RealOutOfRange {
+        /// The variable.
+        name: &'static str,
+        /// The value given.
+        value: f64,
+        /// Smallest allowed.
+        min: f64,
+        /// Largest allowed.
+        max: f64,
+        /// The unit's symbol, if it has one.
+        unit: Option<&'static str>,
+    },
+    /// An integer outside its range.
+    #[error("{name} must be within {min}..{max}, got {value}; the value was not changed")]
+    IntegerOutOfRange {
+        /// The variable.
+        name: &'static str,
+        /// The value given.
+        value: i32,
+        /// Smallest allowed.
+        min: i32,
+        /// Largest allowed.
+        max: i32,
+    },
+    /// A start time that is not finite.
+    #[error("the start time must be finite, got {0}")]
+    StartTime(f64),
+    /// A stop time before the start time.
+    #[error("the stop time {stop_s} must not be before the start time {start_s}")]
+    StopTime {
+        /// The start time, seconds.
+        start_s: f64,
+        /// The stop time, seconds.
+        stop_s: f64,
+    },
+    /// A step size that is not positive or too long.
+    #[error("the step size must be positive and at most {MAX_STEP_S} s, got {0}")]
+    StepSize(f64),
+    /// A step from another time than the instance's.
+    #[error("currentCommunicationPoint {t} is not the FMU's time {now}")]
+    NotNow {
+        /// The time given, seconds.
+        t: f64,
+        /// The instance's time, seconds.
+        now: f64,
+    },
+    /// No simulation after initialisation (a bug).
+    #[error("internal: no simulation after initialisation")]
+    NoSimulation,
+    /// The state could not be serialised.
+    #[error("serialising the state: {0}")]
+    Serialise(#[source] serde_json::Error),
+    /// Bytes that are not a serialised state of this FMU.
+    #[error("not a serialised state of this FMU: {0}")]
+    NotAState(#[source] serde_json::Error),
+    /// A state of the other model.
+    #[error("the state is of model {state}, this instance is {instance}")]
+    StateModel {
+        /// The state's model.
+        state: String,
+        /// The instance's model.
+        instance: &'static str,
+    },
+    /// A state with another number of variables than the model has.
+    #[error("the state has the wrong number of variables")]
+    StateVariables,
+    /// A state whose simulation is not the model's.
+    #[error("the state's simulation is not one of model {0}")]
+    StateSimulation(&'static str),
+    /// The plant refused.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// The controller refused.
+    #[error(transparent)]
+    Controller(#[from] ControllerError),
+}
+
 /// Where the instance is in the standard's state machine (co-simulation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Phase {
@@ -128,7 +267,7 @@ struct Serialised {
     plant: Option<Plant>,
 }
 
-type Res<T> = Result<T, String>;
+type Res<T> = Result<T, InstanceError>;
 
 impl Instance {
     /// A new instance of `model` with every variable at its start value.
@@ -148,23 +287,23 @@ impl Instance {
     }
 
     fn var(&self, vr: u32) -> Res<&'static Var> {
-        self.table().get(vr as usize).ok_or_else(|| {
-            format!(
-                "value reference {vr} does not exist in {} (0..{})",
-                self.model.name(),
-                self.table().len()
-            )
-        })
+        self.table()
+            .get(vr as usize)
+            .ok_or_else(|| InstanceError::NoSuchVariable {
+                vr,
+                model: self.model.name(),
+                len: self.table().len(),
+            })
     }
 
-    fn require(&self, what: &str, allowed: &[Phase]) -> Res<()> {
+    fn require(&self, what: &'static str, allowed: &[Phase]) -> Res<()> {
         if allowed.contains(&self.phase) {
             Ok(())
         } else {
-            Err(format!(
-                "{what} is not allowed in state {}",
-                self.phase.name()
-            ))
+            Err(InstanceError::NotAllowed {
+                what,
+                phase: self.phase,
+            })
         }
     }
 
@@ -182,29 +321,24 @@ impl Instance {
         )?;
         let var = self.var(vr)?;
         if std::mem::discriminant(&var.start) != std::mem::discriminant(&value) {
-            return Err(format!(
-                "{} is {} (FMI 2) / {} (FMI 3), not {}",
-                var.name,
-                var.start.fmi2_type(),
-                var.start.fmi3_type(),
-                value.fmi2_type()
-            ));
+            return Err(InstanceError::WrongType {
+                name: var.name,
+                fmi2: var.start.fmi2_type(),
+                fmi3: var.start.fmi3_type(),
+                given: value.fmi2_type(),
+            });
         }
         match var.causality {
             Causality::Output | Causality::Independent => {
-                return Err(format!(
-                    "{} is {}: it cannot be set",
-                    var.name,
-                    var.causality.as_str()
-                ));
+                return Err(InstanceError::NotSettable {
+                    name: var.name,
+                    causality: var.causality.as_str(),
+                });
             }
             Causality::Parameter
                 if var.variability == Variability::Fixed && self.phase == Phase::StepComplete =>
             {
-                return Err(format!(
-                    "{} is a fixed parameter: it cannot be set after initialisation",
-                    var.name
-                ));
+                return Err(InstanceError::Fixed { name: var.name });
             }
             _ => {}
         }
@@ -232,21 +366,18 @@ impl Instance {
         )?;
         let var = self.var(vr)?;
         if var.start != Value::Text {
-            return Err(format!(
-                "{} is {} (FMI 2) / {} (FMI 3), not String",
-                var.name,
-                var.start.fmi2_type(),
-                var.start.fmi3_type()
-            ));
+            return Err(InstanceError::WrongType {
+                name: var.name,
+                fmi2: var.start.fmi2_type(),
+                fmi3: var.start.fmi3_type(),
+                given: "String",
+            });
         }
         if var.causality == Causality::Parameter
             && var.variability == Variability::Fixed
             && self.phase == Phase::StepComplete
         {
-            return Err(format!(
-                "{} is a fixed parameter: it cannot be set after initialisation",
-                var.name
-            ));
+            return Err(InstanceError::Fixed { name: var.name });
         }
         if let Some(t) = self.values.1.get_mut(vr as usize) {
             text.clone_into(t);
@@ -270,12 +401,12 @@ impl Instance {
         )?;
         let var = self.var(vr)?;
         if var.start != Value::Text {
-            return Err(format!(
-                "{} is {} (FMI 2) / {} (FMI 3), not String",
-                var.name,
-                var.start.fmi2_type(),
-                var.start.fmi3_type()
-            ));
+            return Err(InstanceError::WrongType {
+                name: var.name,
+                fmi2: var.start.fmi2_type(),
+                fmi3: var.start.fmi3_type(),
+                given: "String",
+            });
         }
         Ok(self.values.text(vr as usize))
     }
@@ -337,14 +468,15 @@ impl Instance {
             &[Phase::Instantiated, Phase::InitializationMode],
         )?;
         if !start_s.is_finite() {
-            return Err(format!("the start time must be finite, got {start_s}"));
+            return Err(InstanceError::StartTime(start_s));
         }
         if let Some(stop) = stop_s
             && (stop.is_nan() || stop < start_s)
         {
-            return Err(format!(
-                "the stop time {stop} must not be before the start time {start_s}"
-            ));
+            return Err(InstanceError::StopTime {
+                start_s,
+                stop_s: stop,
+            });
         }
         self.clock = Clock::at(start_s);
         self.stop_time_s = stop_s;
@@ -371,14 +503,10 @@ impl Instance {
         self.require("doStep", &[Phase::StepComplete])?;
         let now = self.clock.now();
         if !(h > 0.0 && h <= MAX_STEP_S) {
-            return Err(format!(
-                "the step size must be positive and at most {MAX_STEP_S} s, got {h}"
-            ));
+            return Err(InstanceError::StepSize(h));
         }
         if !t.is_finite() || (t - now).abs() > 1e-9 * now.abs().max(1.0) {
-            return Err(format!(
-                "currentCommunicationPoint {t} is not the FMU's time {now}"
-            ));
+            return Err(InstanceError::NotNow { t, now });
         }
         let next = self.clock.after(h);
         self.evaluate()?;
@@ -392,7 +520,7 @@ impl Instance {
                 }
             }
             Some(Sim::Plant(p)) => plant::step(p, &mut self.values, next.now())?,
-            None => return Err("internal: no simulation after initialisation".into()),
+            None => return Err(InstanceError::NoSimulation),
         }
         self.clock = next;
         Ok(())
@@ -426,22 +554,20 @@ impl Instance {
             controller,
             plant,
         };
-        serde_json::to_vec(&s).map_err(|e| format!("serialising the state: {e}"))
+        serde_json::to_vec(&s).map_err(InstanceError::Serialise)
     }
 
     /// The state from [`Instance::serialise`] bytes of the same model.
     pub fn deserialise(&self, bytes: &[u8]) -> Res<Self> {
-        let s: Serialised = serde_json::from_slice(bytes)
-            .map_err(|e| format!("not a serialised state of this FMU: {e}"))?;
+        let s: Serialised = serde_json::from_slice(bytes).map_err(InstanceError::NotAState)?;
         if s.model != self.model.name() {
-            return Err(format!(
-                "the state is of model {}, this instance is {}",
-                s.model,
-                self.model.name()
-            ));
+            return Err(InstanceError::StateModel {
+                state: s.model,
+                instance: self.model.name(),
+            });
         }
         if s.values.0.len() != self.table().len() {
-            return Err("the state has the wrong number of variables".into());
+            return Err(InstanceError::StateVariables);
         }
         let mut s = s;
         // A state saved before the String variables had texts: empty ones.
@@ -454,10 +580,7 @@ impl Instance {
             (Model::Plant, None, Some(p)) => Some(Sim::Plant(plant::restore(p, s.clock.now())?)),
             (_, None, None) => None,
             _ => {
-                return Err(format!(
-                    "the state's simulation is not one of model {}",
-                    self.model.name()
-                ));
+                return Err(InstanceError::StateSimulation(self.model.name()));
             }
         };
         Ok(Self {
@@ -482,18 +605,18 @@ impl Instance {
 fn check(var: &Var, value: Value) -> Res<()> {
     let range = crate::vars::tunable(var).map(|t| (t.min, t.max, t.unit));
     match value {
-        Value::Real(x) if !x.is_finite() => Err(format!(
-            "{} must be a finite number, got {x}; the value was not changed",
-            var.name
-        )),
+        Value::Real(x) if !x.is_finite() => Err(InstanceError::NotFinite {
+            name: var.name,
+            value: x,
+        }),
         Value::Real(x) => match range {
-            Some((lo, hi, unit)) if !(lo..=hi).contains(&x) => Err(format!(
-                "{} must be within {lo}..{hi}{}, got {x}; the value was not changed",
-                var.name,
-                tramline_core::tunables::unit_symbol(unit)
-                    .map(|u| format!(" {u}"))
-                    .unwrap_or_default()
-            )),
+            Some((lo, hi, unit)) if !(lo..=hi).contains(&x) => Err(InstanceError::RealOutOfRange {
+                name: var.name,
+                value: x,
+                min: lo,
+                max: hi,
+                unit: tramline_core::tunables::unit_symbol(unit),
+            }),
             _ => Ok(()),
         },
         Value::Integer(n) => {
@@ -505,10 +628,14 @@ fn check(var: &Var, value: Value) -> Res<()> {
                 _ => None,
             };
             match range {
-                Some((lo, hi)) if !(lo..=hi).contains(&n) => Err(format!(
-                    "{} must be within {lo}..{hi}, got {n}; the value was not changed",
-                    var.name
-                )),
+                Some((lo, hi)) if !(lo..=hi).contains(&n) => {
+                    Err(InstanceError::IntegerOutOfRange {
+                        name: var.name,
+                        value: n,
+                        min: lo,
+                        max: hi,
+                    })
+                }
                 _ => Ok(()),
             }
         }
@@ -528,7 +655,7 @@ mod tests {
         p.setup(0.0, None).unwrap();
         p.enter_initialization().unwrap();
         p.exit_initialization().unwrap();
-        let e = p.do_step(0.0, 1.7e13).unwrap_err();
+        let e = p.do_step(0.0, 1.7e13).unwrap_err().to_string();
         assert!(e.contains("at most 3600 s, got 17000000000000"), "{e}");
         // The instance still steps normally afterwards.
         p.do_step(0.0, 0.1).unwrap();
@@ -601,7 +728,10 @@ mod tests {
             let mut s = good.clone();
             edit(&mut s);
             let bytes = serde_json::to_vec(&s).unwrap();
-            Instance::new(Model::Plant).deserialise(&bytes).unwrap_err()
+            Instance::new(Model::Plant)
+                .deserialise(&bytes)
+                .unwrap_err()
+                .to_string()
         };
         let e = refused(&|s| s["plant"]["config"]["latency_s"] = 5.0.into());
         assert!(e.contains("configuration is not valid: latency_s"), "{e}");
@@ -620,7 +750,8 @@ mod tests {
         s["values"] = serde_json::to_value(Values::new(Model::Controller.table())).unwrap();
         let e = Instance::new(Model::Controller)
             .deserialise(&serde_json::to_vec(&s).unwrap())
-            .unwrap_err();
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not one of model"), "{e}");
         // Unchanged, it is accepted.
         let bytes = serde_json::to_vec(&good).unwrap();

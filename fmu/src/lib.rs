@@ -16,7 +16,7 @@
 //! | [`values`] | an instance's values by value reference |
 //! | [`controller`], [`plant`] | the models over the core |
 //! | [`instance`] | one instance: the standard's state machine, time, get/set, FMU state |
-//! | [`ffi`] | what both C ABIs share: `catch_unwind`, the logger, pointer checks |
+//! | [`ffi`] | what both C ABIs share: `catch_unwind`, the logger, pointer checks, [`ffi::CallError`] |
 //! | [`fmi2`], [`fmi3`] | the C ABIs |
 //! | [`xml`] | `modelDescription.xml` (FMI 2 and 3) and `docs/fmu.md` |
 //! | [`package`] | the `.fmu` archives |

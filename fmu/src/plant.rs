@@ -10,12 +10,48 @@
 //! state, random streams included, of a size that does not grow with time); a deserialised
 //! plant carries on bit-identically.
 
+use thiserror::Error;
 use tramline_core::calibrate::FiveCoefficient;
-use tramline_core::geo::{En, EnuFrame, LatLon};
+use tramline_core::error::InvalidValue;
+use tramline_core::geo::{En, EnuFrame, GeoError, LatLon};
 use tramline_core::kinematics::{Pose, WheelSpeeds};
-use tramline_core::sim::{Plant, SimConfig, Terrain};
+use tramline_core::sim::{Plant, SimConfig, SimError, Terrain};
 
 use crate::values::Values;
+
+/// Why the plant could not be built, stepped or restored.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum PlantError {
+    /// A `terrain` code other than 0 and 1.
+    #[error("terrain must be 0 (rough) or 1 (smooth), got {0}")]
+    Terrain(i32),
+    /// A parameter of the simulator is out of range.
+    #[error(transparent)]
+    Config(InvalidValue),
+    /// The origin is not a position.
+    #[error("origin_lat_deg / origin_lon_deg: {0}")]
+    Origin(#[source] GeoError),
+    /// No local frame at the origin.
+    #[error(transparent)]
+    Frame(GeoError),
+    /// A negative `seed`.
+    #[error("seed must not be negative, got {0}")]
+    Seed(i32),
+    /// The simulator refused the start or a step.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A serialised state's plant has a configuration that is not valid.
+    #[error("the state's plant configuration is not valid: {0}")]
+    StateConfig(#[source] InvalidValue),
+    /// A serialised state's plant is at another time than the state.
+    #[error("the state's plant is at {plant_s} s, its communication time is {now_s} s")]
+    StateTime {
+        /// The plant's time, seconds.
+        plant_s: f64,
+        /// The state's communication time, seconds.
+        now_s: f64,
+    },
+}
 
 macro_rules! p {
     ($n:literal) => {
@@ -34,12 +70,12 @@ pub struct PlantState {
 ///
 /// # Errors
 ///
-/// A message for a code other than 0 and 1.
-pub fn terrain(code: i32) -> Result<Terrain, String> {
+/// [`PlantError::Terrain`] for a code other than 0 and 1.
+pub fn terrain(code: i32) -> Result<Terrain, PlantError> {
     match code {
         0 => Ok(Terrain::Rough),
         1 => Ok(Terrain::Smooth),
-        n => Err(format!("terrain must be 0 (rough) or 1 (smooth), got {n}")),
+        n => Err(PlantError::Terrain(n)),
     }
 }
 
@@ -47,8 +83,8 @@ pub fn terrain(code: i32) -> Result<Terrain, String> {
 ///
 /// # Errors
 ///
-/// A message naming the parameter that is out of range.
-pub fn sim_config(v: &Values) -> Result<SimConfig, String> {
+/// [`PlantError`] naming the parameter that is out of range.
+pub fn sim_config(v: &Values) -> Result<SimConfig, PlantError> {
     let mut c = SimConfig::paper();
     c.robot.track_width_m = v.real(p!("track_width_m"));
     c.robot.skid_track_factor = v.real(p!("skid_track_factor"));
@@ -65,7 +101,7 @@ pub fn sim_config(v: &Values) -> Result<SimConfig, String> {
     if !v.boolean(p!("compass_deviation")) {
         c.compass.deviation = FiveCoefficient::default();
     }
-    c.validate().map_err(|e| e.to_string())?;
+    c.validate().map_err(PlantError::Config)?;
     Ok(c)
 }
 
@@ -94,19 +130,18 @@ fn sample(plant: &mut Plant, v: &mut Values) {
 ///
 /// # Errors
 ///
-/// A message naming the bad parameter.
-pub fn build(v: &mut Values) -> Result<PlantState, String> {
+/// [`PlantError`] naming the bad parameter.
+pub fn build(v: &mut Values) -> Result<PlantState, PlantError> {
     let config = sim_config(v)?;
     let origin = LatLon::new(v.real(p!("origin_lat_deg")), v.real(p!("origin_lon_deg")))
-        .map_err(|e| format!("origin_lat_deg / origin_lon_deg: {e}"))?;
-    let frame = EnuFrame::new(origin).map_err(|e| e.to_string())?;
+        .map_err(PlantError::Origin)?;
+    let frame = EnuFrame::new(origin).map_err(PlantError::Frame)?;
     let start = Pose {
         position: En::new(v.real(p!("start_east_m")), v.real(p!("start_north_m"))),
         heading_deg: v.real(p!("initial_heading_deg")),
     };
-    let seed = u64::try_from(v.int(p!("seed")))
-        .map_err(|_| format!("seed must not be negative, got {}", v.int(p!("seed"))))?;
-    let mut plant = Plant::new(&config, frame, start, seed).map_err(|e| e.to_string())?;
+    let seed = u64::try_from(v.int(p!("seed"))).map_err(|_| PlantError::Seed(v.int(p!("seed"))))?;
+    let mut plant = Plant::new(&config, frame, start, seed)?;
     plant.set_terrain(config.terrain.initial);
     sample(&mut plant, v);
     Ok(PlantState { plant })
@@ -116,17 +151,15 @@ pub fn build(v: &mut Values) -> Result<PlantState, String> {
 ///
 /// # Errors
 ///
-/// A message when the command is not finite or the time goes backwards (nothing changed).
-pub fn step(state: &mut PlantState, v: &mut Values, until_s: f64) -> Result<(), String> {
+/// [`PlantError`] when the terrain code is unknown, the command is not finite or the time goes
+/// backwards (nothing changed).
+pub fn step(state: &mut PlantState, v: &mut Values, until_s: f64) -> Result<(), PlantError> {
     state.plant.set_terrain(terrain(v.int(p!("terrain")))?);
     let command = WheelSpeeds::new(
         v.real(p!("left_wheel_speed_mps")),
         v.real(p!("right_wheel_speed_mps")),
     );
-    state
-        .plant
-        .advance(until_s, command)
-        .map_err(|e| e.to_string())?;
+    state.plant.advance(until_s, command)?;
     sample(&mut state.plant, v);
     Ok(())
 }
@@ -136,17 +169,12 @@ pub fn step(state: &mut PlantState, v: &mut Values, until_s: f64) -> Result<(), 
 ///
 /// # Errors
 ///
-/// A message saying what is wrong.
-pub fn restore(plant: Plant, now_s: f64) -> Result<PlantState, String> {
-    plant
-        .config()
-        .validate()
-        .map_err(|e| format!("the state's plant configuration is not valid: {e}"))?;
+/// [`PlantError::StateConfig`] or [`PlantError::StateTime`].
+pub fn restore(plant: Plant, now_s: f64) -> Result<PlantState, PlantError> {
+    plant.config().validate().map_err(PlantError::StateConfig)?;
     let t = plant.time_s();
     if t != 0.0 && t != now_s {
-        return Err(format!(
-            "the state's plant is at {t} s, its communication time is {now_s} s"
-        ));
+        return Err(PlantError::StateTime { plant_s: t, now_s });
     }
     Ok(PlantState { plant })
 }

@@ -61,7 +61,7 @@ fn a_paper_only_variable_set_under_a_line_law_is_refused_by_name() {
             let x = other_value(name);
             let mut c = controller(law);
             c.set(vr(name), Value::Real(x)).unwrap();
-            let e = c.exit_initialization().unwrap_err();
+            let e = c.exit_initialization().unwrap_err().to_string();
             assert!(
                 e.starts_with(&format!("{name} is set to {x:?} but applies to the paper's law only (guidance 0), and guidance is {law}")),
                 "{e}"
@@ -113,7 +113,10 @@ fn calibration_is_numbered_as_tl_cal_mode() {
         assert!((got - want).abs() < 1e-12, "{got} vs {want}");
     }
     let mut c = controller(0);
-    let e = c.set(vr("calibration"), Value::Integer(3)).unwrap_err();
+    let e = c
+        .set(vr("calibration"), Value::Integer(3))
+        .unwrap_err()
+        .to_string();
     assert_eq!(
         e,
         "calibration must be within 0..2, got 3; the value was not changed"
@@ -123,14 +126,23 @@ fn calibration_is_numbered_as_tl_cal_mode() {
 #[test]
 fn ranges_are_the_tables() {
     let mut c = controller(0);
-    let e = c.set(vr("deadband_deg"), Value::Real(46.0)).unwrap_err();
+    let e = c
+        .set(vr("deadband_deg"), Value::Real(46.0))
+        .unwrap_err()
+        .to_string();
     assert_eq!(
         e,
         "deadband_deg must be within 0..45 deg, got 46; the value was not changed"
     );
-    let e = c.set(vr("turn_rate_dps"), Value::Real(400.0)).unwrap_err();
+    let e = c
+        .set(vr("turn_rate_dps"), Value::Real(400.0))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("within 0.1..360 deg/s, got 400"), "{e}");
-    let e = c.set(vr("guidance"), Value::Integer(4)).unwrap_err();
+    let e = c
+        .set(vr("guidance"), Value::Integer(4))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("guidance must be within 0..3, got 4"), "{e}");
     // A turn rate under the slowest in-place rate lowers it, as TL_TURN_RATE does.
     c.set(vr("turn_rate_dps"), Value::Real(1.0)).unwrap();

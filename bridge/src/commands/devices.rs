@@ -7,6 +7,7 @@ use std::io::{BufRead as _, Write as _};
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use thiserror::Error;
 use tokio::sync::mpsc;
 use tramline_core::geo::{EnuFrame, LatLon};
 use tramline_core::kinematics::{Pose, WheelSpeeds};
@@ -34,7 +35,7 @@ pub fn main(a: &DevicesArgs) -> Result<()> {
     if !a.heading.is_finite() {
         return Err(InputError::Arg("--heading must be a finite number".into()).into());
     }
-    let clock = Clock::new(a.speedup).map_err(InputError::Arg)?;
+    let clock = Clock::new(a.speedup).map_err(|e| InputError::Arg(e.to_string()))?;
     let frame = EnuFrame::new(home)?;
     let pose = Pose {
         position: frame.to_local(home),
@@ -79,7 +80,7 @@ fn load_schedule(path: &Path) -> Result<Vec<(f64, String)>> {
                 .into());
             }
         };
-        parse_request(command).map_err(bad)?;
+        parse_request(command).map_err(|e| bad(e.to_string()))?;
         out.push((at_s, command.trim().to_string()));
     }
     out.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -104,27 +105,52 @@ enum Request {
 const SAY: &str = "say unplug DEVICE, replug DEVICE, where, gps dropout SECONDS, \
                    compass spike DEG COUNT, roboteq reject COUNT or faults";
 
-fn parse_request(line: &str) -> Result<Request, String> {
+/// Why a line of standard input (or of a `--faults` schedule) was refused.
+#[derive(Debug, Clone, PartialEq, Error)]
+enum RequestError {
+    #[error("name a device: gps, compass or roboteq")]
+    NoDevice,
+    #[error("no device {0:?}: say gps, compass or roboteq")]
+    UnknownDevice(String),
+    #[error("{what} {text:?}: give a number from {lo} to {hi}")]
+    Number {
+        what: &'static str,
+        text: String,
+        lo: f64,
+        hi: f64,
+    },
+    #[error("COUNT {0:?}: give a whole number from 1 to 1000000")]
+    Count(String),
+    /// A known device's command with the wrong words; the usage to say instead.
+    #[error("{0}")]
+    Usage(&'static str),
+    #[error("unknown command {0:?}: {SAY}")]
+    Unknown(String),
+}
+
+fn parse_request(line: &str) -> Result<Request, RequestError> {
     let words: Vec<&str> = line.split_whitespace().collect();
-    let device = |w: Option<&&str>| -> Result<BenchDevice, String> {
+    let device = |w: Option<&&str>| -> Result<BenchDevice, RequestError> {
         let Some(w) = w else {
-            return Err("name a device: gps, compass or roboteq".into());
+            return Err(RequestError::NoDevice);
         };
-        BenchDevice::from_name(w)
-            .ok_or_else(|| format!("no device {w:?}: say gps, compass or roboteq"))
+        BenchDevice::from_name(w).ok_or_else(|| RequestError::UnknownDevice(w.to_string()))
     };
-    let number = |what: &str, w: &str, lo: f64, hi: f64| -> Result<f64, String> {
+    let number = |what: &'static str, w: &str, lo: f64, hi: f64| -> Result<f64, RequestError> {
         match w.parse::<f64>() {
             Ok(v) if v.is_finite() && (lo..=hi).contains(&v) => Ok(v),
-            _ => Err(format!("{what} {w:?}: give a number from {lo} to {hi}")),
+            _ => Err(RequestError::Number {
+                what,
+                text: w.to_string(),
+                lo,
+                hi,
+            }),
         }
     };
-    let count = |w: &str| -> Result<u32, String> {
+    let count = |w: &str| -> Result<u32, RequestError> {
         match w.parse::<u32>() {
             Ok(n) if (1..=1_000_000).contains(&n) => Ok(n),
-            _ => Err(format!(
-                "COUNT {w:?}: give a whole number from 1 to 1000000"
-            )),
+            _ => Err(RequestError::Count(w.to_string())),
         }
     };
     match words.as_slice() {
@@ -138,10 +164,10 @@ fn parse_request(line: &str) -> Result<Request, String> {
             count: count(n)?,
         }),
         ["roboteq", "reject", n] => count(n).map(Request::RoboteqReject),
-        ["gps", ..] => Err("say gps dropout SECONDS".into()),
-        ["compass", ..] => Err("say compass spike DEG COUNT".into()),
-        ["roboteq", ..] => Err("say roboteq reject COUNT".into()),
-        _ => Err(format!("unknown command {:?}: {SAY}", line.trim())),
+        ["gps", ..] => Err(RequestError::Usage("say gps dropout SECONDS")),
+        ["compass", ..] => Err(RequestError::Usage("say compass spike DEG COUNT")),
+        ["roboteq", ..] => Err(RequestError::Usage("say roboteq reject COUNT")),
+        _ => Err(RequestError::Unknown(line.trim().to_string())),
     }
 }
 
@@ -396,21 +422,23 @@ mod tests {
 
     #[test]
     fn bad_fault_commands_name_the_bad_input() {
-        let e = parse_request("gps dropout soon").unwrap_err();
+        let e = parse_request("gps dropout soon").unwrap_err().to_string();
         assert!(e.contains("SECONDS \"soon\""), "{e}");
-        let e = parse_request("gps dropout -1").unwrap_err();
+        let e = parse_request("gps dropout -1").unwrap_err().to_string();
         assert!(e.contains("from 0 to 86400"), "{e}");
-        let e = parse_request("gps dropout NaN").unwrap_err();
+        let e = parse_request("gps dropout NaN").unwrap_err().to_string();
         assert!(e.contains("SECONDS \"NaN\""), "{e}");
-        let e = parse_request("compass spike 30 0").unwrap_err();
+        let e = parse_request("compass spike 30 0").unwrap_err().to_string();
         assert!(e.contains("COUNT \"0\""), "{e}");
-        let e = parse_request("compass spike 400 1").unwrap_err();
+        let e = parse_request("compass spike 400 1")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("DEG \"400\""), "{e}");
-        let e = parse_request("roboteq reject").unwrap_err();
+        let e = parse_request("roboteq reject").unwrap_err().to_string();
         assert_eq!(e, "say roboteq reject COUNT");
-        let e = parse_request("roboteq reject -3").unwrap_err();
+        let e = parse_request("roboteq reject -3").unwrap_err().to_string();
         assert!(e.contains("COUNT \"-3\""), "{e}");
-        let e = parse_request("jump").unwrap_err();
+        let e = parse_request("jump").unwrap_err().to_string();
         assert!(
             e.contains("unknown command \"jump\"") && e.contains("gps dropout"),
             "{e}"

@@ -75,14 +75,14 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
         DEFAULT_LINKS
             .iter()
             .map(|s| s.parse())
-            .collect::<Result<Vec<LinkSpec>, String>>()
+            .collect::<Result<Vec<LinkSpec>, _>>()
     } else {
         a.mavlink
             .iter()
             .map(|s| s.parse())
-            .collect::<Result<Vec<LinkSpec>, String>>()
+            .collect::<Result<Vec<LinkSpec>, _>>()
     }
-    .map_err(|e: String| InputError::Arg(format!("--mavlink {e}")))?;
+    .map_err(|e: link::LinkError| InputError::Arg(format!("--mavlink {e}")))?;
     let clock = Clock::with(a.speedup);
     let items = a.mission.as_deref().map(plan::load).transpose()?;
     // The robot starts at --home, else at the mission's home (as the plant FMU and `tramline
@@ -140,8 +140,8 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
     // Signing (docs/signing.md): a bad key file stops the run here, before any device starts.
     let signing = Signing::from_args(a.signing_key.as_deref(), a.require_signing, &state_dir)
         .map_err(|e| InputError::Arg(e.to_string()))?;
-    let trusted =
-        link::trusted_links(&specs, &a.trusted_link, &a.untrusted_link).map_err(InputError::Arg)?;
+    let trusted = link::trusted_links(&specs, &a.trusted_link, &a.untrusted_link)
+        .map_err(|e| InputError::Arg(e.to_string()))?;
 
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -299,7 +299,7 @@ async fn run(
         let n = loaded
             .params
             .apply_text(text, &base)
-            .map_err(|(line, m)| InputError::file(path, format!("line {line}: {m}")))?;
+            .map_err(|e| InputError::file(path, e.to_string()))?;
         store
             .save(&loaded.params)
             .with_context(|| format!("saving {}", store.path().display()))?;

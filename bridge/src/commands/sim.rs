@@ -9,7 +9,7 @@ use tramline_core::analysis::along_track_m;
 use tramline_core::autopilot::{AutopilotConfig, WheelCommand};
 use tramline_core::calibrate::{Calibration, fit_five_coefficient, paper_table1};
 use tramline_core::geo::LatLon;
-use tramline_core::guide::GuidanceKind;
+use tramline_core::guide::{GuidanceKind, UnknownLawName};
 use tramline_core::kinematics::WheelSpeeds;
 use tramline_core::mission::{FieldPattern, Mission, Side};
 use tramline_core::paper;
@@ -47,7 +47,7 @@ pub fn trial_config(a: &SimArgs) -> Result<TrialConfig> {
     let kind: GuidanceKind = a
         .guidance
         .parse()
-        .map_err(|e: String| InputError::Arg(format!("--guidance: {e}")))?;
+        .map_err(|e: UnknownLawName| InputError::Arg(format!("--guidance: {e}")))?;
     let mut cfg = match &a.mission {
         Some(path) => {
             let items = tramline_bridge::mavlink::plan::load(path)?;

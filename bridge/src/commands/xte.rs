@@ -4,8 +4,8 @@
 
 use anyhow::Result;
 use tramline_core::analysis::line_stats;
-use tramline_core::geo::LatLon;
 use tramline_core::geo::utm::{Hemisphere, to_utm, to_utm_in_zone};
+use tramline_core::geo::{GeoError, LatLon};
 
 use crate::cli::XteArgs;
 use tramline_bridge::error::InputError;
@@ -15,9 +15,9 @@ use tramline_bridge::report::LineReport;
 /// The statistics of the track in `table` against the line `a`→`b`.
 pub fn analyse(table: &Table, a: LatLon, b: LatLon) -> Result<LineReport, InputError> {
     let ua = to_utm(a).map_err(|e| InputError::Arg(format!("--line: {e}")))?;
-    let project = |p: LatLon| -> Result<tramline_core::geo::En, String> {
+    let project = |p: LatLon| -> Result<tramline_core::geo::En, GeoError> {
         let hemi: Hemisphere = ua.hemisphere;
-        let u = to_utm_in_zone(p, ua.zone, hemi).map_err(|e| e.to_string())?;
+        let u = to_utm_in_zone(p, ua.zone, hemi)?;
         Ok(tramline_core::geo::En::new(u.easting_m, u.northing_m))
     };
     let start = project(a).map_err(|e| InputError::Arg(format!("--line: {e}")))?;
@@ -29,7 +29,7 @@ pub fn analyse(table: &Table, a: LatLon, b: LatLon) -> Result<LineReport, InputE
     for row in table.rows() {
         let p = LatLon::new(table.number(row, c[0])?, table.number(row, c[1])?)
             .map_err(|e| table.cell_error(row, c[0], e.to_string()))?;
-        points.push(project(p).map_err(|e| table.cell_error(row, c[0], e))?);
+        points.push(project(p).map_err(|e| table.cell_error(row, c[0], e.to_string()))?);
         if let Some(tc) = time {
             let t = table.number(row, tc)?;
             t0 = t0.min(t);

@@ -359,8 +359,7 @@ impl Hmr3000Decoder {
         for &b in chunk {
             if let Some(r) = self.framer.push(b) {
                 let r = r.map_err(HmrError::from).and_then(|l| parse_line(&l));
-                self.stats
-                    .count(r.as_ref().map(|_| ()).map_err(|e| e.to_string()));
+                self.stats.count(&r);
                 out.push(r);
             }
         }

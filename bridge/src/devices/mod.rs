@@ -44,13 +44,13 @@ pub struct DecodeStats {
 }
 
 impl DecodeStats {
-    /// Counts one outcome.
-    pub fn count(&mut self, r: Result<(), String>) {
+    /// Counts one outcome; a refusal's text becomes [`last_error`](Self::last_error).
+    pub fn count<T, E: std::fmt::Display>(&mut self, r: &Result<T, E>) {
         match r {
-            Ok(()) => self.messages += 1,
+            Ok(_) => self.messages += 1,
             Err(e) => {
                 self.rejected += 1;
-                self.last_error = Some(e);
+                self.last_error = Some(e.to_string());
             }
         }
     }

@@ -11,7 +11,7 @@
 use nmea::ParseResult;
 use nmea::sentences::{FaaMode, FixType};
 use thiserror::Error;
-use tramline_core::geo::LatLon;
+use tramline_core::geo::{GeoError, LatLon};
 use tramline_core::sensors::{FixQuality, GpsFix};
 
 use super::DecodeStats;
@@ -37,7 +37,29 @@ pub enum NmeaError {
         /// The sentence type, e.g. `GGA`.
         sentence: String,
         /// Why.
-        reason: String,
+        reason: FieldError,
+    },
+}
+
+/// Why the fields of a sentence were refused ([`NmeaError::Fields`]).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FieldError {
+    /// The `nmea` crate refused them; its error borrows the line, so its text is kept.
+    #[error("{0}")]
+    Parser(String),
+    /// A GGA without a fix quality.
+    #[error("no fix quality")]
+    NoFixQuality,
+    /// The position is not one.
+    #[error(transparent)]
+    Position(#[from] GeoError),
+    /// A field read by this codec that does not parse.
+    #[error("bad {name} {text:?}")]
+    Bad {
+        /// The field, e.g. `"station id"`.
+        name: &'static str,
+        /// Its text.
+        text: String,
     },
 }
 
@@ -177,8 +199,7 @@ impl NmeaDecoder {
         for &b in chunk {
             if let Some(r) = self.framer.push(b) {
                 let r = r.map_err(NmeaError::from).and_then(|l| parse_line(&l));
-                self.stats
-                    .count(r.as_ref().map(|_| ()).map_err(|e| e.to_string()));
+                self.stats.count(&r);
                 out.push(r);
             }
         }
@@ -195,7 +216,7 @@ impl NmeaDecoder {
 fn parse_line(line: &Line) -> Result<GpsMessage, NmeaError> {
     let sentence = line.sentence();
     let kind = line.body.get(2..5).unwrap_or_default().to_string();
-    let fields_err = |reason: String| NmeaError::Fields {
+    let fields_err = |reason: FieldError| NmeaError::Fields {
         sentence: kind.clone(),
         reason,
     };
@@ -206,14 +227,14 @@ fn parse_line(line: &Line) -> Result<GpsMessage, NmeaError> {
         ) => {
             return Err(NmeaError::Unsupported(kind));
         }
-        Err(e) => return Err(fields_err(e.to_string())),
+        Err(e) => return Err(fields_err(FieldError::Parser(e.to_string()))),
     };
     Ok(match parsed {
         ParseResult::GGA(g) => {
             let fields: Vec<&str> = line.body.split(',').collect();
             let quality = match g.fix_type {
                 Some(t) => fix_quality(t),
-                None => return Err(fields_err("no fix quality".into())),
+                None => return Err(fields_err(FieldError::NoFixQuality)),
             };
             let position = match (g.latitude, g.longitude) {
                 (Some(lat), Some(lon)) => Some(latlon(lat, lon).map_err(fields_err)?),
@@ -268,18 +289,21 @@ fn parse_line(line: &Line) -> Result<GpsMessage, NmeaError> {
     })
 }
 
-fn latlon(lat: f64, lon: f64) -> Result<LatLon, String> {
-    LatLon::new(lat, lon).map_err(|e| e.to_string())
+fn latlon(lat: f64, lon: f64) -> Result<LatLon, FieldError> {
+    Ok(LatLon::new(lat, lon)?)
 }
 
 fn optional_field<T: std::str::FromStr>(
     fields: &[&str],
     i: usize,
-    name: &str,
-) -> Result<Option<T>, String> {
+    name: &'static str,
+) -> Result<Option<T>, FieldError> {
     match fields.get(i).copied() {
         None | Some("") => Ok(None),
-        Some(s) => s.parse().map(Some).map_err(|_| format!("bad {name} {s:?}")),
+        Some(s) => s.parse().map(Some).map_err(|_| FieldError::Bad {
+            name,
+            text: s.to_string(),
+        }),
     }
 }
 

@@ -394,8 +394,7 @@ impl RoboteqDecoder {
                 Some(Ok(Frame::Control(c))) => Err(RoboteqError::Binary(c)),
                 Some(Err(e)) => Err(e),
             };
-            self.stats
-                .count(r.as_ref().map(|_| ()).map_err(|e| e.to_string()));
+            self.stats.count(&r);
             out.push(r);
         }
         out

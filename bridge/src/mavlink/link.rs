@@ -29,6 +29,7 @@ use std::time::{Duration, Instant};
 
 use ::mavlink::error::MessageReadError;
 use ::mavlink::{AsyncMavlinkReader, MAVLinkMessageRaw, MavHeader, Message as _};
+use thiserror::Error;
 use tokio::io::{AsyncRead, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream, UdpSocket};
 use tokio::sync::{mpsc, watch};
@@ -59,22 +60,90 @@ pub enum LinkSpec {
     },
 }
 
+/// Why a link URL was refused; each names the URL (`spec`) as given.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum LinkError {
+    /// No `KIND:`.
+    #[error("'{spec}': expected KIND:ADDRESS, e.g. udpout:127.0.0.1:14550")]
+    NoKind {
+        /// The URL.
+        spec: String,
+    },
+    /// No `HOST:PORT` after the kind.
+    #[error("'{spec}': expected HOST:PORT after '{kind}:'")]
+    NoPort {
+        /// The URL.
+        spec: String,
+        /// Its kind.
+        kind: String,
+    },
+    /// `:PORT` without a host.
+    #[error("'{spec}': the host is empty")]
+    EmptyHost {
+        /// The URL.
+        spec: String,
+    },
+    /// The port is not a number from 0 to 65535.
+    #[error("'{spec}': '{port}' is not a port number")]
+    Port {
+        /// The URL.
+        spec: String,
+        /// The port as given.
+        port: String,
+        /// Why it is not a port number.
+        source: std::num::ParseIntError,
+    },
+    /// A serial link without `:BAUD`.
+    #[error("'{spec}': expected serial:PATH:BAUD")]
+    NoBaud {
+        /// The URL.
+        spec: String,
+    },
+    /// The baud rate is not a positive number.
+    #[error("'{spec}': '{baud}' is not a baud rate")]
+    Baud {
+        /// The URL.
+        spec: String,
+        /// The baud rate as given.
+        baud: String,
+    },
+    /// A serial link without a device path.
+    #[error("'{spec}': the device path is empty")]
+    EmptyPath {
+        /// The URL.
+        spec: String,
+    },
+    /// A kind that is none of the known ones.
+    #[error("'{spec}': unknown link kind '{kind}' (udpout, udpin, tcpin, tcpout, serial)")]
+    UnknownKind {
+        /// The URL.
+        spec: String,
+        /// Its kind.
+        kind: String,
+    },
+}
+
 impl FromStr for LinkSpec {
-    type Err = String;
+    type Err = LinkError;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let spec = || s.to_string();
         let (kind, rest) = s
             .split_once(':')
-            .ok_or_else(|| format!("'{s}': expected KIND:ADDRESS, e.g. udpout:127.0.0.1:14550"))?;
-        let host_port = |r: &str| -> Result<String, String> {
-            let (h, p) = r
-                .rsplit_once(':')
-                .ok_or_else(|| format!("'{s}': expected HOST:PORT after '{kind}:'"))?;
+            .ok_or_else(|| LinkError::NoKind { spec: spec() })?;
+        let host_port = |r: &str| -> Result<String, LinkError> {
+            let (h, p) = r.rsplit_once(':').ok_or_else(|| LinkError::NoPort {
+                spec: spec(),
+                kind: kind.to_string(),
+            })?;
             if h.is_empty() {
-                return Err(format!("'{s}': the host is empty"));
+                return Err(LinkError::EmptyHost { spec: spec() });
             }
-            p.parse::<u16>()
-                .map_err(|_| format!("'{s}': '{p}' is not a port number"))?;
+            p.parse::<u16>().map_err(|source| LinkError::Port {
+                spec: spec(),
+                port: p.to_string(),
+                source,
+            })?;
             Ok(r.to_string())
         };
         Ok(match kind {
@@ -85,14 +154,17 @@ impl FromStr for LinkSpec {
             "serial" => {
                 let (path, baud) = rest
                     .rsplit_once(':')
-                    .ok_or_else(|| format!("'{s}': expected serial:PATH:BAUD"))?;
-                let baud = baud
-                    .parse::<u32>()
-                    .ok()
-                    .filter(|b| *b > 0)
-                    .ok_or_else(|| format!("'{s}': '{baud}' is not a baud rate"))?;
+                    .ok_or_else(|| LinkError::NoBaud { spec: spec() })?;
+                let baud =
+                    baud.parse::<u32>()
+                        .ok()
+                        .filter(|b| *b > 0)
+                        .ok_or_else(|| LinkError::Baud {
+                            spec: spec(),
+                            baud: baud.to_string(),
+                        })?;
                 if path.is_empty() {
-                    return Err(format!("'{s}': the device path is empty"));
+                    return Err(LinkError::EmptyPath { spec: spec() });
                 }
                 Self::Serial {
                     path: path.to_string(),
@@ -100,9 +172,10 @@ impl FromStr for LinkSpec {
                 }
             }
             other => {
-                return Err(format!(
-                    "'{s}': unknown link kind '{other}' (udpout, udpin, tcpin, tcpout, serial)"
-                ));
+                return Err(LinkError::UnknownKind {
+                    spec: spec(),
+                    kind: other.to_string(),
+                });
             }
         })
     }
@@ -263,7 +336,7 @@ impl LinkCtx {
                     let r = signing.setup(self.trusted, &s);
                     let (sev, text) = match r {
                         Ok(t) => (MavSeverity::MAV_SEVERITY_INFO, t),
-                        Err(t) => (MavSeverity::MAV_SEVERITY_WARNING, t),
+                        Err(e) => (MavSeverity::MAV_SEVERITY_WARNING, e.to_string()),
                     };
                     tracing::warn!(
                         "link {}: SETUP_SIGNING from {}/{}: {text}",
@@ -332,33 +405,63 @@ impl LinkCtx {
     }
 }
 
+/// Why `--trusted-link` / `--untrusted-link` were refused ([`trusted_links`]).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+pub enum TrustError {
+    /// A listed URL does not parse.
+    #[error("{option} {source}")]
+    Parse {
+        /// The option, e.g. `"--trusted-link"`.
+        option: &'static str,
+        /// Why the URL does not parse.
+        source: LinkError,
+    },
+    /// A listed URL is not one of the links.
+    #[error("{option} '{url}' is not one of the links ({links})")]
+    NotALink {
+        /// The option.
+        option: &'static str,
+        /// The URL as given.
+        url: String,
+        /// The links there are, comma-separated.
+        links: String,
+    },
+    /// A link listed as trusted and as untrusted.
+    #[error("{0} is given both as --trusted-link and --untrusted-link")]
+    Both(LinkSpec),
+}
+
 /// Which of `specs` are trusted (SETUP_SIGNING accepted): serial links unless listed in
 /// `untrusted`, the others only if listed in `trusted`. A listed URL must be one of `specs`
 /// (compared after parsing, so `udp:` and `udpin:` name the same link).
 ///
 /// # Errors
 ///
-/// A listed URL that does not parse or is not one of the links, naming the option.
+/// [`TrustError`]: a listed URL that does not parse or is not one of the links, naming the
+/// option.
 pub fn trusted_links(
     specs: &[LinkSpec],
     trusted: &[String],
     untrusted: &[String],
-) -> Result<Vec<bool>, String> {
-    let parse = |opt: &str, list: &[String]| -> Result<Vec<LinkSpec>, String> {
+) -> Result<Vec<bool>, TrustError> {
+    let parse = |option: &'static str, list: &[String]| -> Result<Vec<LinkSpec>, TrustError> {
         list.iter()
             .map(|u| {
-                let s: LinkSpec = u.parse().map_err(|e| format!("{opt} {e}"))?;
+                let s: LinkSpec = u
+                    .parse()
+                    .map_err(|source| TrustError::Parse { option, source })?;
                 if specs.contains(&s) {
                     Ok(s)
                 } else {
-                    Err(format!(
-                        "{opt} '{u}' is not one of the links ({})",
-                        specs
+                    Err(TrustError::NotALink {
+                        option,
+                        url: u.clone(),
+                        links: specs
                             .iter()
                             .map(ToString::to_string)
                             .collect::<Vec<_>>()
-                            .join(", ")
-                    ))
+                            .join(", "),
+                    })
                 }
             })
             .collect()
@@ -366,9 +469,7 @@ pub fn trusted_links(
     let yes = parse("--trusted-link", trusted)?;
     let no = parse("--untrusted-link", untrusted)?;
     if let Some(both) = yes.iter().find(|s| no.contains(s)) {
-        return Err(format!(
-            "{both} is given both as --trusted-link and --untrusted-link"
-        ));
+        return Err(TrustError::Both(both.clone()));
     }
     Ok(specs
         .iter()
@@ -653,7 +754,8 @@ mod tests {
         assert_eq!(trusted_links(&specs, &t, &u).unwrap(), [true, false, false]);
         let e = trusted_links(&specs, &["udpin:127.0.0.1:1".into()], &[]).unwrap_err();
         assert!(
-            e.contains("--trusted-link 'udpin:127.0.0.1:1' is not one of the links"),
+            e.to_string()
+                .contains("--trusted-link 'udpin:127.0.0.1:1' is not one of the links"),
             "{e}"
         );
         assert!(trusted_links(&specs, &t, &t).is_err());

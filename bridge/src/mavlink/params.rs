@@ -159,6 +159,53 @@ impl std::fmt::Display for ParamError {
 
 impl std::error::Error for ParamError {}
 
+/// Why a `.parm` text was refused: the line (1-based) and what is wrong with it, or the
+/// combination of its values.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParmFileError {
+    /// A line that is not `NAME VALUE`.
+    #[error("line {line}: expected 'NAME VALUE', got '{text}'")]
+    Shape {
+        /// The line.
+        line: usize,
+        /// Its text, comment removed.
+        text: String,
+    },
+    /// A value that is not a number.
+    #[error("line {line}: {name}: '{value}' is not a number")]
+    NotANumber {
+        /// The line.
+        line: usize,
+        /// The parameter.
+        name: String,
+        /// The value as written.
+        value: String,
+    },
+    /// A parameter that is unknown or whose value is refused.
+    #[error("line {line}: {source}")]
+    Param {
+        /// The line.
+        line: usize,
+        /// Why.
+        source: ParamError,
+    },
+    /// The values together are refused (no one line is at fault).
+    #[error(transparent)]
+    Config(ParamError),
+}
+
+impl ParmFileError {
+    /// The line at fault, if one is.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            Self::Shape { line, .. } | Self::NotANumber { line, .. } | Self::Param { line, .. } => {
+                Some(*line)
+            }
+            Self::Config(_) => None,
+        }
+    }
+}
+
 /// The values of every parameter, index-aligned with [`PARAMS`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
@@ -340,16 +387,17 @@ impl Params {
     ///
     /// # Errors
     ///
-    /// `(line, message)` of the first line that is wrong (1-based).
+    /// [`ParmFileError`] naming the first line that is wrong.
     pub fn apply_text(
         &mut self,
         text: &str,
         base: &AutopilotConfig,
-    ) -> Result<usize, (usize, String)> {
+    ) -> Result<usize, ParmFileError> {
         let mut next = self.clone();
         let mut n = 0;
-        for (k, name, v) in parm_lines(text) {
-            next.set(name, v?, base).map_err(|e| (k, e.to_string()))?;
+        for (line, name, v) in parm_lines(text) {
+            next.set(name, v?, base)
+                .map_err(|source| ParmFileError::Param { line, source })?;
             n += 1;
         }
         *self = next;
@@ -360,15 +408,20 @@ impl Params {
     ///
     /// # Errors
     ///
-    /// `(line, message)` of the first line that is wrong (1-based).
-    pub fn from_text(text: &str, base: &AutopilotConfig) -> Result<Self, (usize, String)> {
+    /// [`ParmFileError`] naming the first line that is wrong, or [`ParmFileError::Config`] when the
+    /// values together are refused.
+    pub fn from_text(text: &str, base: &AutopilotConfig) -> Result<Self, ParmFileError> {
         let mut p = Self::default();
-        for (n, name, v) in parm_lines(text) {
+        for (line, name, v) in parm_lines(text) {
             let v = v?;
-            let i = index_of(name).ok_or((n, format!("unknown parameter '{name}'")))?;
-            p.values[i] = Self::check(i, v).map_err(|e| (n, e.to_string()))?;
+            let i = index_of(name).ok_or_else(|| ParmFileError::Param {
+                line,
+                source: ParamError::Unknown(name.to_string()),
+            })?;
+            p.values[i] =
+                Self::check(i, v).map_err(|source| ParmFileError::Param { line, source })?;
         }
-        p.to_config(base).map_err(|e| (0, e.to_string()))?;
+        p.to_config(base).map_err(ParmFileError::Config)?;
         Ok(p)
     }
 }
@@ -376,9 +429,7 @@ impl Params {
 /// The `NAME VALUE` lines of a `.parm` text (a comma also separates; `#` starts a comment;
 /// blank lines skipped), each with its 1-based line number and its value parsed; a line that
 /// is not `NAME VALUE` comes with its name `""` and the error.
-fn parm_lines(
-    text: &str,
-) -> impl Iterator<Item = (usize, &str, Result<f32, (usize, String)>)> + '_ {
+fn parm_lines(text: &str) -> impl Iterator<Item = (usize, &str, Result<f32, ParmFileError>)> + '_ {
     text.lines().enumerate().filter_map(|(k, raw)| {
         let n = k + 1;
         let line = raw.split('#').next().unwrap_or("").trim();
@@ -392,12 +443,17 @@ fn parm_lines(
             return Some((
                 n,
                 "",
-                Err((n, format!("expected 'NAME VALUE', got '{line}'"))),
+                Err(ParmFileError::Shape {
+                    line: n,
+                    text: line.to_string(),
+                }),
             ));
         };
-        let v = value
-            .parse()
-            .map_err(|_| (n, format!("{name}: '{value}' is not a number")));
+        let v = value.parse().map_err(|_| ParmFileError::NotANumber {
+            line: n,
+            name: name.to_string(),
+            value: value.to_string(),
+        });
         Some((n, name, v))
     })
 }
@@ -497,13 +553,7 @@ impl ParamStore {
     /// An I/O error reading the file or moving it aside.
     pub fn load(&self, base: &AutopilotConfig) -> std::io::Result<Loaded> {
         let outcome = persist::load(&self.path, persist::Format::Lines, |text| {
-            Params::from_text(text, base).map_err(|(line, msg)| {
-                if line == 0 {
-                    msg
-                } else {
-                    format!("line {line}: {msg}")
-                }
-            })
+            Params::from_text(text, base)
         })?;
         let warning = outcome.warning().map(str::to_string);
         let refused = matches!(outcome, persist::Outcome::Refused(_));
@@ -589,9 +639,9 @@ mod tests {
         let q = Params::from_text(&p.to_text(), &base).unwrap();
         assert_eq!(p, q);
         let err = Params::from_text("WP_SPEED 1\nWP_RADIUS abc\n", &base).unwrap_err();
-        assert_eq!(err.0, 2);
+        assert_eq!(err.line(), Some(2));
         let err = Params::from_text("# c\n\nBOGUS 1\n", &base).unwrap_err();
-        assert_eq!(err.0, 3);
+        assert_eq!(err.line(), Some(3));
     }
 
     /// The MAVLink face is core's table: the ids in its order, its ranges and defaults, and

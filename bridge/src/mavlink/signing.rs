@@ -118,6 +118,24 @@ pub fn hex(b: &[u8]) -> String {
     b.iter().map(|x| format!("{x:02x}")).collect()
 }
 
+/// Why a SETUP_SIGNING was not carried out ([`Signing::setup`]); its text is the STATUSTEXT
+/// sent back.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// It came on a link that is not trusted.
+    #[error("SETUP_SIGNING refused: untrusted link ({refused} so far)")]
+    Untrusted {
+        /// How many have been refused, this one included.
+        refused: u64,
+    },
+    /// An all-zero key, but the key file could not be removed.
+    #[error("Signing not disabled: key file kept")]
+    KeyKept(#[source] std::io::Error),
+    /// The new key could not be written to the key file.
+    #[error("Signing key not saved")]
+    NotSaved(#[source] KeyError),
+}
+
 /// What is wrong with a key file.
 #[derive(Debug, thiserror::Error)]
 pub enum KeyError {
@@ -612,15 +630,15 @@ impl Signing {
     ///
     /// # Errors
     ///
-    /// The refusal or the write failure, as the STATUSTEXT's text.
-    pub fn setup(&self, trusted: bool, d: &SETUP_SIGNING_DATA) -> Result<String, String> {
+    /// [`SetupError`]: the refusal or the write failure (logged with its cause); its text is
+    /// the STATUSTEXT's.
+    pub fn setup(&self, trusted: bool, d: &SETUP_SIGNING_DATA) -> Result<String, SetupError> {
         let mut st = self.lock();
         if !trusted {
             st.counts.setup_refused += 1;
-            return Err(format!(
-                "SETUP_SIGNING refused: untrusted link ({} so far)",
-                st.counts.setup_refused
-            ));
+            return Err(SetupError::Untrusted {
+                refused: st.counts.setup_refused,
+            });
         }
         let key = Key::from_bytes(d.secret_key);
         if key.is_zero() {
@@ -629,7 +647,7 @@ impl Signing {
                 && e.kind() != std::io::ErrorKind::NotFound
             {
                 tracing::error!("removing the signing key {}: {e}", p.display());
-                return Err("Signing not disabled: key file kept".into());
+                return Err(SetupError::KeyKept(e));
             }
             st.key = None;
             st.streams.clear();
@@ -640,7 +658,7 @@ impl Signing {
             && let Err(e) = write_key(p, &key, true)
         {
             tracing::error!("{e}");
-            return Err("Signing key not saved".into());
+            return Err(SetupError::NotSaved(e));
         }
         let fp = key.fingerprint();
         st.key = Some(key);
@@ -1022,7 +1040,10 @@ mod tests {
             secret_key: [5; 32],
         };
         let e = s.setup(false, &data).unwrap_err();
-        assert_eq!(e, "SETUP_SIGNING refused: untrusted link (1 so far)");
+        assert_eq!(
+            e.to_string(),
+            "SETUP_SIGNING refused: untrusted link (1 so far)"
+        );
         assert!(!p.exists());
         assert!(s.fingerprint().is_none());
         let ok = s.setup(true, &data).unwrap();

@@ -14,9 +14,10 @@
 // MISSION_SET_CURRENT): they are answered, so their deprecation is allowed here.
 #![allow(deprecated)]
 
+use thiserror::Error;
 use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotOutput, WheelCommand};
 use tramline_core::fence::Fence;
-use tramline_core::geo::LatLon;
+use tramline_core::geo::{GeoError, LatLon};
 use tramline_core::kinematics::WheelSpeeds;
 use tramline_core::mission::Mission;
 use tramline_core::mission::item::NAV_WAYPOINT;
@@ -727,9 +728,7 @@ impl Vehicle {
     pub fn read_mission_file(
         path: &std::path::Path,
     ) -> std::io::Result<crate::persist::Outcome<Vec<Item>>> {
-        crate::persist::load(path, crate::persist::Format::Json, |t| {
-            super::plan::parse_plan(t).map_err(|e| e.to_string())
-        })
+        crate::persist::load(path, crate::persist::Format::Json, super::plan::parse_plan)
     }
 
     /// The stored mission's identity in the state file: the CRC-32 of its `.plan` text.
@@ -1852,15 +1851,48 @@ struct StoredState {
     home: Option<LatLon>,
 }
 
+/// Why the state file was refused: the line, its text and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("line {line}: {problem} in '{text}'")]
+struct StateFileError {
+    /// The line, 1-based.
+    line: usize,
+    /// Its text, comment and surrounding blanks removed.
+    text: String,
+    /// What is wrong with it.
+    problem: StateProblem,
+}
+
+/// What is wrong with a line of the state file.
+#[derive(Debug, Clone, PartialEq, Error)]
+enum StateProblem {
+    #[error("not an item number")]
+    ItemNumber,
+    #[error("not 0 or 1")]
+    NotZeroOrOne,
+    #[error("latitude not a number")]
+    Latitude,
+    #[error("longitude not a number")]
+    Longitude,
+    #[error(transparent)]
+    Home(#[from] GeoError),
+    #[error("unknown or malformed entry")]
+    Entry,
+}
+
 /// Parses the state file's `NAME VALUE` lines (`#` starts a comment).
-fn parse_state(text: &str) -> Result<StoredState, String> {
+fn parse_state(text: &str) -> Result<StoredState, StateFileError> {
     let mut st = StoredState::default();
     for (n, raw) in text.lines().enumerate() {
         let line = raw.split('#').next().unwrap_or("").trim();
         if line.is_empty() {
             continue;
         }
-        let bad = |what: &str| format!("line {}: {what} in '{line}'", n + 1);
+        let bad = |problem: StateProblem| StateFileError {
+            line: n + 1,
+            text: line.to_string(),
+            problem,
+        };
         let mut it = line.split_whitespace();
         let name = it.next().unwrap_or("");
         let rest: Vec<&str> = it.collect();
@@ -1869,21 +1901,21 @@ fn parse_state(text: &str) -> Result<StoredState, String> {
                 st.mission_id = Some(id.to_ascii_lowercase());
             }
             ("MISSION_CURRENT", [c]) => {
-                st.current = Some(c.parse().map_err(|_| bad("not an item number"))?);
+                st.current = Some(c.parse().map_err(|_| bad(StateProblem::ItemNumber))?);
             }
             ("MISSION_DONE", [d]) => {
                 st.done = match *d {
                     "0" => false,
                     "1" => true,
-                    _ => return Err(bad("not 0 or 1")),
+                    _ => return Err(bad(StateProblem::NotZeroOrOne)),
                 };
             }
             ("HOME", [lat, lon]) => {
-                let lat: f64 = lat.parse().map_err(|_| bad("latitude not a number"))?;
-                let lon: f64 = lon.parse().map_err(|_| bad("longitude not a number"))?;
-                st.home = Some(LatLon::new(lat, lon).map_err(|e| bad(&e.to_string()))?);
+                let lat: f64 = lat.parse().map_err(|_| bad(StateProblem::Latitude))?;
+                let lon: f64 = lon.parse().map_err(|_| bad(StateProblem::Longitude))?;
+                st.home = Some(LatLon::new(lat, lon).map_err(|e| bad(e.into()))?);
             }
-            _ => return Err(bad("unknown or malformed entry")),
+            _ => return Err(bad(StateProblem::Entry)),
         }
     }
     Ok(st)

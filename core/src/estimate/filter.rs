@@ -2,6 +2,7 @@
 
 use nalgebra::{Cholesky, Const, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use crate::angle::{wrap_360, wrap_pi};
 use crate::error::{finite, in_range};
@@ -47,14 +48,22 @@ struct Snapshot {
     compass_rejections: u32,
 }
 
-impl TryFrom<Snapshot> for KalmanFilter {
-    type Error = String;
+/// Why a serialised filter was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Error)]
+enum SnapshotError {
+    /// A parameter is out of range.
+    #[error("invalid filter parameters: {0}")]
+    Params(#[source] EstimateError),
+    /// The state or covariance is not healthy.
+    #[error("invalid filter state: {0}")]
+    State(#[source] Divergence),
+}
 
-    fn try_from(s: Snapshot) -> Result<Self, String> {
-        let params = s
-            .params
-            .validate()
-            .map_err(|e| format!("invalid filter parameters: {e}"))?;
+impl TryFrom<Snapshot> for KalmanFilter {
+    type Error = SnapshotError;
+
+    fn try_from(s: Snapshot) -> Result<Self, SnapshotError> {
+        let params = s.params.validate().map_err(SnapshotError::Params)?;
         let kf = Self {
             params,
             x: s.x,
@@ -64,8 +73,7 @@ impl TryFrom<Snapshot> for KalmanFilter {
             gps_rejections: s.gps_rejections,
             compass_rejections: s.compass_rejections,
         };
-        kf.health()
-            .map_err(|reason| format!("invalid filter state: {reason}"))?;
+        kf.health().map_err(SnapshotError::State)?;
         Ok(kf)
     }
 }

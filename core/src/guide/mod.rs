@@ -41,6 +41,16 @@ pub enum GuideError {
     UnknownLaw(UnknownName),
 }
 
+/// A guidance law name that does not exist (parsing a [`GuidanceKind`] from its name).
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error("unknown guidance law '{0}'; known: {known}", known = known_law_names())]
+pub struct UnknownLawName(pub String);
+
+fn known_law_names() -> String {
+    let known: Vec<&str> = GuidanceKind::ALL.iter().map(|k| k.name()).collect();
+    known.join(", ")
+}
+
 /// The name or number of an unknown guidance law, for [`GuideError::UnknownLaw`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UnknownName(pub i64);
@@ -305,16 +315,13 @@ impl GuidanceKind {
 }
 
 impl core::str::FromStr for GuidanceKind {
-    type Err = String;
+    type Err = UnknownLawName;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Self::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| {
-                let known: Vec<&str> = Self::ALL.iter().map(|k| k.name()).collect();
-                format!("unknown guidance law '{s}'; known: {}", known.join(", "))
-            })
+            .ok_or_else(|| UnknownLawName(s.to_string()))
     }
 }
 
@@ -559,6 +566,7 @@ mod tests {
             "bogus"
                 .parse::<GuidanceKind>()
                 .unwrap_err()
+                .to_string()
                 .contains("known: paper")
         );
         assert_eq!(GuidanceKind::from_number(0), Ok(GuidanceKind::Paper));

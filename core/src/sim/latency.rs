@@ -11,6 +11,7 @@
 //! fixed ring.
 
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use crate::kinematics::WheelSpeeds;
 
@@ -113,16 +114,27 @@ impl From<CommandQueue> for QueueState {
     }
 }
 
-impl TryFrom<QueueState> for CommandQueue {
-    type Error = String;
+/// Why a serialised [`CommandQueue`] was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
+pub(crate) enum QueueError {
+    /// More pending commands than the ring holds.
+    #[error("at most {QUEUE_LEN} pending commands, got {0}")]
+    TooMany(usize),
+    /// The pending commands are not in order of their effect time.
+    #[error("pending commands out of order of their effect time")]
+    OutOfOrder,
+}
 
-    fn try_from(s: QueueState) -> Result<Self, String> {
+impl TryFrom<QueueState> for CommandQueue {
+    type Error = QueueError;
+
+    fn try_from(s: QueueState) -> Result<Self, QueueError> {
         let n = s.pending.len();
         if n > QUEUE_LEN {
-            return Err(format!("at most {QUEUE_LEN} pending commands, got {n}"));
+            return Err(QueueError::TooMany(n));
         }
         if s.pending.windows(2).any(|w| w[1].0 < w[0].0) {
-            return Err("pending commands out of order of their effect time".into());
+            return Err(QueueError::OutOfOrder);
         }
         let mut q = Self::new(s.active);
         q.slots[..n].copy_from_slice(&s.pending);
