@@ -63,9 +63,20 @@ pub enum PlanError {
         /// The item.
         at: String,
     },
-    /// An item's `params` is not an array of 7.
-    #[error("{at}: 'params' must be an array of 7 (null for unused)")]
+    /// An item's `params` is not an array of 7 (nor the older layouts QGroundControl reads:
+    /// 4 params, or `param1`..`param4`, beside a `coordinate`).
+    #[error(
+        "{at}: 'params' must be an array of 7 (null for unused), or of 4 beside a 'coordinate' [lat, lon, alt] (QGroundControl's older layout)"
+    )]
     Params {
+        /// The item.
+        at: String,
+    },
+    /// An item of the older layout whose `coordinate` is not [lat, lon, alt].
+    #[error(
+        "{at}: 'coordinate' must be [lat, lon, alt] (the older item layout keeps the position there)"
+    )]
+    Coordinate {
         /// The item.
         at: String,
     },
@@ -75,13 +86,16 @@ pub enum PlanError {
         /// The item.
         at: String,
     },
-    /// A complex item without the simple items QGroundControl stores for it.
+    /// A complex item without the simple items QGroundControl stores for it (a structure
+    /// scan never has them: QGroundControl makes its waypoints only when it uploads).
     #[error(
-        "{at}: complex item without TransectStyleComplexItem.Items (QGroundControl stores the survey's waypoints there; re-export the plan from the QGroundControl that made it, or send the mission to tramline run over MAVLink from QGroundControl)"
+        "{at}: the {kind} item holds no waypoints in the file (QGroundControl makes them only when it uploads the mission): upload the plan from QGroundControl to tramline run over MAVLink, or download the uploaded mission back (QGroundControl, or `tramline mission export`) and use that file"
     )]
     ComplexWithoutItems {
         /// The item.
         at: String,
+        /// Its `complexItemType` (`structureScan`, …), or "complex".
+        kind: String,
     },
     /// An item whose `type` is neither `SimpleItem` nor `ComplexItem`.
     #[error("{at}: unknown item type {found:?}")]
@@ -299,9 +313,10 @@ fn simple(v: &Value, at: &str) -> Result<Item, PlanError> {
         .and_then(Value::as_u64)
         .and_then(|c| u8::try_from(c).ok())
         .ok_or_else(|| PlanError::Frame { at: here() })?;
-    let params = v
-        .get("params")
-        .and_then(Value::as_array)
+    let upgraded = older_layout(v, at)?;
+    let params = upgraded
+        .as_ref()
+        .or_else(|| v.get("params").and_then(Value::as_array))
         .filter(|a| a.len() == 7)
         .ok_or_else(|| PlanError::Params { at: here() })?;
     let mut p = [f64::NAN; 7];
@@ -317,6 +332,31 @@ fn simple(v: &Value, at: &str) -> Result<Item, PlanError> {
         .unwrap_or(true);
     Item::from_params(command, frame, p, u8::from(ac))
         .ok_or_else(|| PlanError::ItemOutOfRange { at: here() })
+}
+
+/// The seven params of an item in one of the older layouts QGroundControl still reads (its
+/// `MissionItem::_convertJsonV1ToV2` and `_convertJsonV2ToV3`): `param1`..`param4` keys, or
+/// `params` of 4, beside `coordinate` [lat, lon, alt]. `None` for the current layout.
+fn older_layout(v: &Value, at: &str) -> Result<Option<Vec<Value>>, PlanError> {
+    let four: Vec<Value> = match v.get("params").and_then(Value::as_array) {
+        Some(p) if p.len() == 4 => p.clone(),
+        Some(_) => return Ok(None),
+        None => {
+            let keys = ["param1", "param2", "param3", "param4"].map(|k| v.get(k));
+            if keys.iter().any(Option::is_none) {
+                return Ok(None);
+            }
+            keys.into_iter().flatten().cloned().collect()
+        }
+    };
+    let coordinate = v
+        .get("coordinate")
+        .and_then(Value::as_array)
+        .filter(|c| c.len() == 3 && c.iter().all(Value::is_number))
+        .ok_or_else(|| PlanError::Coordinate { at: at.to_string() })?;
+    Ok(Some(
+        four.into_iter().chain(coordinate.iter().cloned()).collect(),
+    ))
 }
 
 /// The items of a `.plan` file's text (item 0 home).
@@ -351,12 +391,20 @@ fn plan_items(v: &Value) -> Result<Vec<Item>, PlanError> {
     for (i, it) in list.iter().enumerate() {
         let at = format!("mission.items[{i}]");
         match it.get("type").and_then(Value::as_str) {
-            Some("SimpleItem") => items.push(simple(it, &at)?),
+            // "missionItem": the type of QGroundControl's first item layout.
+            Some("SimpleItem" | "missionItem") => items.push(simple(it, &at)?),
             Some("ComplexItem") => {
                 let inner = it
                     .pointer("/TransectStyleComplexItem/Items")
                     .and_then(Value::as_array)
-                    .ok_or_else(|| PlanError::ComplexWithoutItems { at: at.clone() })?;
+                    .ok_or_else(|| PlanError::ComplexWithoutItems {
+                        at: at.clone(),
+                        kind: it
+                            .get("complexItemType")
+                            .and_then(Value::as_str)
+                            .unwrap_or("complex")
+                            .to_string(),
+                    })?;
                 for (j, s) in inner.iter().enumerate() {
                     items.push(simple(
                         s,
@@ -731,6 +779,61 @@ mod tests {
         let s = parse_plan(survey).unwrap();
         assert_eq!(s.len(), 3);
         assert!(s[1].params[3].is_nan());
+    }
+
+    /// The older item layouts QGroundControl still loads (coordinate beside 4 params, and the
+    /// first one's param1..param4 keys) read as the items they are; a structure scan, which
+    /// QGroundControl saves without its waypoints, is refused with what to do instead.
+    #[test]
+    fn older_qgc_layouts_and_a_structure_scan() {
+        let plan = |items: &str| {
+            format!(
+                r#"{{"fileType":"Plan","mission":{{"plannedHomePosition":[36.94,30.84,0],"items":[{items}]}}}}"#
+            )
+        };
+        let v2 = plan(
+            r#"{"type":"SimpleItem","autoContinue":true,"command":16,"frame":3,"doJumpId":1,
+                "params":[2,0,0,null],"coordinate":[36.9401,30.8401,5]}"#,
+        );
+        let v1 = plan(
+            r#"{"type":"missionItem","autoContinue":true,"command":16,"frame":3,
+                "param1":2,"param2":0,"param3":0,"param4":0,"coordinate":[36.9401,30.8401,5]}"#,
+        );
+        let v3 = plan(
+            r#"{"type":"SimpleItem","autoContinue":true,"command":16,"frame":3,
+                "params":[2,0,0,null,36.9401,30.8401,5]}"#,
+        );
+        let want = parse_plan(&v3).unwrap();
+        for old in [&v2, &v1] {
+            let got = parse_plan(old).unwrap();
+            assert_eq!(got.len(), 2);
+            assert_eq!(
+                (got[1].x, got[1].y, got[1].z),
+                (want[1].x, want[1].y, want[1].z)
+            );
+            assert_eq!(got[1].params[0], 2.0);
+            assert_eq!(got[1].command, 16);
+        }
+        let no_coordinate = v2.replace(r#","coordinate":[36.9401,30.8401,5]"#, "");
+        assert_eq!(
+            parse_plan(&no_coordinate).unwrap_err().to_string(),
+            "mission.items[0]: 'coordinate' must be [lat, lon, alt] (the older item layout keeps the position there)"
+        );
+        let scan = plan(
+            r#"{"type":"ComplexItem","complexItemType":"StructureScan","version":3,"polygon":[[36.94,30.84],[36.941,30.84],[36.941,30.841]]}"#,
+        );
+        let e = parse_plan(&scan).unwrap_err().to_string();
+        assert!(
+            e.starts_with(
+                "mission.items[0]: the StructureScan item holds no waypoints in the file"
+            ),
+            "{e}"
+        );
+        assert!(
+            e.contains("upload the plan from QGroundControl to tramline run over MAVLink"),
+            "{e}"
+        );
+        assert!(!e.contains("re-save"), "{e}");
     }
 
     #[test]
