@@ -1,5 +1,5 @@
 //! The command line: `tramline sim | calibrate | xte | bench | run | mission | devices | log |
-//! replay | report | keygen | params`.
+//! replay | report | keygen | params | decode`.
 
 use std::path::PathBuf;
 
@@ -54,6 +54,44 @@ pub enum Command {
     /// The MAVLink parameters of `tramline run`: id, type, unit, range, default and what each
     /// does (from core's one table of tunables, the same the FMU's variables come from).
     Params(ParamsArgs),
+    /// Decode a capture of a receiver's (or an HMR3000's) output with the drivers' own codecs:
+    /// what each line gave, or why it was refused, and the counts. How to check a new device
+    /// before wiring it to the robot.
+    #[command(long_about = DECODE_ABOUT)]
+    Decode(DecodeArgs),
+}
+
+const DECODE_ABOUT: &str = "\
+Decode a capture file with the codecs `tramline run` drives the devices with: the GPS's NMEA
+0183 (GGA, RMC, VTG, GST, HDT) or the HMR3000's ($PTNTHPR, $HCHDG, $HCHDT and its # replies).
+Every line of the file is fed in order, as the serial port would deliver it; each decoded
+sentence is printed with its line number, and every refusal with the reason the driver gives
+(checksum mismatch, an unsupported sentence, garbage or binary between sentences, bad
+fields). A summary counts what was decoded by sentence and what was refused by reason. Make a
+capture with, for example, `cat /dev/ttyUSB0 > capture.nmea` (after `stty -F /dev/ttyUSB0
+115200 raw`).";
+
+/// Which device's codec `tramline decode` uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum DecodeDevice {
+    /// The GPS receiver (NMEA 0183).
+    Gps,
+    /// The Honeywell HMR3000 compass.
+    Compass,
+}
+
+/// `tramline decode`.
+#[derive(Debug, Args)]
+pub struct DecodeArgs {
+    /// The capture: the bytes as the device sent them.
+    #[arg(value_name = "FILE")]
+    pub file: PathBuf,
+    /// Whose codec to decode with.
+    #[arg(long, value_enum, default_value_t = DecodeDevice::Gps)]
+    pub device: DecodeDevice,
+    /// Print the summary only, not every line.
+    #[arg(long)]
+    pub summary: bool,
 }
 
 /// `tramline params`.

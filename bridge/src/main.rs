@@ -33,6 +33,7 @@ fn main() -> ExitCode {
         Command::Report(a) => commands::report::main(a),
         Command::Keygen(a) => commands::keygen::main(a),
         Command::Params(a) => commands::params::main(a),
+        Command::Decode(a) => commands::decode::main(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
