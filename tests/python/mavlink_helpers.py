@@ -99,10 +99,17 @@ class Bridge:
                 return m
         return None
 
-    def command(self, cmd, *params, timeout=5.0):
+    def command(self, cmd, *params, timeout=5.0, attempts=3):
+        """COMMAND_LONG until its COMMAND_ACK, resent with the confirmation counted up when
+        none comes within `timeout` (the MAVLink command protocol, as ground stations do: a
+        UDP datagram can be lost, e.g. behind a flood)."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
-        return self.recv("COMMAND_ACK", timeout, lambda m: m.command == cmd)
+        for confirmation in range(attempts):
+            self.conn.mav.command_long_send(1, 1, cmd, confirmation, *p)
+            ack = self.recv("COMMAND_ACK", timeout, lambda m: m.command == cmd)
+            if ack is not None:
+                return ack
+        return None
 
     # ---- missions -------------------------------------------------------------------------
 
