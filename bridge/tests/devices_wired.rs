@@ -87,3 +87,52 @@ async fn samples_in_commands_out_through_the_drivers() {
         "{notes:?}"
     );
 }
+
+/// What a receiver sends that the GPS driver refuses is counted by reason, and `tramline run`
+/// prints it at exit (`DriverDevices::decode_stats`).
+#[tokio::test]
+async fn refused_lines_are_counted_by_reason() {
+    use tokio::io::AsyncWriteExt;
+    use tramline_bridge::devices::driver::Once;
+    let (g_drv, mut g_far) = tokio::io::duplex(4096);
+    let (c_drv, _c_far) = tokio::io::duplex(4096);
+    let (m_drv, _m_far) = tokio::io::duplex(4096);
+    let opts = DriverOptions {
+        configure_compass: false,
+        ..DriverOptions::default()
+    };
+    let dev = spawn_drivers(
+        Once::new("test:gps", g_drv),
+        Once::new("test:compass", c_drv),
+        Once::new("test:roboteq", m_drv),
+        opts,
+    );
+    let good = "$GPGGA,030719.000,3747.0873,S,17518.8938,E,1,08,1.1,59.9,M,23.7,M,,0000*7D\r\n";
+    let bad = "$GPGGA,030719.000,3747.0873,S,17518.8938,E,1,08,1.1,59.9,M,23.7,M,,0000*7E\r\n";
+    let gsv = "$GPGSV,3,3,12,11,12,132,04,08,38,008,,02,35,348,,03,14,091,*73\r\n";
+    let text = format!("{good}{bad}{gsv}{bad}{good}");
+    g_far.write_all(text.as_bytes()).await.unwrap();
+    g_far.flush().await.unwrap();
+    let deadline = tokio::time::Instant::now() + T;
+    let stats = loop {
+        let [(name, s), _] = dev.decode_stats();
+        assert_eq!(name, "GPS");
+        if s.messages + s.rejected >= 5 || tokio::time::Instant::now() > deadline {
+            break s;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    };
+    assert_eq!((stats.messages, stats.rejected), (2, 3), "{stats:?}");
+    assert_eq!(
+        stats
+            .by_reason
+            .get("checksum mismatch: computed N, sentence says N"),
+        Some(&2),
+        "{stats:?}"
+    );
+    assert_eq!(stats.by_reason.get("unsupported sentence GSV"), Some(&1));
+    assert_eq!(
+        stats.to_string(),
+        "2 decoded, 3 refused (2 checksum mismatch: computed N, sentence says N, 1 unsupported sentence GSV)"
+    );
+}

@@ -9,6 +9,7 @@ use anyhow::Context as _;
 use crate::cli::{DecodeArgs, DecodeDevice};
 use tramline_bridge::devices::hmr3000::Hmr3000Decoder;
 use tramline_bridge::devices::nmea::{GpsMessage, NmeaDecoder};
+use tramline_bridge::devices::reason_kind;
 
 /// What one sentence was, for the counts: its type.
 fn gps_kind(m: &GpsMessage) -> &'static str {
@@ -19,25 +20,6 @@ fn gps_kind(m: &GpsMessage) -> &'static str {
         GpsMessage::Gst(_) => "GST",
         GpsMessage::Hdt(_) => "HDT",
     }
-}
-
-/// A refusal's reason with its numbers taken out, so that refusals of one kind count
-/// together ("checksum mismatch: computed 0xN, sentence says 0xN").
-fn reason(e: &impl Display) -> String {
-    let mut out = String::new();
-    let mut in_number = false;
-    for c in e.to_string().chars() {
-        if c.is_ascii_digit() {
-            if !in_number {
-                out.push('N');
-            }
-            in_number = true;
-        } else {
-            in_number = false;
-            out.push(c);
-        }
-    }
-    out
 }
 
 #[derive(Default)]
@@ -72,10 +54,7 @@ impl Counts {
                             tramline_bridge::input::printable(&e.to_string())
                         )?;
                     }
-                    *self
-                        .refused
-                        .entry(tramline_bridge::input::printable(&reason(&e)))
-                        .or_default() += 1;
+                    *self.refused.entry(reason_kind(&e.to_string())).or_default() += 1;
                 }
             }
         }

@@ -691,6 +691,10 @@ async fn run(
                     tracing::warn!("{n}");
                 }
             }
+            // What the devices sent that their drivers refused, by reason.
+            for (device, stats) in dev.decode_stats() {
+                eprintln!("tramline run: {device} lines: {stats}");
+            }
         }
     }
     // The writes still queued finish, and what they promised goes out before the links close.

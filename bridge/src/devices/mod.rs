@@ -32,7 +32,8 @@ pub mod wired;
 
 pub use sources::{CompassSource, DeviceError, Devices, GpsSource, MotorSink};
 
-/// Counts a decoder keeps: lines accepted, lines refused, and the last reason.
+/// Counts a decoder keeps: lines accepted, lines refused (in all and by reason), and the last
+/// reason.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct DecodeStats {
     /// Messages decoded.
@@ -41,6 +42,43 @@ pub struct DecodeStats {
     pub rejected: u64,
     /// Why the last refusal happened.
     pub last_error: Option<String>,
+    /// Refusals by reason, the reason's numbers folded ([`reason_kind`]) so that one kind
+    /// counts together. Bounded: past [`MAX_REASONS`] kinds the rest count as "other".
+    pub by_reason: std::collections::BTreeMap<String, u64>,
+}
+
+/// The most refusal kinds [`DecodeStats::by_reason`] keeps apart.
+pub const MAX_REASONS: usize = 32;
+
+/// A refusal's text with every number (a run that starts with a digit, hex included: `36`,
+/// `0x7d`) written `N` and control characters escaped ("checksum mismatch: computed N,
+/// sentence says N"): the kind of the refusal.
+pub fn reason_kind(text: &str) -> String {
+    let mut out = String::new();
+    let mut in_number = false;
+    for c in text.chars() {
+        if in_number && c.is_ascii_alphanumeric() {
+            continue;
+        }
+        in_number = c.is_ascii_digit();
+        out.push(if in_number { 'N' } else { c });
+    }
+    crate::input::printable(&out)
+}
+
+impl std::fmt::Display for DecodeStats {
+    /// "1234 decoded, 5 refused (3 checksum mismatch: computed N, sentence says N, 2 unsupported
+    /// sentence GSV)".
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} decoded, {} refused", self.messages, self.rejected)?;
+        if !self.by_reason.is_empty() {
+            let mut v: Vec<_> = self.by_reason.iter().collect();
+            v.sort_by(|a, b| b.1.cmp(a.1).then(a.0.cmp(b.0)));
+            let parts: Vec<String> = v.iter().map(|(k, n)| format!("{n} {k}")).collect();
+            write!(f, " ({})", parts.join(", "))?;
+        }
+        Ok(())
+    }
 }
 
 impl DecodeStats {
@@ -50,7 +88,13 @@ impl DecodeStats {
             Ok(_) => self.messages += 1,
             Err(e) => {
                 self.rejected += 1;
-                self.last_error = Some(e.to_string());
+                let text = e.to_string();
+                let mut kind = reason_kind(&text);
+                if !self.by_reason.contains_key(&kind) && self.by_reason.len() >= MAX_REASONS {
+                    kind = "other".into();
+                }
+                *self.by_reason.entry(kind).or_default() += 1;
+                self.last_error = Some(text);
             }
         }
     }

@@ -36,7 +36,7 @@ use super::driver::roboteq::{
     MotorCommand, MotorEvent, RoboteqConfig, RoboteqDriver, RoboteqStatus,
 };
 use super::driver::{Backoff, Connector, LinkEvent, ShutdownTrigger, shutdown_pair};
-use super::{CompassSource, DeviceError, GpsSource, MotorSink};
+use super::{CompassSource, DecodeStats, DeviceError, GpsSource, MotorSink};
 
 const EVENT_QUEUE: usize = 64;
 
@@ -240,6 +240,8 @@ pub struct DriverDevices {
     motor_events: mpsc::Receiver<MotorEvent>,
     commands: watch::Sender<MotorCommand>,
     status: watch::Receiver<RoboteqStatus>,
+    /// The GPS and compass decoders' counts, as their drivers publish them.
+    decode: [watch::Receiver<DecodeStats>; 2],
     fix: Option<GpsFix>,
     /// A GGA came (with or without a position) since the last `take_fix`.
     gps_seen: bool,
@@ -268,10 +270,10 @@ where
     let (trigger, shutdown) = shutdown_pair();
     let mut tasks = JoinSet::new();
     let (gps_tx, gps_rx) = mpsc::channel(EVENT_QUEUE);
-    let (gps_driver, _) = GpsDriver::new(gps_tx, opts.backoff);
+    let (gps_driver, gps_stats) = GpsDriver::new(gps_tx, opts.backoff);
     tasks.spawn(gps_driver.run(gps, shutdown.clone()));
     let (compass_tx, compass_rx) = mpsc::channel(EVENT_QUEUE);
-    let (mut compass_driver, _) = CompassDriver::new(compass_tx, opts.backoff);
+    let (mut compass_driver, compass_stats) = CompassDriver::new(compass_tx, opts.backoff);
     if !opts.configure_compass {
         compass_driver = compass_driver.without_configuration();
     }
@@ -286,6 +288,7 @@ where
         motor_events: motor_rx,
         commands: cmd_tx,
         status,
+        decode: [gps_stats, compass_stats],
         fix: None,
         gps_seen: false,
         heading: None,
@@ -427,6 +430,15 @@ impl DriverDevices {
     pub fn take_notices(&mut self) -> Vec<Notice> {
         self.drain();
         std::mem::take(&mut self.track.notices)
+    }
+
+    /// What the GPS's and the compass's decoders accepted and refused so far, by reason:
+    /// `[("GPS", …), ("Compass", …)]`.
+    pub fn decode_stats(&self) -> [(&'static str, DecodeStats); 2] {
+        [
+            ("GPS", self.decode[0].borrow().clone()),
+            ("Compass", self.decode[1].borrow().clone()),
+        ]
     }
 
     /// The notes (link changes, motor failures) gathered since the last call.
