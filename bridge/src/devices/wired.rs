@@ -240,8 +240,8 @@ pub struct DriverDevices {
     motor_events: mpsc::Receiver<MotorEvent>,
     commands: watch::Sender<MotorCommand>,
     status: watch::Receiver<RoboteqStatus>,
-    /// The GPS and compass decoders' counts, as their drivers publish them.
-    decode: [watch::Receiver<DecodeStats>; 2],
+    /// The GPS and compass decoders' counts, as their drivers publish them (boxed, as `track`).
+    decode: Box<[watch::Receiver<DecodeStats>; 2]>,
     fix: Option<GpsFix>,
     /// A GGA came (with or without a position) since the last `take_fix`.
     gps_seen: bool,
@@ -288,7 +288,7 @@ where
         motor_events: motor_rx,
         commands: cmd_tx,
         status,
-        decode: [gps_stats, compass_stats],
+        decode: Box::new([gps_stats, compass_stats]),
         fix: None,
         gps_seen: false,
         heading: None,
