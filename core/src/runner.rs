@@ -1074,35 +1074,35 @@ impl MissionRunner {
         None
     }
 
+    /// The item DO_JUMP `item` names (param1), when it is one of the mission's other than
+    /// home and itself.
+    fn jump_destination(&self, item: &Item) -> Option<u16> {
+        let target = item.params[0];
+        let valid = target.is_finite()
+            && target >= 1.0
+            && (target as usize) < self.items.len()
+            && target.fract() == 0.0
+            && target as u16 != item.seq;
+        valid.then_some(target as u16)
+    }
+
     /// Where DO_JUMP `item` goes with the counts `jumps`: `None` once it has jumped its
     /// repeat count (or its target is not an item).
     fn jump_target(&self, item: &Item, jumps: &[u16]) -> Option<u16> {
-        let target = item.params[0];
-        let n = self.items.len();
-        let valid = target.is_finite()
-            && target >= 1.0
-            && (target as usize) < n
-            && target.fract() == 0.0
-            && target as u16 != item.seq;
-        if !valid {
-            return None;
-        }
+        let target = self.jump_destination(item)?;
         let repeat = item.params[1];
         let times = jumps.get(usize::from(item.seq)).copied().unwrap_or(0);
-        (repeat < 0.0 || f32::from(times) < repeat).then_some(target as u16)
+        (repeat < 0.0 || f32::from(times) < repeat).then_some(target)
     }
 
     /// DO_JUMP item `seq`, the current item: jumps (counted) or goes on past it.
     fn jump(&mut self, seq: u16, item: &Item, events: &mut Vec<RunnerEvent>) {
-        let target = item.params[0];
         let n = self.items.len();
-        let valid = target.is_finite()
-            && target >= 1.0
-            && (target as usize) < n
-            && target.fract() == 0.0
-            && target as u16 != seq;
-        if !valid {
-            events.push(RunnerEvent::BadJump { seq, target });
+        if self.jump_destination(item).is_none() {
+            events.push(RunnerEvent::BadJump {
+                seq,
+                target: item.params[0],
+            });
             self.current = self.current.saturating_add(1);
             return;
         }

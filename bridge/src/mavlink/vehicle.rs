@@ -1771,8 +1771,10 @@ impl Vehicle {
             }
             _ => GpsFixType::GPS_FIX_TYPE_NO_FIX,
         };
-        let hacc_mm = f.sigma_m.map_or(0, |s| (s * 1000.0).clamp(0.0, 4e9) as u32);
-        let hacc_mm = if fresh { hacc_mm } else { 0 };
+        let hacc_mm = f
+            .sigma_m
+            .filter(|_| fresh)
+            .map_or(0, |s| (s * 1000.0).clamp(0.0, 4e9) as u32);
         Some(MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
             // The fix's own time: its age shows against the vehicle's clock.
             time_usec: (at * 1e6) as u64,

@@ -83,6 +83,23 @@ fn events(outs: &[RunnerOutput]) -> Vec<(f64, RunnerEvent)> {
         .collect()
 }
 
+/// The time item `seq` was first reached.
+fn reached_at(outs: &[RunnerOutput], seq: u16) -> f64 {
+    events(outs)
+        .into_iter()
+        .find(|(_, e)| *e == RunnerEvent::Reached { seq })
+        .unwrap()
+        .0
+}
+
+/// The first step after `t_s` with the wheels turning.
+fn moving_after(outs: &[RunnerOutput], t_s: f64) -> f64 {
+    outs.iter()
+        .find(|o| o.time_s > t_s && !stopped(o))
+        .unwrap()
+        .time_s
+}
+
 fn reached(outs: &[RunnerOutput]) -> Vec<u16> {
     events(outs)
         .into_iter()
@@ -153,11 +170,7 @@ fn condition_delay_holds_back_the_do_items_not_the_robot() {
     assert_eq!(items[2].command, CONDITION_DELAY);
     let (outs, poses) = fly(items, RunnerConfig::default(), 200.0);
     assert!(outs.last().unwrap().complete);
-    let t1 = events(&outs)
-        .into_iter()
-        .find(|(_, e)| *e == RunnerEvent::Reached { seq: 1 })
-        .unwrap()
-        .0;
+    let t1 = reached_at(&outs, 1);
     // The robot drives on past waypoint 1 at cruise speed …
     let fast = |o: &RunnerOutput| o.wheels.left_mps.max(o.wheels.right_mps);
     let just_after: Vec<_> = outs
@@ -214,17 +227,8 @@ fn loiter_time_holds_and_loiter_unlimited_holds_for_ever() {
     loiter[1].params[0] = 6.0;
     let (outs, _) = fly(loiter, RunnerConfig::default(), 200.0);
     assert!(outs.last().unwrap().complete);
-    let ev = events(&outs);
-    let t1 = ev
-        .iter()
-        .find(|(_, e)| *e == RunnerEvent::Reached { seq: 1 })
-        .unwrap()
-        .0;
-    let moving_again = outs
-        .iter()
-        .find(|o| o.time_s > t1 && !stopped(o))
-        .unwrap()
-        .time_s;
+    let t1 = reached_at(&outs, 1);
+    let moving_again = moving_after(&outs, t1);
     assert!((t1 + 6.0 - 1e-9..t1 + 6.3).contains(&moving_again));
 
     let mut unlimited = mission(&[(0.0, 4.0), (0.0, 8.0)], &[]);
@@ -246,16 +250,8 @@ fn nav_delay_stops_and_waits() {
     );
     let (outs, _) = fly(items, RunnerConfig::default(), 200.0);
     assert!(outs.last().unwrap().complete);
-    let t1 = events(&outs)
-        .into_iter()
-        .find(|(_, e)| *e == RunnerEvent::Reached { seq: 1 })
-        .unwrap()
-        .0;
-    let moving_again = outs
-        .iter()
-        .find(|o| o.time_s > t1 && !stopped(o))
-        .unwrap()
-        .time_s;
+    let t1 = reached_at(&outs, 1);
+    let moving_again = moving_after(&outs, t1);
     assert!((t1 + 5.0 - 1e-9..t1 + 5.3).contains(&moving_again));
     // A time of day cannot be kept: skipped by name.
     let items = mission(
