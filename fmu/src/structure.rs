@@ -17,9 +17,10 @@
 //!   independent variable. A known that is not listed is one the unknown does not depend on.
 //!
 //! So an output has three lists here: [`Structure::step`], the inputs it depends on directly at
-//! a communication point (its direct feedthrough); [`Structure::init`], the parameters its
-//! initial value is computed from besides those inputs (the initial value is the same
-//! function of the inputs at the start time); and [`Structure::run`], the parameters its value
+//! a communication point (its direct feedthrough); [`Structure::init`], the inputs and
+//! parameters its initial value is computed from (the first step's: it reads fewer knowns than
+//! later steps, for the filter is seeded by its first fix and heading and the robot first turns
+//! in place); and [`Structure::run`], the parameters its value
 //! at later communication points depends on through the model's internal states, which are
 //! not variables (FMI 3 lists them under `<Output>`). The start time is in none: the models'
 //! initial outputs do not depend on it (`fmu/tests/dependencies.rs` checks this).
@@ -59,7 +60,8 @@ pub struct Structure {
     pub output: &'static str,
     /// The inputs it depends on directly at a communication point.
     pub step: &'static [&'static str],
-    /// The parameters (and inputs) its initial value depends on besides [`Structure::step`].
+    /// The inputs and parameters its initial value depends on (in initialisation mode, the
+    /// first step's output).
     pub init: &'static [&'static str],
     /// The parameters its value at later communication points depends on (groups of them).
     pub run: &'static [&'static [&'static str]],
@@ -117,9 +119,6 @@ const LEG: &[&str] = &[
     "line_end_lon_deg",
     "line_number",
 ];
-/// What sets the controller's local frame when it is built: the mission's home, or the leg's
-/// start.
-const FRAME_AT_START: &[&str] = &["line_start_lat_deg", "line_start_lon_deg", "mission_file"];
 const LEG_START: &[&str] = &["line_start_lat_deg", "line_start_lon_deg"];
 const LEG_END: &[&str] = &["line_end_lat_deg", "line_end_lon_deg"];
 /// The sensors and the leg's end (the distance to the target, the target from the origin).
@@ -134,8 +133,37 @@ const SENSORS_AND_LEG_END: &[&str] = &[
     "line_end_lat_deg",
     "line_end_lon_deg",
 ];
-/// What the controller makes of the compass reading at the first step.
-const CALIBRATION: &[&str] = &[
+
+// What the first step reads: the initial unknowns' knowns. The first step seeds the filter
+// with the first fix and the first calibrated heading, so the estimate is the fix and that
+// heading; the noise figures shape only its covariance, except that a seed whose standard
+// deviation is above the filter's limit (50 m) is refused as diverged, and a position outside
+// ±90°/±180° is refused as invalid. The compass warning only widens the heading's variance and
+// keeps the reading from the bias learner; the learnt bias and the lag (yaw rate × delay) are
+// zero at the first step. The timeouts cannot expire then. The first step's command is the
+// turn in place towards the target, the facing check that ends it, or an arrival; the
+// paper's band, ratio, reorientation and cruise speed are read only once the robot drives.
+
+/// The first estimate exists: a fix the filter takes as its seed, and a valid heading.
+const INIT_ESTIMATE: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+];
+/// The first estimate's heading: the compass reading calibrated.
+const INIT_HEADING: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "compass_heading_deg",
     "compass_offset_deg",
     "compass_deviation_a_deg",
     "compass_deviation_b_deg",
@@ -143,20 +171,45 @@ const CALIBRATION: &[&str] = &[
     "compass_deviation_d_deg",
     "compass_deviation_e_deg",
     "calibration",
-    "guidance",
+];
+/// The calibrated compass reading, with or without an estimate.
+const INIT_CALIBRATED: &[&str] = &[
+    "compass_heading_deg",
+    "compass_valid",
+    "compass_offset_deg",
+    "compass_deviation_a_deg",
+    "compass_deviation_b_deg",
+    "compass_deviation_c_deg",
+    "compass_deviation_d_deg",
+    "compass_deviation_e_deg",
+    "calibration",
+];
+/// The first estimate against the first leg (the leg's start is the local frame's origin in
+/// one-leg mode; in `mission_file` mode the legs are the plan's).
+const INIT_TRACK: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "line_start_lat_deg",
+    "line_start_lon_deg",
+    "line_end_lat_deg",
+    "line_end_lon_deg",
     "mission_file",
 ];
-/// What the first step's command is computed from: the calibrated heading, the law's turn in
-/// place and its end, the arrival check and the wheel geometry (the drive law's band, ratio,
-/// reorientation and cruise speed are not read at the first step, which turns in place; the
-/// filter's noise figures do not move the first estimate, which is the first fix and heading;
-/// the timeouts cannot expire at the first step).
-const FIRST_COMMAND: &[&str] = &[
-    "arrival_radius_m",
-    "turn_rate_dps",
-    "facing_tolerance_deg",
-    "track_width_m",
-    "max_wheel_speed_mps",
+/// The heading error to the first leg: the law's own definition of it.
+const INIT_HEADING_ERROR: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "compass_heading_deg",
     "compass_offset_deg",
     "compass_deviation_a_deg",
     "compass_deviation_b_deg",
@@ -164,8 +217,99 @@ const FIRST_COMMAND: &[&str] = &[
     "compass_deviation_d_deg",
     "compass_deviation_e_deg",
     "calibration",
-    "guidance",
+    "line_start_lat_deg",
+    "line_start_lon_deg",
+    "line_end_lat_deg",
+    "line_end_lon_deg",
     "mission_file",
+    "guidance",
+];
+/// An arrival at the first step: within the arrival radius of the target, or (line laws)
+/// past the leg's finish line.
+const INIT_ARRIVAL: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "line_start_lat_deg",
+    "line_start_lon_deg",
+    "line_end_lat_deg",
+    "line_end_lon_deg",
+    "mission_file",
+    "guidance",
+    "arrival_radius_m",
+];
+/// The first step's state: an arrival, the facing check or the turn.
+const INIT_STATE: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "compass_heading_deg",
+    "compass_offset_deg",
+    "compass_deviation_a_deg",
+    "compass_deviation_b_deg",
+    "compass_deviation_c_deg",
+    "compass_deviation_d_deg",
+    "compass_deviation_e_deg",
+    "calibration",
+    "line_start_lat_deg",
+    "line_start_lon_deg",
+    "line_end_lat_deg",
+    "line_end_lon_deg",
+    "mission_file",
+    "guidance",
+    "arrival_radius_m",
+    "facing_tolerance_deg",
+];
+/// The first step's command: the state's knowns and the turn's rate and wheel geometry.
+const INIT_COMMAND: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "compass_heading_deg",
+    "compass_offset_deg",
+    "compass_deviation_a_deg",
+    "compass_deviation_b_deg",
+    "compass_deviation_c_deg",
+    "compass_deviation_d_deg",
+    "compass_deviation_e_deg",
+    "calibration",
+    "line_start_lat_deg",
+    "line_start_lon_deg",
+    "line_end_lat_deg",
+    "line_end_lon_deg",
+    "mission_file",
+    "guidance",
+    "arrival_radius_m",
+    "facing_tolerance_deg",
+    "turn_rate_dps",
+    "track_width_m",
+    "max_wheel_speed_mps",
+];
+/// The mission's item after the first step: item 1, or the next one when the robot starts on
+/// it (`mission_file` mode; one-leg mode leaves these at their starts).
+const INIT_MISSION: &[&str] = &[
+    "gps_lat_deg",
+    "gps_lon_deg",
+    "gps_fix_quality",
+    "gps_reported_sigma_m",
+    "compass_valid",
+    "gps_sigma_m",
+    "use_receiver_sigma",
+    "mission_file",
+    "guidance",
+    "arrival_radius_m",
 ];
 /// Every parameter of the controller: its state (filter, sequencer, last command) is internal,
 /// and each parameter shapes it from the first step on.
@@ -213,13 +357,13 @@ const fn c(
 /// its inputs there (`controller::evaluate`): direct feedthrough. In `mission_file` mode the
 /// legs, the mission item and its end follow from the estimate, so from the sensors.
 pub const CONTROLLER: &[Structure] = &[
-    c("left_wheel_speed_mps", ALL_INPUTS, FIRST_COMMAND),
-    c("right_wheel_speed_mps", ALL_INPUTS, FIRST_COMMAND),
-    c("left_motor_cmd", ALL_INPUTS, FIRST_COMMAND),
-    c("right_motor_cmd", ALL_INPUTS, FIRST_COMMAND),
-    c("est_lat_deg", GPS_COMPASS, &["mission_file"]),
-    c("est_lon_deg", GPS_COMPASS, &["mission_file"]),
-    c("est_heading_deg", GPS_COMPASS, CALIBRATION),
+    c("left_wheel_speed_mps", ALL_INPUTS, INIT_COMMAND),
+    c("right_wheel_speed_mps", ALL_INPUTS, INIT_COMMAND),
+    c("left_motor_cmd", ALL_INPUTS, INIT_COMMAND),
+    c("right_motor_cmd", ALL_INPUTS, INIT_COMMAND),
+    c("est_lat_deg", GPS_COMPASS, INIT_ESTIMATE),
+    c("est_lon_deg", GPS_COMPASS, INIT_ESTIMATE),
+    c("est_heading_deg", GPS_COMPASS, INIT_HEADING),
     // The compass reading calibrated, less the learnt bias, plus the lag the estimated yaw
     // rate gives (line laws): the GPS moves it through the estimate.
     c(
@@ -232,27 +376,39 @@ pub const CONTROLLER: &[Structure] = &[
             "compass_heading_deg",
             "compass_valid",
         ],
-        CALIBRATION,
+        INIT_CALIBRATED,
     ),
-    c("heading_error_deg", SENSORS_AND_LEG_ENDS, CALIBRATION),
-    c("xte_m", SENSORS_AND_LEG_ENDS, &["mission_file"]),
+    c(
+        "heading_error_deg",
+        SENSORS_AND_LEG_ENDS,
+        INIT_HEADING_ERROR,
+    ),
+    c("xte_m", SENSORS_AND_LEG_ENDS, INIT_TRACK),
     // The leg's start sets the local frame when the controller is built (not later).
-    c("distance_to_target_m", SENSORS_AND_LEG_END, FRAME_AT_START),
-    c("state", ALL_INPUTS, FIRST_COMMAND),
-    c("fault", GPS_COMPASS, &[]),
-    c("arrived", ALL_INPUTS, FIRST_COMMAND),
+    c("distance_to_target_m", SENSORS_AND_LEG_END, INIT_TRACK),
+    c("state", ALL_INPUTS, INIT_STATE),
+    c("fault", GPS_COMPASS, INIT_ESTIMATE),
+    c("arrived", ALL_INPUTS, INIT_ARRIVAL),
     // The leg a step is driven on is chosen before the step reads the sensors (a reached
     // mission item starts the next leg at the next step): the legs' outputs follow the leg
-    // inputs only, and in `mission_file` mode the committed state.
+    // inputs only, and in `mission_file` mode the committed state. At the first step it is
+    // leg 1, from the origin of the local frame (the leg's start or the mission's home).
     c("leg_number", LEG, &["mission_file"]),
-    c("leg_line", LEG, &["mission_file"]),
-    // The leg's ends from the controller's origin, which a new leg does not move.
-    c("leg_start_east_m", LEG_START, &["mission_file"]),
-    c("leg_start_north_m", LEG_START, &["mission_file"]),
-    c("leg_end_east_m", LEG_END, FRAME_AT_START),
-    c("leg_end_north_m", LEG_END, FRAME_AT_START),
-    c("mission_item", GPS_COMPASS, &["mission_file"]),
-    c("mission_complete", GPS_COMPASS, &["mission_file"]),
+    c("leg_line", LEG, &["line_number", "mission_file"]),
+    c("leg_start_east_m", LEG_START, &[]),
+    c("leg_start_north_m", LEG_START, &[]),
+    c("leg_end_east_m", LEG_END, INIT_LEG_END),
+    c("leg_end_north_m", LEG_END, INIT_LEG_END),
+    c("mission_item", GPS_COMPASS, INIT_MISSION),
+    c("mission_complete", GPS_COMPASS, INIT_MISSION),
+];
+/// The first leg's end from the origin of the local frame.
+const INIT_LEG_END: &[&str] = &[
+    "line_start_lat_deg",
+    "line_start_lon_deg",
+    "line_end_lat_deg",
+    "line_end_lon_deg",
+    "mission_file",
 ];
 
 // The plant's parameters, in groups.
@@ -411,7 +567,7 @@ pub fn dependencies(model: Model, output: &Var, list: List) -> Vec<(&'static Var
                 (List::Fmi2Outputs | List::Fmi3Outputs, Causality::Input) => s.step.contains(n),
                 (List::Fmi3Outputs, Causality::Parameter) => s.run.iter().any(|g| g.contains(n)),
                 (List::InitialUnknowns, Causality::Parameter | Causality::Input) => {
-                    s.step.contains(n) || s.init.contains(n)
+                    s.init.contains(n)
                 }
                 (List::Fmi3Outputs, Causality::Independent) => s.time,
                 _ => false,

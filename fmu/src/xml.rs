@@ -336,16 +336,25 @@ FMI 2.0.4 section 2.2.8 and FMI 3.0 section 2.4.8 define the knowns of each list
 - The controller's outputs depend on its inputs directly (the autopilot step of the inputs at\n\
   that time): the wheel commands and state on every input, the estimate on the GPS and compass\n\
   inputs only, the legs' outputs on the `line_*` inputs only.\n\
+- The controller's initial outputs are its first step's, which reads fewer knowns than later\n\
+  steps: the filter is seeded with the first fix and calibrated heading (the noise figures and\n\
+  the compass warning shape only its covariance; a fix whose standard deviation is above the\n\
+  filter's 50 m limit, or outside ±90°/±180°, leaves it without an estimate), and the robot\n\
+  first turns in place, arrives or faces the target (the paper's band, ratio and cruise speed\n\
+  are read once it drives). The estimate's position depends on the fix only, its heading also\n\
+  on the compass and calibration, the command on those, the leg, the law, the arrival radius,\n\
+  the facing tolerance, the turn rate and the wheel geometry.\n\
 - FMI 2 `Outputs` list inputs only (the time is not listed: co-simulation without directional\n\
   derivatives); FMI 3 `Output` also lists the parameters and, for the controller, the time, which\n\
   FMI 3 counts as knowns at communication points. No initial output depends on the start time.\n\n\
 How it is checked: `fmu/tests/dependencies.rs` perturbs every input and parameter through the\n\
 FMI 2 C functions, before initialisation and at communication points of whole runs, and\n\
-requires that nothing moves that is not declared; for `Outputs` of both models and the plant's\n\
-`InitialUnknowns` every declared dependency must also show, or be listed with its reason (e.g.\n\
-it shows only at the step that reaches a leg's end). The controller's `InitialUnknowns` are\n\
-declared with its step inputs and the parameters the first step reads: sound, but some\n\
-(counted in the test) do not show in the scenarios tried. `fmu/tests/model_description.rs`\n\
+requires that nothing moves that is not declared and that every declared dependency shows,\n\
+for both lists of both models, or is listed with its reason (e.g. it shows only at the step\n\
+that reaches a leg's end). The controller's first step is searched over 300 seeded states\n\
+(every law, calibration, plan, fix and compass flag, legs and robot positions of all kinds)\n\
+plus the edges no search hits (the fix's validity and standard-deviation limits, the facing\n\
+tolerance's edge). `fmu/tests/model_description.rs`\n\
 reads the four descriptions with quick-xml and applies the standards' rules (causality,\n\
 variability and initial combinations, start values, unique value references, declared units,\n\
 the exact `Outputs` and `InitialUnknowns` sets in order, dependencies naming knowns only).\n\

@@ -13,9 +13,12 @@
 //!   at the same time, then the FMU state from before the perturbation restored.
 //!
 //! A dependency holds in some states only (a turn-in-place step does not read the drive law's
-//! band): the moved sets are united over scenarios chosen to show every declared dependency,
-//! and the union must equal the declaration. The few declared dependencies no scenario here
-//! shows are listed, each with the reason, in [`NOT_SHOWN`].
+//! band; a fix's standard deviation matters at the first step only above the filter's limit):
+//! the moved sets are united over scenarios that reach every branch (whole runs for `Outputs`;
+//! for the controller's `InitialUnknowns` a seeded search over 300 first steps plus the edges
+//! no search hits), and the union must equal the declaration, both ways, for both models. The
+//! few declared dependencies no scenario here shows are listed, each with the reason, in
+//! [`NOT_SHOWN`].
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -322,6 +325,8 @@ fn record(
 
 /// A scenario at initialisation: a base of knowns set on every fresh instance.
 type Base<'a> = &'a [(&'a str, Known)];
+/// An owned [`Base`].
+type Scenario = Vec<(&'static str, Known)>;
 
 /// The outputs in initialisation mode of a fresh instance with `base` and then `extra` set.
 fn initial_outputs(
@@ -343,11 +348,19 @@ fn initial_outputs(
 
 /// Every known of `model` perturbed at initialisation in scenario `base`.
 fn initial_moves(model: Model, base: Base, plan: &str, moved: &mut Moved) {
+    initial_moves_of(model, base, plan, &[], moved);
+}
+
+/// The knowns `only` (every known when empty) of `model` perturbed at initialisation in
+/// scenario `base`.
+fn initial_moves_of(model: Model, base: Base, plan: &str, only: &[&str], moved: &mut Moved) {
     let before = initial_outputs(model, base, None, 0.0).unwrap();
     let later = initial_outputs(model, base, None, 5.0).unwrap();
     record(moved, "time", &before, &later);
     for var in model.table() {
-        if !matches!(var.causality, Causality::Parameter | Causality::Input) {
+        if !matches!(var.causality, Causality::Parameter | Causality::Input)
+            || !(only.is_empty() || only.contains(&var.name))
+        {
             continue;
         }
         let mut f = Fmu2::new(model);
@@ -501,7 +514,15 @@ const NOT_SHOWN: &[(&str, &str, &str, &str)] = &[
     ("step", "leg_line", "line_end_lon_deg", SHORT_LEG),
     ("step", "leg_line", "line_start_lat_deg", SHORT_LEG),
     ("step", "leg_line", "line_start_lon_deg", SHORT_LEG),
+    // The first command turns at a rate the heading error sets; the leg's start is the local
+    // frame's origin, so it moves the bearing to the target by ~1e-7 of a degree per metre:
+    // the wheel speeds show it, the motor commands' 1/1000 of full scale does not.
+    ("init", "left_motor_cmd", "line_start_lat_deg", QUANTUM),
+    ("init", "left_motor_cmd", "line_start_lon_deg", QUANTUM),
+    ("init", "right_motor_cmd", "line_start_lat_deg", QUANTUM),
+    ("init", "right_motor_cmd", "line_start_lon_deg", QUANTUM),
 ];
+const QUANTUM: &str = "below the motor command's quantum";
 const ARRIVAL: &str =
     "decided at the step an end or item is reached, which no perturbation here falls on";
 const DIVERGED: &str = "only when the filter diverges and resets";
@@ -548,12 +569,6 @@ fn compare(
     unexplained
 }
 
-fn merge(into: &mut Moved, m: Moved) {
-    for (k, v) in m {
-        into.entry(k).or_default().extend(v);
-    }
-}
-
 /// Every known perturbed before initialisation, over scenarios that between them reach every
 /// branch of the first step: what moves the initial outputs is what `InitialUnknowns` declares.
 /// The start time moves nothing (it is declared nowhere).
@@ -579,47 +594,249 @@ fn the_initial_unknowns_move_with_the_declared_knowns_only() {
     );
 
     let mut moved = Moved::new();
-    for base in [
-        // Turning in place towards the leg's end.
-        vec![],
-        // Facing the end (calibrated heading 0): the turn ends; and just outside the facing
-        // tolerance.
-        vec![("compass_heading_deg", r(9.21))],
-        vec![("compass_heading_deg", r(10.41))],
-        // The five-coefficient calibration, and a line law.
-        vec![("calibration", i(2))],
-        vec![("guidance", i(3))],
-        // At the leg's end: arrived at once.
-        vec![("line_end_lat_deg", r(36.940_001))],
-        // No fix: no estimate.
-        vec![("gps_fix_quality", i(0))],
-        // The whole mission of a plan file.
-        vec![("mission_file", Known::Text(plan.clone()))],
-    ] {
-        let mut m = Moved::new();
-        initial_moves(Model::Controller, &base, &plan, &mut m);
-        merge(&mut moved, m);
+    let one = one_waypoint_file();
+    // A seeded search over the states the first step can meet (every law, calibration, plan,
+    // fix, compass flag, leg and robot position, and the parameters that shape the turn).
+    let mut rng = Lcg(17);
+    let mut searched = 0;
+    while searched < 300 {
+        let base = random_scenario(&mut rng, &plan, &one);
+        if initial_outputs_checked(Model::Controller, &base).is_none() {
+            continue; // a combination the FMU refuses (a paper's-law variable under a line law)
+        }
+        searched += 1;
+        initial_moves(Model::Controller, &base, &plan, &mut moved);
+    }
+    // The edges the search cannot hit: a fix outside ±90° or ±180° is refused (the frame's
+    // origin near it, so that its round trip stays exact), and a seed whose standard deviation
+    // is above the filter's 50 m limit is refused as diverged, with the robot off the line and
+    // at its end, and on a one-waypoint mission's waypoint, so that every output of the estimate shows it.
+    let m = 1.0 / 111_000.0;
+    let edges: [(Scenario, &[&str]); 5] = [
+        (
+            vec![
+                ("line_start_lat_deg", r(89.999_97)),
+                ("line_end_lat_deg", r(89.9999)),
+                ("gps_lat_deg", r(89.999_99)),
+            ],
+            &["gps_lat_deg"],
+        ),
+        (
+            vec![
+                ("line_start_lon_deg", r(179.999_97)),
+                ("line_end_lon_deg", r(179.9997)),
+                ("gps_lon_deg", r(179.999_99)),
+            ],
+            &["gps_lon_deg"],
+        ),
+        (
+            vec![
+                ("gps_lon_deg", r(30.84 + 1.0 * m)),
+                ("line_end_lat_deg", r(36.94 + 10.0 * m)),
+            ],
+            SIGMAS,
+        ),
+        (
+            vec![
+                ("gps_lat_deg", r(36.94 + 10.0 * m)),
+                ("line_end_lat_deg", r(36.94 + 10.0 * m)),
+            ],
+            SIGMAS,
+        ),
+        (
+            vec![
+                ("mission_file", Known::Text(one.clone())),
+                ("gps_lat_deg", r(36.940_003)),
+            ],
+            SIGMAS,
+        ),
+    ];
+    for (edge, only) in &edges {
+        for sigmas in [
+            vec![("gps_reported_sigma_m", r(49.99))],
+            vec![("gps_reported_sigma_m", r(60.0))],
+            vec![("gps_sigma_m", r(49.99))],
+        ] {
+            let base: Vec<_> = edge.iter().cloned().chain(sigmas).collect();
+            initial_moves_of(Model::Controller, &base, &plan, only, &mut moved);
+        }
+    }
+    // The facing check at its edge under each calibration: the heading error 0.01° inside and
+    // outside the tolerance, on either side, on a leg whose bearing (30°) makes every
+    // five-coefficient term large.
+    for calibration in [1, 2] {
+        let leg = [
+            (
+                "line_end_lat_deg",
+                r(36.94 + 10.0 * 30f64.to_radians().cos() * m),
+            ),
+            (
+                "line_end_lon_deg",
+                r(30.84 + 10.0 * 30f64.to_radians().sin() * m / 36.94f64.to_radians().cos()),
+            ),
+            ("calibration", i(calibration)),
+        ];
+        for error in [0.99, 1.01, -0.99, -1.01] {
+            let mut base: Vec<_> = leg.to_vec();
+            base.push((
+                "compass_heading_deg",
+                r(raw_heading_for_error(&base, error)),
+            ));
+            initial_moves(Model::Controller, &base, &plan, &mut moved);
+        }
     }
     assert!(moved.values().all(|k| !k.contains("time")), "{moved:?}");
-    // The controller's initial unknowns are declared with its outputs' step inputs and the
-    // parameters the first step reads: sound (nothing undeclared moves), not yet exact. The
-    // first step reads some of them only in states these scenarios do not reach (the first
-    // estimate is the first fix and heading, so the noise figures and the warning flag do not
-    // move it; the turn in place reads the calibrated heading's sign only). They are counted
-    // here so that a change shows.
-    let unshown = compare(
+    compare(
         "init",
         Model::Controller,
         &moved,
         &declared(Model::Controller).1,
-        false,
+        true,
     );
-    eprintln!(
-        "controller InitialUnknowns: {} declared dependencies not shown by these scenarios:\n{}",
-        unshown.len(),
-        unshown.join("\n")
-    );
-    assert_eq!(unshown.len(), 144);
+}
+
+/// The variables that set the first fix's standard deviation.
+const SIGMAS: &[&str] = &["gps_reported_sigma_m", "gps_sigma_m", "use_receiver_sigma"];
+
+/// A small seeded generator (the scenarios only need to be spread and repeatable).
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn pick<T: Copy>(&mut self, xs: &[T]) -> T {
+        xs[((self.next() * xs.len() as f64) as usize).min(xs.len() - 1)]
+    }
+
+    fn chance(&mut self, p: f64) -> bool {
+        self.next() < p
+    }
+}
+
+/// One state the first step may meet: a law, a calibration, a plan or a leg of 0.2–40 m in any
+/// direction, the robot on, beside or beyond it, a fix of any quality, a compass flagged or not.
+fn random_scenario(rng: &mut Lcg, plan: &str, one: &str) -> Scenario {
+    let m = 1.0 / 111_000.0;
+    let mut base = vec![
+        ("guidance", i(rng.pick(&[0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8]))),
+        ("calibration", i(rng.pick(&[0, 1, 1, 2]))),
+    ];
+    if rng.chance(0.25) {
+        base.push(("mission_file", Known::Text(plan.to_string())));
+    } else if rng.chance(0.15) {
+        base.push(("mission_file", Known::Text(one.to_string())));
+    }
+    base.push(("compass_heading_deg", r(rng.next() * 360.0)));
+    let d = rng.pick(&[0.2, 0.6, 1.0, 1.5, 3.0, 4.0, 10.0, 40.0]);
+    let b = rng.next() * std::f64::consts::TAU;
+    base.push(("line_end_lat_deg", r(36.94 + d * b.cos() * m)));
+    base.push(("line_end_lon_deg", r(30.84 + d * b.sin() * m / 0.8)));
+    if rng.chance(0.7) {
+        let spread = rng.pick(&[0.5, 2.0, 2.0 * d + 4.0]);
+        base.push(("gps_lat_deg", r(36.94 + (rng.next() - 0.5) * spread * m)));
+        base.push(("gps_lon_deg", r(30.84 + (rng.next() - 0.5) * spread * m)));
+    }
+    if rng.chance(0.4) {
+        base.push((
+            "line_start_lat_deg",
+            r(36.94 + (rng.next() - 0.5) * 4.0 * m),
+        ));
+        base.push((
+            "line_start_lon_deg",
+            r(30.84 + (rng.next() - 0.5) * 4.0 * m),
+        ));
+    }
+    let optional: [(&str, &[f64]); 5] = [
+        ("arrival_radius_m", &[0.3, 0.5, 1.0, 2.0]),
+        ("facing_tolerance_deg", &[1.0, 3.0, 10.0, 20.0]),
+        ("turn_rate_dps", &[5.0, 10.0, 30.0, 60.0]),
+        ("max_wheel_speed_mps", &[0.1, 0.2, 0.5, 1.0, 2.0]),
+        ("track_width_m", &[0.5, 1.0, 1.4, 2.5]),
+    ];
+    for (name, values) in optional {
+        if rng.chance(0.3) {
+            base.push((name, r(rng.pick(values))));
+        }
+    }
+    base.push(("gps_fix_quality", i(rng.pick(&[0, 1, 2, 4, 4, 4, 5]))));
+    base.push((
+        "compass_valid",
+        Known::Value(Value::Boolean(rng.chance(0.85))),
+    ));
+    base.push((
+        "compass_warning",
+        Known::Value(Value::Boolean(rng.chance(0.3))),
+    ));
+    base.push(("gps_reported_sigma_m", r(rng.pick(&[0.0, 0.02, 0.5]))));
+    if rng.chance(0.3) {
+        base.push(("line_number", i(rng.pick(&[0, 2, 7]))));
+    }
+    base
+}
+
+/// A mission of one waypoint 0.33 m north of its home (QGC WPL 110).
+fn one_waypoint_file() -> String {
+    let dir = std::env::temp_dir().join(format!("tramline-fmu-deps-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("one.waypoints");
+    std::fs::write(
+        &path,
+        "QGC WPL 110\n\
+         0\t1\t0\t16\t0\t0\t0\t0\t36.94\t30.84\t0\t1\n\
+         1\t0\t3\t16\t0\t0\t0\t0\t36.940003\t30.84\t0\t1\n",
+    )
+    .unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+/// The initial outputs of `base`, or `None` when the FMU refuses the combination.
+fn initial_outputs_checked(model: Model, base: Base) -> Option<BTreeMap<&'static str, Known>> {
+    let mut f = Fmu2::new(model);
+    if base.iter().any(|(n, v)| f.set(n, v) != 0) {
+        return None;
+    }
+    f.enter_init(0.0);
+    f.try_outputs()
+}
+
+/// The raw compass heading for which the controller's initial heading error in `base` is
+/// `error` degrees (bisection on the FMU's own `heading_error_deg`, which rises with the
+/// heading near the target's bearing).
+fn raw_heading_for_error(base: Base, error: f64) -> f64 {
+    let error_at = |h: f64| {
+        let with: Vec<_> = base
+            .iter()
+            .cloned()
+            .chain([("compass_heading_deg", r(h))])
+            .collect();
+        match initial_outputs(Model::Controller, &with, None, 0.0).unwrap()["heading_error_deg"] {
+            Known::Value(Value::Real(e)) => e,
+            ref k => panic!("{k:?}"),
+        }
+    };
+    // The raw heading that faces the target, then bisect around it.
+    let facing = {
+        let e0 = error_at(30.0);
+        30.0 - e0
+    };
+    let (mut lo, mut hi) = (facing - 5.0, facing + 5.0);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if error_at(mid) < error {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let h = 0.5 * (lo + hi);
+    assert!((error_at(h) - error).abs() < 1e-6, "{h}: {}", error_at(h));
+    h
 }
 
 /// Every input perturbed at a communication point, the time not advancing: what moves is what
