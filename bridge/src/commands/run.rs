@@ -715,6 +715,9 @@ async fn run(
                 Some(m) => {
                     let t = now(step);
                     recorder.mavlink_in(t.sim_s, &m.peer, &m.msg);
+                    if matches!(m.msg, dialect::MavMessage::FILE_TRANSFER_PROTOCOL(_)) {
+                        vehicle.set_ftp_waiting(router.bulk_waiting(m.peer.link));
+                    }
                     vehicle.handle(t, m.peer, &m.msg, &mut out);
                     recorder.events(&vehicle, t.sim_s);
                 }

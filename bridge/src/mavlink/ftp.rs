@@ -32,11 +32,23 @@ pub const PAYLOAD_LEN: usize = 251;
 /// The data bytes of one packet.
 pub const DATA_LEN: usize = 239;
 const HEADER_LEN: usize = PAYLOAD_LEN - DATA_LEN;
-/// The packets one burst-read request is answered with. ArduPilot sends up to 2000 from a
-/// worker thread that waits for the link; here a burst goes out at once through the link's
-/// queue (512 frames), so it is kept well under it, beside the telemetry. A client asks again
-/// from where a full burst ended (`burst_complete` on a full packet), as MAVProxy and QGC do.
-pub const BURST_PACKETS: usize = 64;
+/// The packets a burst-read request is answered with at first. ArduPilot sends up to 2000 from
+/// a worker thread that waits for the link; here a burst joins its link's paced backlog
+/// ([`super::link`]), and its length follows the link: each burst should be through it in
+/// about [`BURST_TARGET_S`], because pymavlink's and MAVProxy's clients give up on a transfer
+/// after 3.7 s without sending (`idle_detection_time`). The first burst of a session is this
+/// long (7.6 kB: 1.3 s at 57600 baud); the next ones are sized by the rate at which the
+/// client came back for more (`burst_complete` on a full packet, as MAVProxy and QGC ask),
+/// from [`MIN_BURST_PACKETS`] to [`MAX_BURST_PACKETS`].
+pub const BURST_PACKETS: usize = 32;
+/// The shortest burst (a link slower than 1.4 kB/s).
+pub const MIN_BURST_PACKETS: usize = 8;
+/// The longest burst (30 kB, the most a link's paced backlog holds twice).
+pub const MAX_BURST_PACKETS: usize = 128;
+/// The time a burst should take to cross its link.
+const BURST_TARGET_S: f64 = 1.5;
+/// A burst packet on the wire: the 251-byte payload and MAVLink 2's 12 bytes around it.
+const BURST_FRAME_BYTES: f64 = 263.0;
 /// Sessions open at once (ArduPilot's `AP_MAVLINK_FTP_MAX_SESSIONS`).
 const MAX_SESSIONS: usize = 5;
 /// A session idle this long may be taken by a new one (ArduPilot's `FTP_SESSION_TIMEOUT`).
@@ -240,12 +252,30 @@ struct LastReply {
     reply: Packet,
 }
 
+/// The last burst read answered, per client and session.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LastBurst {
+    client: Peer,
+    session: u8,
+    /// The request's sequence number.
+    seq: u16,
+    /// When it was answered, wall seconds.
+    at_s: f64,
+    /// The packets it was answered with (a continuation asks with seq + packets + 1).
+    packets: usize,
+    /// The length of this client's bursts from now on.
+    next_len: usize,
+}
+
 /// The server: its sessions and the directory the logs are read from.
 #[derive(Debug, Default)]
 pub struct FtpServer {
     logs: Option<PathBuf>,
     sessions: Vec<Session>,
     last: Vec<LastReply>,
+    bursts: Vec<LastBurst>,
+    /// Bulk frames still waiting for the link of the request being handled.
+    waiting: usize,
 }
 
 /// What a path names in the server's tree.
@@ -275,6 +305,15 @@ impl FtpServer {
             logs,
             ..Self::default()
         }
+    }
+
+    /// Tells the server how many of its frames still wait for the link the next request came
+    /// on (the link's paced backlog). A burst read repeated while frames wait is not answered
+    /// again: the client timed out (pymavlink and MAVProxy ask again after 0.5 s without a
+    /// packet, less than a slow radio may need to start delivering), the burst's packets are
+    /// on their way, and a second copy would only double what the radio has to carry.
+    pub fn set_waiting(&mut self, waiting: usize) {
+        self.waiting = waiting;
     }
 
     /// The replies to one request. `values` gives the parameters' current values, in the order
@@ -460,6 +499,46 @@ impl FtpServer {
     }
 
     fn burst(&mut self, now_s: f64, client: Peer, req: &Packet, first: Packet) -> Vec<Packet> {
+        let mine = |b: &LastBurst| b.client == client && b.session == req.session;
+        let last = self.bursts.iter().copied().find(|b| mine(b));
+        if last.is_some_and(|b| b.seq == req.seq) && self.waiting > 0 {
+            return Vec::new();
+        }
+        let len = match last {
+            // The client came back for more: its last burst crossed the link in that time.
+            Some(b) if usize::from(req.seq.wrapping_sub(b.seq)) == b.packets + 1 => {
+                let rate = b.packets as f64 * BURST_FRAME_BYTES / (now_s - b.at_s).max(1e-3);
+                ((rate * BURST_TARGET_S / BURST_FRAME_BYTES) as usize)
+                    .clamp(MIN_BURST_PACKETS, MAX_BURST_PACKETS)
+            }
+            Some(b) => b.next_len,
+            None => BURST_PACKETS,
+        };
+        let out = self.burst_of(now_s, client, req, first, len);
+        self.bursts.retain(|b| !mine(b));
+        self.bursts.push(LastBurst {
+            client,
+            session: req.session,
+            seq: req.seq,
+            at_s: now_s,
+            packets: out.len(),
+            next_len: len,
+        });
+        if self.bursts.len() > LAST_REPLIES {
+            self.bursts.remove(0);
+        }
+        out
+    }
+
+    /// A burst of at most `len` packets.
+    fn burst_of(
+        &mut self,
+        now_s: f64,
+        client: Peer,
+        req: &Packet,
+        first: Packet,
+        len: usize,
+    ) -> Vec<Packet> {
         let mut reply = first;
         let content = match self.session(now_s, client, req.session) {
             None => Err(err::INVALID_SESSION),
@@ -479,7 +558,7 @@ impl FtpServer {
         };
         let mut out = Vec::new();
         let mut offset = u64::from(req.offset);
-        for i in 0..BURST_PACKETS {
+        for i in 0..len {
             let bytes = match c.read(offset, max) {
                 Ok(b) => b,
                 Err(e) => {
@@ -494,7 +573,7 @@ impl FtpServer {
             let short = bytes.len() < max;
             reply.offset = u32::try_from(offset).unwrap_or(u32::MAX);
             reply.set_body(&bytes);
-            reply.burst_complete = short || i + 1 == BURST_PACKETS;
+            reply.burst_complete = short || i + 1 == len;
             offset += bytes.len() as u64;
             out.push(reply.clone());
             reply.seq = reply.seq.wrapping_add(1);

@@ -17,10 +17,18 @@
 //! (serial links by default, others with `--trusted-link`).
 //!
 //! Bad frames are skipped and counted; a burst the vehicle cannot keep up with is dropped at
-//! the bounded inbound queue rather than queued without limit. I/O errors end a TCP client or
+//! the bounded inbound queue rather than queued without limit. Bulk frames (MAVLink FTP, whose
+//! burst reads answer one request with up to 64 packets) are paced by the link itself: they
+//! wait in the link's own backlog and enter its queue only while fewer than
+//! [`BULK_IN_FLIGHT`] frames are waiting there, topped up by the link's task each time it has
+//! written a frame. So a download runs at the speed the link drains (a 57600-baud radio as a
+//! UDP socket), telemetry and answers pass it with at most that many bulk frames ahead of
+//! them, and nothing of the download is dropped. This is ArduPilot's behaviour
+//! (`GCS_FTP.cpp` sends a burst packet only when the channel has room for it); the `mavlink`
+//! crate has no send queue, so the pacing is written here. I/O errors end a TCP client or
 //! a serial port (tcpout reconnects); a UDP send to a peer that is not there is not an error.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::net::SocketAddr;
 use std::str::FromStr;
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
@@ -206,6 +214,12 @@ type Frame = Arc<Vec<u8>>;
 
 /// Frames waiting for a link beyond this many are dropped (a link that cannot keep up).
 const LINK_QUEUE: usize = 512;
+/// Bulk frames let into a link's queue at once: a few, so that a frame sent after them waits
+/// for at most this many (4 × 263 bytes: 0.18 s at 57600 baud).
+pub const BULK_IN_FLIGHT: usize = 4;
+/// Bulk messages a link's backlog holds (two of the longest bursts); more are dropped and
+/// counted.
+const BULK_BACKLOG: usize = 2 * super::ftp::MAX_BURST_PACKETS + 16;
 /// The vehicle's inbound queue (a flood is dropped here).
 pub const INBOUND_QUEUE: usize = 1024;
 
@@ -218,14 +232,21 @@ pub struct LinkStats {
     pub skipped: AtomicU64,
     /// Messages dropped because the vehicle's queue was full.
     pub dropped_in: AtomicU64,
-    /// Frames dropped because a link's queue was full.
+    /// Frames dropped because a link's queue (or bulk backlog) was full.
     pub dropped_out: AtomicU64,
+}
+
+/// True for the messages that are paced by their link rather than queued at once.
+fn is_bulk(msg: &MavMessage) -> bool {
+    matches!(msg, MavMessage::FILE_TRANSFER_PROTOCOL(_))
 }
 
 /// Hands the vehicle's messages to the links.
 #[derive(Debug, Default)]
 pub struct Router {
     links: Mutex<HashMap<LinkId, mpsc::Sender<Frame>>>,
+    /// Per link, the bulk messages waiting for room in its queue, in order.
+    bulk: Mutex<HashMap<LinkId, VecDeque<MavMessage>>>,
     next: AtomicU32,
     seq: AtomicU32,
     /// The counters.
@@ -258,6 +279,9 @@ impl Router {
         if let Ok(mut m) = self.links.lock() {
             m.remove(&id);
         }
+        if let Ok(mut b) = self.bulk.lock() {
+            b.remove(&id);
+        }
     }
 
     /// Queues a frame built by `build` (given the sequence number) for `link`.
@@ -266,10 +290,64 @@ impl Router {
         self.queue(Dest::Link(link), build(seq));
     }
 
-    /// Encodes `out` once and queues it for its link or for all.
+    /// Encodes `out` once and queues it for its link or for all; a bulk message for one link
+    /// joins that link's backlog instead (see the module documentation).
     pub fn send(&self, out: &Out) {
+        if let (Dest::Link(link), true) = (out.to, is_bulk(&out.msg)) {
+            let open = self.links.lock().is_ok_and(|m| m.contains_key(&link));
+            if !open {
+                return;
+            }
+            let kept = self.bulk.lock().is_ok_and(|mut b| {
+                let q = b.entry(link).or_default();
+                let room = q.len() < BULK_BACKLOG;
+                if room {
+                    q.push_back(out.msg.clone());
+                }
+                room
+            });
+            if !kept {
+                self.stats.dropped_out.fetch_add(1, Ordering::Relaxed);
+            }
+            self.pump(link);
+            return;
+        }
         let seq = self.seq.fetch_add(1, Ordering::Relaxed) as u8;
         self.queue(out.to, codec::encode(seq, &out.msg));
+    }
+
+    /// Lets `link`'s waiting bulk messages into its queue while fewer than [`BULK_IN_FLIGHT`]
+    /// frames wait there (the link's task calls this after each frame it writes). A message is
+    /// numbered when it enters the queue, so that the sequence numbers a ground station sees
+    /// stay in order.
+    pub fn pump(&self, link: LinkId) {
+        let Some(tx) = self.links.lock().ok().and_then(|m| m.get(&link).cloned()) else {
+            return;
+        };
+        // The backlog stays locked while its messages are queued: the vehicle's task and the
+        // link's may pump at once, and the order must hold.
+        let Ok(mut bulk) = self.bulk.lock() else {
+            return;
+        };
+        let Some(waiting) = bulk.get_mut(&link) else {
+            return;
+        };
+        while tx.max_capacity() - tx.capacity() < BULK_IN_FLIGHT {
+            let Some(msg) = waiting.pop_front() else {
+                return;
+            };
+            let seq = self.seq.fetch_add(1, Ordering::Relaxed) as u8;
+            self.queue(Dest::Link(link), codec::encode(seq, &msg));
+        }
+    }
+
+    /// Bulk messages waiting in `link`'s backlog.
+    pub fn bulk_waiting(&self, link: LinkId) -> usize {
+        self.bulk
+            .lock()
+            .ok()
+            .and_then(|b| b.get(&link).map(VecDeque::len))
+            .unwrap_or(0)
     }
 
     /// Queues an unsigned frame; with a key, each link gets its own copy signed with its link
@@ -595,6 +673,7 @@ async fn udp_task(sock: UdpSocket, target: Option<SocketAddr>, ctx: LinkCtx, nam
                     // A peer that is not there yet is not an error.
                     let _ = sock.send_to(&f, p).await;
                 }
+                ctx.router.pump(id);
             }
         }
     }
@@ -673,8 +752,30 @@ async fn tcp_out(addr: String, ctx: LinkCtx, name: String) {
     }
 }
 
+/// What a byte stream's kernel side may hold of paced frames before more are let in: about
+/// 0.2 s at 57600 baud. Without this a serial port's kernel buffer (a pty holds 20 kB, a
+/// USB adapter several) would become the queue the telemetry waits in.
+const KERNEL_OUTQ_LOW: usize = 1024;
+
+nix::ioctl_read_bad!(
+    /// `ioctl(fd, TIOCOUTQ, &mut n)`: the bytes in the kernel's output queue of `fd`.
+    tiocoutq,
+    nix::libc::TIOCOUTQ,
+    nix::libc::c_int
+);
+
+/// Bytes the kernel still holds to send on `fd`: a tty's output queue, a TCP socket's unsent
+/// bytes (`SIOCOUTQ` is the same request on Linux). `None` when it cannot tell.
+fn kernel_outq(fd: std::os::fd::RawFd) -> Option<usize> {
+    let mut n: nix::libc::c_int = 0;
+    // SAFETY: TIOCOUTQ writes one int through the pointer, which outlives the call; `fd` is
+    // the session's open descriptor.
+    unsafe { tiocoutq(fd, &raw mut n) }.ok()?;
+    usize::try_from(n).ok()
+}
+
 /// One byte stream (a TCP client, a serial port): frames in, frames out, until EOF or an I/O
-/// error.
+/// error. Paced frames are let in as the kernel's side drains ([`KERNEL_OUTQ_LOW`]).
 async fn stream_session<S>(
     s: S,
     id: LinkId,
@@ -682,11 +783,22 @@ async fn stream_session<S>(
     ctx: LinkCtx,
 ) -> std::io::Result<()>
 where
-    S: AsyncRead + AsyncWrite + Send + 'static,
+    S: AsyncRead + AsyncWrite + std::os::fd::AsRawFd + Send + 'static,
 {
+    let fd = s.as_raw_fd();
     let (r, mut w) = tokio::io::split(s);
     let mut reader = AsyncMavlinkReader::new(r);
     let mut stats = DecodeStats::default();
+    // The kernel held too much to let paced frames in after the last write: look again soon.
+    let mut draining = false;
+    let pump = |draining: &mut bool| {
+        if kernel_outq(fd).is_none_or(|n| n <= KERNEL_OUTQ_LOW) {
+            ctx.router.pump(id);
+            *draining = false;
+        } else {
+            *draining = ctx.router.bulk_waiting(id) > 0;
+        }
+    };
     loop {
         tokio::select! {
             m = reader.read_any_raw_message::<MavMessage>() => match m {
@@ -704,6 +816,10 @@ where
             f = rx.recv() => {
                 let Some(f) = f else { return Ok(()) };
                 w.write_all(&f).await?;
+                pump(&mut draining);
+            }
+            () = tokio::time::sleep(Duration::from_millis(10)), if draining => {
+                pump(&mut draining);
             }
         }
     }
@@ -759,5 +875,98 @@ mod tests {
             "{e}"
         );
         assert!(trusted_links(&specs, &t, &t).is_err());
+    }
+
+    fn ftp_out(link: LinkId, n: u16) -> Out {
+        use crate::mavlink::dialect::FILE_TRANSFER_PROTOCOL_DATA;
+        let mut payload = [0u8; 251];
+        payload[..2].copy_from_slice(&n.to_le_bytes());
+        Out {
+            to: Dest::Link(link),
+            msg: MavMessage::FILE_TRANSFER_PROTOCOL(FILE_TRANSFER_PROTOCOL_DATA {
+                target_network: 0,
+                target_system: 255,
+                target_component: 190,
+                payload,
+            }),
+        }
+    }
+
+    /// What a frame is: an FTP packet's number, or None for another message; and its seq.
+    fn what(frame: &[u8]) -> (Option<u16>, u8) {
+        let mut stats = DecodeStats::default();
+        let raw = codec::raw_frames(frame, &mut stats);
+        assert_eq!(raw.len(), 1);
+        match codec::decode_raw(&raw[0], &mut stats) {
+            Some(Decoded::Msg(h, MavMessage::FILE_TRANSFER_PROTOCOL(f))) => (
+                Some(u16::from_le_bytes([f.payload[0], f.payload[1]])),
+                h.sequence,
+            ),
+            Some(Decoded::Msg(h, _)) => (None, h.sequence),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    /// A burst is paced by the link: four frames in its queue at a time, the rest waiting in
+    /// its backlog; a message sent meanwhile passes the backlog; the link's task, writing one
+    /// frame after another, gets every packet in order, numbered in order, nothing dropped.
+    #[test]
+    fn a_burst_waits_for_its_link_and_loses_nothing() {
+        let router = Router::default();
+        let (link, mut rx) = router.register();
+        for n in 0..100 {
+            router.send(&ftp_out(link, n));
+        }
+        assert_eq!(rx.len(), BULK_IN_FLIGHT);
+        assert_eq!(router.bulk_waiting(link), 100 - BULK_IN_FLIGHT);
+        router.send(&Out {
+            to: Dest::Link(link),
+            msg: MavMessage::HEARTBEAT(crate::mavlink::dialect::HEARTBEAT_DATA::default()),
+        });
+        assert_eq!(rx.len(), BULK_IN_FLIGHT + 1);
+        let mut got = Vec::new();
+        let mut seqs = Vec::new();
+        while let Ok(f) = rx.try_recv() {
+            // The link's task: write the frame, then let more in.
+            let (n, seq) = what(&f);
+            got.push(n);
+            seqs.push(seq);
+            router.pump(link);
+            assert!(rx.len() <= BULK_IN_FLIGHT + 1);
+        }
+        let heartbeat = got.iter().position(Option::is_none).unwrap();
+        assert_eq!(
+            heartbeat, BULK_IN_FLIGHT,
+            "it waited behind the frames already queued"
+        );
+        let ftp: Vec<u16> = got.iter().flatten().copied().collect();
+        assert_eq!(ftp, (0..100).collect::<Vec<_>>());
+        // Numbered as they entered the queue: one step each, the heartbeat's included.
+        assert!(
+            seqs.windows(2).all(|w| w[1] == w[0].wrapping_add(1)),
+            "{seqs:?}"
+        );
+        assert_eq!(router.stats.dropped_out.load(Ordering::Relaxed), 0);
+        assert_eq!(router.bulk_waiting(link), 0);
+    }
+
+    /// A backlog is bounded (a client that asks without reading cannot grow it): what does
+    /// not fit is dropped and counted; a link that leaves takes its backlog with it.
+    #[test]
+    fn a_backlog_is_bounded_and_leaves_with_its_link() {
+        let router = Router::default();
+        let (link, rx) = router.register();
+        let n = BULK_IN_FLIGHT + BULK_BACKLOG + 10;
+        for k in 0..n {
+            router.send(&ftp_out(link, u16::try_from(k).unwrap()));
+        }
+        assert_eq!(rx.len(), BULK_IN_FLIGHT);
+        assert_eq!(router.bulk_waiting(link), BULK_BACKLOG);
+        assert_eq!(router.stats.dropped_out.load(Ordering::Relaxed), 10);
+        router.unregister(link);
+        assert_eq!(router.bulk_waiting(link), 0);
+        // An answer to it now (to a request it sent before it left) is not kept.
+        router.send(&ftp_out(link, 0));
+        assert_eq!(router.bulk_waiting(link), 0);
     }
 }

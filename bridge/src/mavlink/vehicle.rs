@@ -321,6 +321,13 @@ impl Vehicle {
         self.ftp = super::ftp::FtpServer::new(dir);
     }
 
+    /// How many FTP frames still wait for the link of the next message (its paced backlog,
+    /// [`super::link::Router::bulk_waiting`]): a repeated burst read is not answered twice
+    /// while its packets are on their way.
+    pub fn set_ftp_waiting(&mut self, waiting: usize) {
+        self.ftp.set_waiting(waiting);
+    }
+
     /// What SYS_STATUS says of the flight log: `None` when there is none, `Some(healthy)`.
     pub fn set_logging(&mut self, logging: Option<bool>) {
         self.logging = logging;

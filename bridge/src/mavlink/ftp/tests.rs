@@ -220,6 +220,57 @@ fn a_long_file_comes_in_bursts_of_bounded_length() {
     assert!(fetch(&mut s, "logs/empty").is_empty());
 }
 
+/// A client that times out on a slow link asks for the same burst again (same sequence
+/// number): while the link still holds that burst's packets it gets nothing more, once the
+/// link is clear the burst again (it was lost), and a new request its own burst.
+#[test]
+fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("run-1.mcap"), vec![3; 40_000]).unwrap();
+    let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
+    ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
+    let first = ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
+    assert_eq!(first.len(), BURST_PACKETS);
+    s.set_waiting(20);
+    assert!(ask(&mut s, 0.5, 1, 1, op::BURST_READ_FILE, 0, &[]).is_empty());
+    // pymavlink resumes at what it has: the same request number, a later offset.
+    assert!(ask(&mut s, 1.0, 1, 1, op::BURST_READ_FILE, 2390, &[]).is_empty());
+    s.set_waiting(0);
+    let again = ask(&mut s, 1.5, 1, 1, op::BURST_READ_FILE, 2390, &[]);
+    assert_eq!((again.len(), again[0].offset), (BURST_PACKETS, 2390));
+    // The next burst while frames wait: a new request, answered.
+    s.set_waiting(20);
+    let next = ask(&mut s, 2.0, 34, 1, op::BURST_READ_FILE, 7648, &[]);
+    assert_eq!(next[0].seq, 35);
+}
+
+/// Bursts follow the link: the client's return for more says how fast the last one crossed
+/// it, and the next is as long as 1.5 s of that (8 to 128 packets).
+#[test]
+fn bursts_are_as_long_as_the_link_carries_in_a_second_and_a_half() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("run-1.mcap"), vec![3; 200_000]).unwrap();
+    // (seconds the client takes to come back, the next burst's length)
+    for (back_s, want) in [
+        (1.3, 36),
+        (0.05, MAX_BURST_PACKETS),
+        (10.0, MIN_BURST_PACKETS),
+    ] {
+        let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
+        ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
+        let first = ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
+        assert_eq!(first.len(), BURST_PACKETS);
+        let seq = 1 + BURST_PACKETS as u16 + 1;
+        let offset = (BURST_PACKETS * DATA_LEN) as u32;
+        let next = ask(&mut s, back_s, seq, 1, op::BURST_READ_FILE, offset, &[]);
+        assert_eq!(next.len(), want, "back after {back_s} s");
+        assert!(next.last().unwrap().burst_complete);
+        // A request that is no continuation (a gap re-read) keeps the length.
+        let gap = ask(&mut s, back_s + 5.0, 900, 1, op::BURST_READ_FILE, 0, &[]);
+        assert_eq!(gap.len(), want);
+    }
+}
+
 #[test]
 fn listings_show_the_tree_and_the_logs_with_sizes() {
     let dir = tempfile::tempdir().unwrap();
