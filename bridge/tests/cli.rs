@@ -434,12 +434,24 @@ fn bench_guidance_writes_every_layout_and_law() {
         serde_json::from_slice(&std::fs::read(dir.path().join("bench.json")).unwrap()).unwrap();
     for layout in ["south-north", "east-west", "diagonal"] {
         let laws = &bench["layouts"][layout];
-        for law in ["paper", "pure-pursuit", "stanley", "tramline"] {
+        for law in [
+            "paper",
+            "pure-pursuit",
+            "stanley",
+            "tramline",
+            "agopengps-stanley",
+            "agopengps-pure-pursuit",
+            "pythonrobotics-stanley",
+            "pythonrobotics-pure-pursuit",
+            "ardupilot-l1",
+        ] {
             let l = &laws[law];
             for k in [
                 "mean_xte_cm",
                 "p95_xte_cm",
                 "max_xte_cm",
+                "max_xte_smooth_cm",
+                "est_lateral_mean_cm",
                 "mean_of_means_cm",
                 "duration_s",
                 "ratio_to_paper",
@@ -448,6 +460,17 @@ fn bench_guidance_writes_every_layout_and_law() {
             }
             assert!(f(l, "mean_xte_cm") <= f(l, "p95_xte_cm"));
             assert!(f(l, "p95_xte_cm") <= f(l, "max_xte_cm"));
+            // The estimate is off the truth by some millimetres at least (RTK noise).
+            assert!(f(l, "est_lateral_mean_cm") > 0.1, "{layout} {law}");
+            assert_eq!(l["completed"], l["trials"], "{layout} {law}");
+            // Every line law's gains by name; the paper's law has none to tune.
+            let gains = l["gains"].as_object().unwrap();
+            assert_eq!(
+                gains.is_empty(),
+                law == "paper",
+                "{layout} {law}: {gains:?}"
+            );
+            assert!(gains.values().all(|g| g.as_f64().unwrap().is_finite()));
         }
         assert_eq!(f(&laws["paper"], "ratio_to_paper"), 1.0);
         // The line follower's whole point: far less XTE than the paper's law.

@@ -68,7 +68,7 @@ fn the_text_report_sets_fitted_beside_true() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("8 of 8 headings covered"), "{text}");
-    assert!(text.contains("5-coefficient model δ(θ) = +6.5"), "{text}");
+    assert!(text.contains("5-coefficient model δ(θ) = +6.6"), "{text}");
     assert!(
         text.contains(
             "simulator's true  δ(θ) = +6.630 +0.062·sinθ -0.021·cosθ +1.065·sin2θ +2.547·cos2θ"

@@ -96,8 +96,11 @@ pub struct AutopilotConfig {
     pub gps_lever_forward_m: f64,
     /// Where the GPS antenna sits from the turning centre, metres to the right.
     pub gps_lever_right_m: f64,
-    /// A skid-steer robot turns slower than Eq. 2 says: the filter predicts the yaw rate as
-    /// `(v_L − v_R) / (track × factor)`. 1.0 (Eq. 2) in the paper's configuration. Measure it
+    /// A skid-steer robot turns slower than Eq. 2 says: it turns as if its track were
+    /// `track × factor` wide. The filter predicts the yaw rate as `(v_L − v_R) / (track ×
+    /// factor)`, and the laws ask for the wheel speeds of a yaw rate with the same effective
+    /// track, so that the robot turns at the rate a law asks for. 1.0 (Eq. 2) in the paper's
+    /// configuration. Measure it
     /// with a spin test: command an in-place turn and divide Eq. 2's rate by the compass's.
     /// [`AutopilotConfig::for_guidance`] uses 1.2 for the line-following laws, typical of a
     /// four-wheel skid-steer on soil (an assumption, and the simulator's own default).
@@ -105,6 +108,13 @@ pub struct AutopilotConfig {
     /// The online compass-bias learner ([`CompassBias`]): off in the paper's configuration,
     /// on for the line-following laws ([`AutopilotConfig::for_guidance`]).
     pub compass_bias: CompassBiasParams,
+}
+
+/// The drive as the robot turns: its track times the skid factor
+/// ([`AutopilotConfig::skid_factor`]). The filter's prediction and every law's wheel speeds use
+/// it, so that what a law asks for is what the filter expects and the robot does.
+fn effective_drive(config: &AutopilotConfig) -> Result<DiffDrive, AutopilotError> {
+    Ok(DiffDrive::new(config.track_width_m * config.skid_factor)?)
 }
 
 impl Default for AutopilotConfig {
@@ -398,7 +408,7 @@ impl Autopilot {
         let frame = EnuFrame::new(mission.start())?;
         let mut ap = Self {
             config,
-            drive: DiffDrive::new(config.track_width_m)?,
+            drive: effective_drive(&config)?,
             frame,
             legs: Vec::new(),
             sequencer: Sequencer::new(0),
@@ -423,7 +433,7 @@ impl Autopilot {
         let frame = EnuFrame::new(origin.validate()?)?;
         Ok(Self {
             config,
-            drive: DiffDrive::new(config.track_width_m)?,
+            drive: effective_drive(&config)?,
             frame,
             legs: Vec::new(),
             sequencer: Sequencer::new(0),
@@ -481,7 +491,7 @@ impl Autopilot {
     /// The configuration's first bad field; the autopilot is unchanged on error.
     pub fn set_config(&mut self, config: AutopilotConfig) -> Result<(), AutopilotError> {
         let config = config.validate()?;
-        let drive = DiffDrive::new(config.track_width_m)?;
+        let drive = effective_drive(&config)?;
         if config.filter != self.config.filter {
             self.filter = KalmanFilter::new(config.filter)?;
         }
@@ -596,8 +606,7 @@ impl Autopilot {
         self.last_time_s = Some(t);
 
         let mut diverged = false;
-        let mut commanded = self.drive.forward(self.last_command.speeds());
-        commanded.yaw_rate_dps /= self.config.skid_factor;
+        let commanded = self.drive.forward(self.last_command.speeds());
         if self.filter.predict(dt, commanded).is_err() {
             diverged = true;
         }

@@ -88,6 +88,9 @@ pub struct LawSummary {
     pub max_xte_cm: f64,
     /// Largest |XTE| on the smooth lines (the paper's 10–18), cm.
     pub max_xte_smooth_cm: f64,
+    /// Mean |lateral error of the estimate| (across the line, the estimate's position less the
+    /// true one) over the same samples, cm: the floor the law's mean |XTE| cannot go under.
+    pub est_lateral_mean_cm: f64,
     /// The paper's measure: mean over lines of the per-line mean |XTE|, averaged over seeds, cm.
     pub mean_of_means_cm: f64,
     /// Time to drive the field, seconds, averaged over seeds.
@@ -160,6 +163,7 @@ pub fn run_guidance(
     }
     let five = table1_calibration()?;
     let mut all: Vec<f64> = Vec::new();
+    let (mut lateral_sum, mut lateral_n) = (0.0_f64, 0usize);
     let (mut max_smooth, mut mom, mut dur, mut completed) = (0.0_f64, 0.0, 0.0, 0u32);
     for &seed in seeds {
         let mut cfg = trial_config(kind, layout, pattern, seed, five);
@@ -172,6 +176,8 @@ pub fn run_guidance(
         })?;
         for l in &r.lines {
             all.extend_from_slice(&l.abs_xte_cm);
+            lateral_sum += l.est_lateral_cm.iter().sum::<f64>();
+            lateral_n += l.est_lateral_cm.len();
             if l.terrain == Terrain::Smooth {
                 max_smooth = max_smooth.max(l.stats.max_xte_cm);
             }
@@ -193,6 +199,11 @@ pub fn run_guidance(
         p95_xte_cm: percentile(&all, 0.95),
         max_xte_cm: all.last().copied().unwrap_or(f64::NAN),
         max_xte_smooth_cm: max_smooth,
+        est_lateral_mean_cm: if lateral_n == 0 {
+            f64::NAN
+        } else {
+            lateral_sum / lateral_n as f64
+        },
         mean_of_means_cm: mom / n,
         duration_s: dur / n,
         ratio_to_paper: 1.0,

@@ -250,6 +250,10 @@ pub struct LineResult {
     /// the serialised form).
     #[serde(skip)]
     pub abs_xte_cm: Vec<f64>,
+    /// Every |lateral error of the estimate| (across the line, estimate less truth), cm, where
+    /// there was an estimate (a simulation; not in the serialised form).
+    #[serde(skip)]
+    pub est_lateral_cm: Vec<f64>,
 }
 
 /// The outcome of a trial.
@@ -349,6 +353,9 @@ pub struct LineTick {
     pub position: En,
     /// The GPS fix, when it was a measurement (the "as the GPS saw it" statistics).
     pub gps: Option<En>,
+    /// The estimate's position, when there is one and `position` is the truth (a simulation):
+    /// the estimate's own lateral error, the floor under the XTE.
+    pub estimate: Option<En>,
     /// The autopilot's state after the step.
     pub state: AutopilotState,
     /// The leg the step was driven on.
@@ -365,6 +372,7 @@ struct OpenLine {
     start_s: f64,
     truth: Vec<En>,
     gps: Vec<En>,
+    est_lateral_cm: Vec<f64>,
     start: En,
     end: En,
 }
@@ -422,6 +430,7 @@ impl LineBook {
                     start_s: t.time_s,
                     truth: Vec::with_capacity(512),
                     gps: Vec::with_capacity(512),
+                    est_lateral_cm: Vec::new(),
                     start: leg.start,
                     end: leg.end,
                 });
@@ -431,6 +440,13 @@ impl LineBook {
                 o.truth.push(t.position);
                 if let Some(g) = t.gps {
                     o.gps.push(g);
+                }
+                if let Some(e) = t.estimate {
+                    // Across the line: the estimate's XTE less the truth's.
+                    let across = |p| signed_xte_m(p, o.start, o.end);
+                    if let (Ok(a), Ok(b)) = (across(e), across(t.position)) {
+                        o.est_lateral_cm.push(100.0 * (a - b).abs());
+                    }
                 }
             }
         }
@@ -610,6 +626,7 @@ fn run(
                 time_s: t,
                 position: truth.position,
                 gps: gps.quality.is_measurement().then_some(gps_local),
+                estimate: out.autopilot.estimate.map(|e| e.position),
                 state: out.autopilot.state,
                 leg: out.leg,
                 fault: out.autopilot.fault.is_some(),
@@ -668,6 +685,7 @@ fn close_line(o: OpenLine, t: f64, terrain: Terrain) -> Result<LineResult, Trial
         })?;
     Ok(LineResult {
         abs_xte_cm,
+        est_lateral_cm: o.est_lateral_cm,
         line: o.line,
         stats,
         gps_stats,

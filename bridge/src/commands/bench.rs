@@ -2,7 +2,8 @@
 //! disturbances, on three layouts; the table and `bench.json`.
 //!
 //! `bench.json` is shaped `{"config": {…}, "layouts": {LAYOUT: {LAW: {"mean_xte_cm",
-//! "p95_xte_cm", "max_xte_cm", "mean_of_means_cm", "duration_s", "ratio_to_paper", …}}}}` with
+//! "p95_xte_cm", "max_xte_cm", "max_xte_smooth_cm", "est_lateral_mean_cm", "mean_of_means_cm",
+//! "duration_s", "ratio_to_paper", "completed", "trials", "gains"}}}}` with
 //! LAYOUT one of `south-north`, `east-west`, `diagonal` and LAW one of `paper`,
 //! `pure-pursuit`, `stanley`, `tramline` and the ported rivals `agopengps-stanley`,
 //! `agopengps-pure-pursuit`, `pythonrobotics-stanley`, `pythonrobotics-pure-pursuit`,
@@ -15,7 +16,7 @@ use std::io::IsTerminal;
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
-use tramline_core::compare::tune::{Tuned, tune, with_values};
+use tramline_core::compare::tune::{Tuned, tune, values, with_values};
 use tramline_core::compare::{LawSummary, Layout, run_guidance, run_law, set_ratios};
 use tramline_core::geo::LatLon;
 use tramline_core::guide::Guidance;
@@ -35,7 +36,7 @@ pub struct BenchReport {
     /// What was run.
     pub config: BenchConfig,
     /// Layout name → law name → figures, every law at its shipped defaults.
-    pub layouts: BTreeMap<&'static str, BTreeMap<&'static str, LawSummary>>,
+    pub layouts: BTreeMap<&'static str, BTreeMap<&'static str, LawEntry>>,
     /// With `--tune`: what tuning found per law, and the tuned laws' figures on the bench's
     /// seeds (layout → law → figures).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -52,7 +53,26 @@ pub struct TunedReport {
     /// Law name → the gains at the start and at the end, and the objective.
     pub laws: BTreeMap<&'static str, Tuned>,
     /// Layout name → law name → figures of the tuned law on the bench's seeds.
-    pub layouts: BTreeMap<&'static str, BTreeMap<&'static str, LawSummary>>,
+    pub layouts: BTreeMap<&'static str, BTreeMap<&'static str, LawEntry>>,
+}
+
+/// One law's figures on one layout, and the gains it ran with.
+#[derive(Debug, Serialize)]
+pub struct LawEntry {
+    /// The figures.
+    #[serde(flatten)]
+    pub figures: LawSummary,
+    /// The law's tunable gains as run, by name (none for the paper's law).
+    pub gains: BTreeMap<&'static str, f64>,
+}
+
+impl LawEntry {
+    fn new(figures: LawSummary, guidance: &Guidance) -> Self {
+        Self {
+            figures,
+            gains: values(guidance).into_iter().collect(),
+        }
+    }
 }
 
 /// The configuration part of `bench.json`.
@@ -104,7 +124,9 @@ pub fn run(a: &BenchGuidanceArgs, show_progress: bool) -> Result<BenchReport> {
         set_ratios(&mut laws);
         layouts.insert(
             layout.name(),
-            laws.into_iter().map(|(k, s)| (k.name(), s)).collect(),
+            laws.into_iter()
+                .map(|(k, s)| (k.name(), LawEntry::new(s, &Guidance::with_defaults(k))))
+                .collect(),
         );
     }
     bar.finish_and_clear();
@@ -177,10 +199,8 @@ fn tune_all(
             let t = &found[kind.name()];
             let vals: Vec<(&str, f64)> = t.gains.iter().map(|(n, v)| (n.as_str(), *v)).collect();
             let g = with_values(Guidance::with_defaults(kind), &vals);
-            row.insert(
-                kind.name(),
-                run_guidance(g, layout, pattern, seeds, |_| {})?,
-            );
+            let figures = run_guidance(g, layout, pattern, seeds, |_| {})?;
+            row.insert(kind.name(), LawEntry::new(figures, &g));
         }
         layouts.insert(layout.name(), row);
     }
@@ -206,13 +226,14 @@ pub fn table(r: &BenchReport) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<12} {:<28} {:>9} {:>9} {:>9} {:>12} {:>10} {:>9} {:>8}",
+        "{:<12} {:<28} {:>9} {:>9} {:>9} {:>12} {:>9} {:>10} {:>9} {:>8}",
         "layout",
         "law",
         "mean cm",
         "p95 cm",
         "max cm",
         "smooth max",
+        "est lat",
         "mean/line",
         "time s",
         "÷ paper"
@@ -222,7 +243,7 @@ pub fn table(r: &BenchReport) -> String {
             continue;
         };
         for kind in GuidanceKind::ALL {
-            let Some(l) = laws.get(kind.name()) else {
+            let Some(l) = laws.get(kind.name()).map(|e| &e.figures) else {
                 continue;
             };
             let incomplete = if l.completed < l.trials {
@@ -232,13 +253,14 @@ pub fn table(r: &BenchReport) -> String {
             };
             let _ = writeln!(
                 s,
-                "{:<12} {:<28} {:>9.2} {:>9.2} {:>9.1} {:>12.1} {:>10.2} {:>9.1} {:>8.3}{incomplete}",
+                "{:<12} {:<28} {:>9.2} {:>9.2} {:>9.1} {:>12.1} {:>9.2} {:>10.2} {:>9.1} {:>8.3}{incomplete}",
                 layout.name(),
                 kind.name(),
                 l.mean_xte_cm,
                 l.p95_xte_cm,
                 l.max_xte_cm,
                 l.max_xte_smooth_cm,
+                l.est_lateral_mean_cm,
                 l.mean_of_means_cm,
                 l.duration_s,
                 l.ratio_to_paper
@@ -262,8 +284,8 @@ fn tuned_table(s: &mut String, t: &TunedReport, r: &BenchReport) {
     );
     let _ = writeln!(
         s,
-        "{:<12} {:<28} {:>13} {:>9} {:>9} {:>9}",
-        "layout", "law", "default mean", "mean cm", "p95 cm", "max cm"
+        "{:<12} {:<28} {:>13} {:>9} {:>9} {:>9} {:>9}",
+        "layout", "law", "default mean", "mean cm", "p95 cm", "max cm", "est lat"
     );
     for layout in Layout::ALL {
         let (Some(row), Some(base)) = (t.layouts.get(layout.name()), r.layouts.get(layout.name()))
@@ -271,7 +293,10 @@ fn tuned_table(s: &mut String, t: &TunedReport, r: &BenchReport) {
             continue;
         };
         for kind in GuidanceKind::ALL {
-            let (Some(l), Some(b)) = (row.get(kind.name()), base.get(kind.name())) else {
+            let (Some(l), Some(b)) = (
+                row.get(kind.name()).map(|e| &e.figures),
+                base.get(kind.name()).map(|e| &e.figures),
+            ) else {
                 continue;
             };
             let incomplete = if l.completed < l.trials {
@@ -281,13 +306,14 @@ fn tuned_table(s: &mut String, t: &TunedReport, r: &BenchReport) {
             };
             let _ = writeln!(
                 s,
-                "{:<12} {:<28} {:>13.2} {:>9.2} {:>9.2} {:>9.1}{incomplete}",
+                "{:<12} {:<28} {:>13.2} {:>9.2} {:>9.2} {:>9.1} {:>9.2}{incomplete}",
                 layout.name(),
                 kind.name(),
                 b.mean_xte_cm,
                 l.mean_xte_cm,
                 l.p95_xte_cm,
-                l.max_xte_cm
+                l.max_xte_cm,
+                l.est_lateral_mean_cm
             );
         }
     }

@@ -887,6 +887,7 @@ fn what_if(
                 gps: gps
                     .filter(|f| f.quality.is_measurement())
                     .map(|f| frame.to_local(f.position)),
+                estimate: out.autopilot.estimate.map(|e| e.position),
                 state: out.autopilot.state,
                 leg: out.leg,
                 fault: out.autopilot.fault.is_some(),

@@ -101,15 +101,18 @@ pub struct LineCommon {
     /// 2°: the line follower takes the rest out smoothly; ArduPilot's own 10° would start each
     /// line with a swerve of a few decimetres.
     pub pivot_accuracy_deg: f64,
-    /// Highest pivot rate, degrees per second (ArduPilot's WP_PIVOT_RATE defaults to 60°/s; 30°/s
-    /// keeps the skid-steer wheels at 0.37 m/s).
+    /// Highest pivot rate, degrees per second (ArduPilot's WP_PIVOT_RATE defaults to 60°/s).
+    /// 16.67°/s, the rate the robot turned at when the laws still asked for their turns with the
+    /// geometric track (20°/s, of which the 1.2 skid factor left 83 %): asked for consistently,
+    /// 20°/s pivots end with more overshoot behind the compass's lag, and every law's mean XTE
+    /// rose by 0.03–0.4 cm on the bench.
     pub pivot_rate_dps: f64,
     /// Pivot angular acceleration limit, degrees per second²: the pivot starts and ends
     /// smoothly, and decelerates in time to stop on the bearing.
     pub pivot_accel_dps2: f64,
     /// Close to the bearing the pivot rate is at most `gain × error` (never below
     /// `pivot_min_rate_dps`), 1/s, so the motors' lag and the compass's own filter lag carry
-    /// the robot only a fraction of a degree past it.
+    /// the robot only a fraction of a degree past it (1.667 /s: 2 /s × 83 %, as above).
     pub pivot_gain_per_s: f64,
     /// Slowest pivot rate, degrees per second, so the pivot always ends.
     pub pivot_min_rate_dps: f64,
@@ -138,9 +141,9 @@ impl Default for LineCommon {
             arrival_radius_m: 0.01,
             pivot_angle_deg: 60.0,
             pivot_accuracy_deg: 2.0,
-            pivot_rate_dps: 20.0,
+            pivot_rate_dps: 16.67,
             pivot_accel_dps2: 40.0,
-            pivot_gain_per_s: 2.0,
+            pivot_gain_per_s: 1.667,
             pivot_min_rate_dps: 2.0,
             max_yaw_rate_dps: 30.0,
             approach_gain_per_s: 0.8,
