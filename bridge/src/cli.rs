@@ -325,6 +325,10 @@ pub struct BenchGuidanceArgs {
     /// never one of the bench's own.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub tune_seeds: u64,
+    /// Cruise speed of every law, m/s (default: each law's own, 1.08 m/s, the paper's); the
+    /// tuning, with --tune, is done at this speed too.
+    #[arg(long)]
+    pub speed: Option<f64>,
 }
 
 const RUN_ABOUT: &str = "\

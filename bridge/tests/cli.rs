@@ -314,6 +314,14 @@ fn bad_input_is_named_and_exits_2() {
         "--home",
     );
     fails_with_2(&["bench", "guidance", "--out", o, "--lines", "0"], "lines");
+    fails_with_2(
+        &["bench", "guidance", "--out", o, "--speed", "9"],
+        "--speed",
+    );
+    fails_with_2(
+        &["bench", "guidance", "--out", o, "--speed", "nan"],
+        "--speed",
+    );
     assert_eq!(
         tramline(&["bench", "guidance", "--out", o, "--seeds", "0"])
             .status
@@ -404,6 +412,42 @@ fn help_lists_the_commands() {
         "--json",
     ] {
         assert!(text.contains(flag), "{flag} in {text}");
+    }
+}
+
+/// `--speed` drives every law at that speed: the field takes less time than at the laws' own
+/// 1.08 m/s, and bench.json says the speed.
+#[test]
+fn bench_guidance_at_a_speed_drives_every_law_at_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "bench",
+            "guidance",
+            "--seeds",
+            "1",
+            "--lines",
+            "2",
+            "--json",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        json_of(&tramline(&args))
+    };
+    let own = run(&[]);
+    let fast = run(&["--speed", "2"]);
+    assert!(own["config"].get("speed_mps").is_none());
+    assert_eq!(fast["config"]["speed_mps"], 2.0);
+    for law in ["paper", "tramline", "agopengps-stanley", "ardupilot-l1"] {
+        let t = |j: &Value| f(&j["layouts"]["south-north"][law], "duration_s");
+        assert!(
+            t(&fast) < 0.9 * t(&own),
+            "{law}: {} against {}",
+            t(&fast),
+            t(&own)
+        );
+        assert_eq!(fast["layouts"]["south-north"][law]["completed"], 1, "{law}");
     }
 }
 

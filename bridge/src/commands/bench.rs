@@ -17,7 +17,7 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use tramline_core::compare::tune::{Tuned, tune, values, with_values};
-use tramline_core::compare::{LawSummary, Layout, run_guidance, run_law, set_ratios};
+use tramline_core::compare::{LawSummary, Layout, run_guidance, set_ratios};
 use tramline_core::geo::LatLon;
 use tramline_core::guide::Guidance;
 use tramline_core::guide::GuidanceKind;
@@ -84,6 +84,15 @@ pub struct BenchConfig {
     pub pattern: FieldPattern,
     /// How each law was configured.
     pub estimation: &'static str,
+    /// Every law's cruise speed, m/s (`--speed`; absent: each law's own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speed_mps: Option<f64>,
+}
+
+/// `kind` at its shipped defaults, cruising at `speed` when one is given.
+fn law(kind: GuidanceKind, speed: Option<f64>) -> Guidance {
+    let g = Guidance::with_defaults(kind);
+    speed.map_or(g, |v| g.with_cruise_speed(v))
 }
 
 /// Runs the comparison and returns the report.
@@ -101,6 +110,11 @@ pub fn run(a: &BenchGuidanceArgs, show_progress: bool) -> Result<BenchReport> {
     pattern
         .mission()
         .map_err(|e| InputError::Arg(format!("field pattern (--lines/--length/--spacing): {e}")))?;
+    if let Some(v) = a.speed
+        && !(v.is_finite() && (0.1..=5.0).contains(&v))
+    {
+        return Err(InputError::Arg(format!("--speed {v}: give 0.1 to 5 m/s")).into());
+    }
     let seeds: Vec<u64> = (1..=a.seeds).collect();
     let total = (Layout::ALL.len() * GuidanceKind::ALL.len()) as u64 * a.seeds;
     let bar = if show_progress {
@@ -118,14 +132,16 @@ pub fn run(a: &BenchGuidanceArgs, show_progress: bool) -> Result<BenchReport> {
         let mut laws = Vec::new();
         for kind in GuidanceKind::ALL {
             bar.set_message(format!("{} {}", layout.name(), kind.name()));
-            let s = run_law(kind, layout, pattern, &seeds, |_| bar.inc(1))?;
+            let s = run_guidance(law(kind, a.speed), layout, pattern, &seeds, |_| {
+                bar.inc(1);
+            })?;
             laws.push((kind, s));
         }
         set_ratios(&mut laws);
         layouts.insert(
             layout.name(),
             laws.into_iter()
-                .map(|(k, s)| (k.name(), LawEntry::new(s, &Guidance::with_defaults(k))))
+                .map(|(k, s)| (k.name(), LawEntry::new(s, &law(k, a.speed))))
                 .collect(),
         );
     }
@@ -142,6 +158,7 @@ pub fn run(a: &BenchGuidanceArgs, show_progress: bool) -> Result<BenchReport> {
             estimation: "paper: the paper's 9.21° offset, no compass-lag compensation; \
                          every line law (Tramline's and the ported rivals): five-coefficient \
                          calibration fitted to the paper's Table 1, compass-lag compensation",
+            speed_mps: a.speed,
         },
         layouts,
         tuned,
@@ -179,7 +196,7 @@ fn tune_all(
     for &kind in &laws {
         let done = bar.position();
         let t = tune(
-            kind,
+            law(kind, a.speed),
             pattern,
             &tune_seeds,
             a.tune_budget as usize,
@@ -198,7 +215,7 @@ fn tune_all(
         for &kind in &laws {
             let t = &found[kind.name()];
             let vals: Vec<(&str, f64)> = t.gains.iter().map(|(n, v)| (n.as_str(), *v)).collect();
-            let g = with_values(Guidance::with_defaults(kind), &vals);
+            let g = with_values(law(kind, a.speed), &vals);
             let figures = run_guidance(g, layout, pattern, seeds, |_| {})?;
             row.insert(kind.name(), LawEntry::new(figures, &g));
         }
@@ -219,9 +236,14 @@ fn tune_all(
 /// The table a user reads.
 pub fn table(r: &BenchReport) -> String {
     let mut s = String::new();
+    let speed = r.config.speed_mps.map_or_else(
+        || "each law's own speed".to_string(),
+        |v| format!("{v} m/s"),
+    );
     let _ = writeln!(
         s,
-        "{} seeds × {} lines × {} m per law and layout; |XTE| of the true position every 100 ms\n",
+        "{} seeds × {} lines × {} m per law and layout at {speed}; |XTE| of the true position \
+         every 100 ms\n",
         r.config.seeds, r.config.pattern.lines, r.config.pattern.length_m
     );
     let _ = writeln!(

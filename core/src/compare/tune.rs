@@ -184,21 +184,22 @@ pub fn objective(g: Guidance, pattern: FieldPattern, seeds: &[u64]) -> Result<f6
     Ok(sum / Layout::ALL.len() as f64)
 }
 
-/// Tunes `kind`'s gains from its defaults on `seeds` with `budget` evaluations of
-/// [`objective`] (the first is the defaults); `on_eval` is called after each.
+/// Tunes `start`'s gains (its law's [`gains`]) from their values in `start` on `seeds` with
+/// `budget` evaluations of [`objective`] (the first is `start` itself); `on_eval` is called
+/// after each. Everything else of `start` (its cruise speed, say) stays as it is.
 ///
 /// # Errors
 ///
 /// [`CompareError`] from a trial that cannot run. A candidate whose parameters its law
 /// refuses is skipped (it costs no evaluation).
 pub fn tune(
-    kind: GuidanceKind,
+    start: Guidance,
     pattern: FieldPattern,
     seeds: &[u64],
     budget: usize,
     mut on_eval: impl FnMut(usize, f64),
 ) -> Result<Tuned, CompareError> {
-    let start = Guidance::with_defaults(kind);
+    let kind = start.kind();
     let list = gains(kind);
     let defaults = values(&start);
     let mut u: Vec<f64> = list
@@ -307,7 +308,7 @@ mod tests {
         };
         let mut seen = Vec::new();
         let t = tune(
-            GuidanceKind::PythonRoboticsStanley,
+            Guidance::with_defaults(GuidanceKind::PythonRoboticsStanley),
             short,
             &[7],
             // Beyond what one descent to the smallest step needs: spent all the same.
