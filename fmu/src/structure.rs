@@ -62,7 +62,7 @@ pub struct Structure {
     pub step: &'static [&'static str],
     /// The inputs and parameters its initial value depends on (in initialisation mode, the
     /// first step's output).
-    pub init: &'static [&'static str],
+    pub init: &'static [&'static [&'static str]],
     /// The parameters its value at later communication points depends on (groups of them).
     pub run: &'static [&'static [&'static str]],
     /// True when its value at a communication point is computed from that time (FMI 3 lists
@@ -154,24 +154,6 @@ const INIT_ESTIMATE: &[&str] = &[
     "gps_sigma_m",
     "use_receiver_sigma",
 ];
-/// The first estimate's heading: the compass reading calibrated.
-const INIT_HEADING: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
-    "compass_heading_deg",
-    "compass_offset_deg",
-    "compass_deviation_a_deg",
-    "compass_deviation_b_deg",
-    "compass_deviation_c_deg",
-    "compass_deviation_d_deg",
-    "compass_deviation_e_deg",
-    "calibration",
-];
 /// The calibrated compass reading, with or without an estimate.
 const INIT_CALIBRATED: &[&str] = &[
     "compass_heading_deg",
@@ -184,132 +166,44 @@ const INIT_CALIBRATED: &[&str] = &[
     "compass_deviation_e_deg",
     "calibration",
 ];
-/// The first estimate against the first leg (the leg's start is the local frame's origin in
-/// one-leg mode; in `mission_file` mode the legs are the plan's).
-const INIT_TRACK: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
+/// The first leg (the leg's start is the local frame's origin in one-leg mode; in
+/// `mission_file` mode the legs are the plan's).
+const INIT_LEG: &[&str] = &[
     "line_start_lat_deg",
     "line_start_lon_deg",
     "line_end_lat_deg",
     "line_end_lon_deg",
     "mission_file",
 ];
+/// The first estimate's heading: the compass reading calibrated.
+const INIT_HEADING: &[&[&str]] = &[INIT_ESTIMATE, INIT_CALIBRATED];
+/// The first estimate against the first leg.
+const INIT_TRACK: &[&[&str]] = &[INIT_ESTIMATE, INIT_LEG];
 /// The heading error to the first leg: the law's own definition of it.
-const INIT_HEADING_ERROR: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
-    "compass_heading_deg",
-    "compass_offset_deg",
-    "compass_deviation_a_deg",
-    "compass_deviation_b_deg",
-    "compass_deviation_c_deg",
-    "compass_deviation_d_deg",
-    "compass_deviation_e_deg",
-    "calibration",
-    "line_start_lat_deg",
-    "line_start_lon_deg",
-    "line_end_lat_deg",
-    "line_end_lon_deg",
-    "mission_file",
-    "guidance",
-];
+const INIT_HEADING_ERROR: &[&[&str]] = &[INIT_ESTIMATE, INIT_CALIBRATED, INIT_LEG, &["guidance"]];
 /// An arrival at the first step: within the arrival radius of the target, or (line laws)
 /// past the leg's finish line.
-const INIT_ARRIVAL: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
-    "line_start_lat_deg",
-    "line_start_lon_deg",
-    "line_end_lat_deg",
-    "line_end_lon_deg",
-    "mission_file",
-    "guidance",
-    "arrival_radius_m",
-];
+const INIT_ARRIVAL: &[&[&str]] = &[INIT_ESTIMATE, INIT_LEG, &["guidance", "arrival_radius_m"]];
 /// The first step's state: an arrival, the facing check or the turn.
-const INIT_STATE: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
-    "compass_heading_deg",
-    "compass_offset_deg",
-    "compass_deviation_a_deg",
-    "compass_deviation_b_deg",
-    "compass_deviation_c_deg",
-    "compass_deviation_d_deg",
-    "compass_deviation_e_deg",
-    "calibration",
-    "line_start_lat_deg",
-    "line_start_lon_deg",
-    "line_end_lat_deg",
-    "line_end_lon_deg",
-    "mission_file",
-    "guidance",
-    "arrival_radius_m",
-    "facing_tolerance_deg",
+const INIT_STATE: &[&[&str]] = &[
+    INIT_ESTIMATE,
+    INIT_CALIBRATED,
+    INIT_LEG,
+    &["guidance", "arrival_radius_m", "facing_tolerance_deg"],
 ];
 /// The first step's command: the state's knowns and the turn's rate and wheel geometry.
-const INIT_COMMAND: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
-    "compass_heading_deg",
-    "compass_offset_deg",
-    "compass_deviation_a_deg",
-    "compass_deviation_b_deg",
-    "compass_deviation_c_deg",
-    "compass_deviation_d_deg",
-    "compass_deviation_e_deg",
-    "calibration",
-    "line_start_lat_deg",
-    "line_start_lon_deg",
-    "line_end_lat_deg",
-    "line_end_lon_deg",
-    "mission_file",
-    "guidance",
-    "arrival_radius_m",
-    "facing_tolerance_deg",
-    "turn_rate_dps",
-    "track_width_m",
-    "max_wheel_speed_mps",
+const INIT_COMMAND: &[&[&str]] = &[
+    INIT_ESTIMATE,
+    INIT_CALIBRATED,
+    INIT_LEG,
+    &["guidance", "arrival_radius_m", "facing_tolerance_deg"],
+    &["turn_rate_dps", "track_width_m", "max_wheel_speed_mps"],
 ];
 /// The mission's item after the first step: item 1, or the next one when the robot starts on
 /// it (`mission_file` mode; one-leg mode leaves these at their starts).
-const INIT_MISSION: &[&str] = &[
-    "gps_lat_deg",
-    "gps_lon_deg",
-    "gps_fix_quality",
-    "gps_reported_sigma_m",
-    "compass_valid",
-    "gps_sigma_m",
-    "use_receiver_sigma",
-    "mission_file",
-    "guidance",
-    "arrival_radius_m",
+const INIT_MISSION: &[&[&str]] = &[
+    INIT_ESTIMATE,
+    &["mission_file", "guidance", "arrival_radius_m"],
 ];
 /// Every parameter of the controller: its state (filter, sequencer, last command) is internal,
 /// and each parameter shapes it from the first step on.
@@ -342,7 +236,7 @@ const CONTROLLER_PARAMETERS: &[&str] = &[
 const fn c(
     output: &'static str,
     step: &'static [&'static str],
-    init: &'static [&'static str],
+    init: &'static [&'static [&'static str]],
 ) -> Structure {
     Structure {
         output,
@@ -361,8 +255,8 @@ pub const CONTROLLER: &[Structure] = &[
     c("right_wheel_speed_mps", ALL_INPUTS, INIT_COMMAND),
     c("left_motor_cmd", ALL_INPUTS, INIT_COMMAND),
     c("right_motor_cmd", ALL_INPUTS, INIT_COMMAND),
-    c("est_lat_deg", GPS_COMPASS, INIT_ESTIMATE),
-    c("est_lon_deg", GPS_COMPASS, INIT_ESTIMATE),
+    c("est_lat_deg", GPS_COMPASS, &[INIT_ESTIMATE]),
+    c("est_lon_deg", GPS_COMPASS, &[INIT_ESTIMATE]),
     c("est_heading_deg", GPS_COMPASS, INIT_HEADING),
     // The compass reading calibrated, less the learnt bias, plus the lag the estimated yaw
     // rate gives (line laws): the GPS moves it through the estimate.
@@ -376,7 +270,7 @@ pub const CONTROLLER: &[Structure] = &[
             "compass_heading_deg",
             "compass_valid",
         ],
-        INIT_CALIBRATED,
+        &[INIT_CALIBRATED],
     ),
     c(
         "heading_error_deg",
@@ -387,28 +281,20 @@ pub const CONTROLLER: &[Structure] = &[
     // The leg's start sets the local frame when the controller is built (not later).
     c("distance_to_target_m", SENSORS_AND_LEG_END, INIT_TRACK),
     c("state", ALL_INPUTS, INIT_STATE),
-    c("fault", GPS_COMPASS, INIT_ESTIMATE),
+    c("fault", GPS_COMPASS, &[INIT_ESTIMATE]),
     c("arrived", ALL_INPUTS, INIT_ARRIVAL),
     // The leg a step is driven on is chosen before the step reads the sensors (a reached
     // mission item starts the next leg at the next step): the legs' outputs follow the leg
     // inputs only, and in `mission_file` mode the committed state. At the first step it is
     // leg 1, from the origin of the local frame (the leg's start or the mission's home).
-    c("leg_number", LEG, &["mission_file"]),
-    c("leg_line", LEG, &["line_number", "mission_file"]),
+    c("leg_number", LEG, &[&["mission_file"]]),
+    c("leg_line", LEG, &[&["line_number", "mission_file"]]),
     c("leg_start_east_m", LEG_START, &[]),
     c("leg_start_north_m", LEG_START, &[]),
-    c("leg_end_east_m", LEG_END, INIT_LEG_END),
-    c("leg_end_north_m", LEG_END, INIT_LEG_END),
+    c("leg_end_east_m", LEG_END, &[INIT_LEG]),
+    c("leg_end_north_m", LEG_END, &[INIT_LEG]),
     c("mission_item", GPS_COMPASS, INIT_MISSION),
     c("mission_complete", GPS_COMPASS, INIT_MISSION),
-];
-/// The first leg's end from the origin of the local frame.
-const INIT_LEG_END: &[&str] = &[
-    "line_start_lat_deg",
-    "line_start_lon_deg",
-    "line_end_lat_deg",
-    "line_end_lon_deg",
-    "mission_file",
 ];
 
 // The plant's parameters, in groups.
@@ -438,7 +324,7 @@ const COMPASS_MODEL: &[&str] = &["compass_noise_deg", "compass_deviation", "seed
 
 const fn p(
     output: &'static str,
-    init: &'static [&'static str],
+    init: &'static [&'static [&'static str]],
     run: &'static [&'static [&'static str]],
 ) -> Structure {
     Structure {
@@ -457,7 +343,7 @@ const fn p(
 pub const PLANT: &[Structure] = &[
     p(
         "gps_lat_deg",
-        &[
+        &[&[
             "origin_lat_deg",
             "start_east_m",
             "start_north_m",
@@ -466,12 +352,12 @@ pub const PLANT: &[Structure] = &[
             "gps_multipath_m",
             "gps_lever_forward_m",
             "seed",
-        ],
+        ]],
         &[FRAME, START, MOTION, GPS_MODEL],
     ),
     p(
         "gps_lon_deg",
-        &[
+        &[&[
             "origin_lat_deg",
             "origin_lon_deg",
             "start_east_m",
@@ -481,46 +367,46 @@ pub const PLANT: &[Structure] = &[
             "gps_multipath_m",
             "gps_lever_forward_m",
             "seed",
-        ],
+        ]],
         &[FRAME, START, MOTION, GPS_MODEL],
     ),
     p("gps_fix_quality", &[], &[&["seed"]]),
     p(
         "gps_reported_sigma_m",
-        &["gps_noise_m", "gps_multipath_m"],
+        &[&["gps_noise_m", "gps_multipath_m"]],
         &[&["gps_noise_m", "gps_multipath_m", "seed"]],
     ),
     p("gps_hdop", &[], &[&["seed"]]),
     p(
         "compass_heading_deg",
-        &[
+        &[&[
             "initial_heading_deg",
             "compass_noise_deg",
             "compass_deviation",
             "seed",
-        ],
+        ]],
         &[MOTION, COMPASS_MODEL],
     ),
     p("compass_valid", &[], &[&["seed"]]),
     p("compass_warning", &[], &[&["seed"]]),
     p(
         "true_lat_deg",
-        &["origin_lat_deg", "start_east_m", "start_north_m"],
+        &[&["origin_lat_deg", "start_east_m", "start_north_m"]],
         &[FRAME, START, MOTION],
     ),
     p(
         "true_lon_deg",
-        &[
+        &[&[
             "origin_lat_deg",
             "origin_lon_deg",
             "start_east_m",
             "start_north_m",
-        ],
+        ]],
         &[FRAME, START, MOTION],
     ),
-    p("true_heading_deg", &["initial_heading_deg"], &[MOTION]),
-    p("true_east_m", &["start_east_m"], &[START, MOTION]),
-    p("true_north_m", &["start_north_m"], &[START, MOTION]),
+    p("true_heading_deg", &[&["initial_heading_deg"]], &[MOTION]),
+    p("true_east_m", &[&["start_east_m"]], &[START, MOTION]),
+    p("true_north_m", &[&["start_north_m"]], &[START, MOTION]),
 ];
 
 /// Initial unknowns whose known enters with a constant factor: (output, known).
@@ -567,7 +453,7 @@ pub fn dependencies(model: Model, output: &Var, list: List) -> Vec<(&'static Var
                 (List::Fmi2Outputs | List::Fmi3Outputs, Causality::Input) => s.step.contains(n),
                 (List::Fmi3Outputs, Causality::Parameter) => s.run.iter().any(|g| g.contains(n)),
                 (List::InitialUnknowns, Causality::Parameter | Causality::Input) => {
-                    s.init.contains(n)
+                    s.init.iter().any(|g| g.contains(n))
                 }
                 (List::Fmi3Outputs, Causality::Independent) => s.time,
                 _ => false,
@@ -619,7 +505,7 @@ mod tests {
                 for n in s.run.iter().copied().flatten() {
                     assert_eq!(causality(n), Causality::Parameter, "{}: {n}", s.output);
                 }
-                for n in s.init {
+                for n in s.init.iter().copied().flatten() {
                     let k = causality(n);
                     assert!(matches!(k, Causality::Parameter | Causality::Input), "{n}");
                 }
