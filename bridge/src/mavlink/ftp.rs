@@ -35,8 +35,8 @@ const HEADER_LEN: usize = PAYLOAD_LEN - DATA_LEN;
 /// The packets a burst-read request is answered with at first. ArduPilot sends up to 2000 from
 /// a worker thread that waits for the link; here a burst joins its link's paced backlog
 /// ([`super::link`]), and its length follows the link: each burst should be through it in
-/// about [`BURST_TARGET_S`], because pymavlink's and MAVProxy's clients give up on a transfer
-/// after 3.7 s without sending (`idle_detection_time`). The first burst of a session is this
+/// about [`BURST_TARGET_S`], because pymavlink's MAVFTP client gives up on a transfer after
+/// 3.7 s without sending (`idle_detection_time`). The first burst of a session is this
 /// long (7.6 kB: 1.3 s at 57600 baud); the next ones are sized by the rate at which the
 /// client came back for more (`burst_complete` on a full packet, as MAVProxy and QGC ask),
 /// from [`MIN_BURST_PACKETS`] to [`MAX_BURST_PACKETS`].
