@@ -6,7 +6,12 @@
 
 use std::num::ParseFloatError;
 use std::str::FromStr;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+
+// tokio's Instant: the real clock, or a test's paused one (`start_paused`), so that a run in a
+// test with paused time sees its telemetry and protocol timeouts on the same clock as its
+// control interval.
+use tokio::time::Instant;
 
 use thiserror::Error;
 

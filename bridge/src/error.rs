@@ -44,3 +44,41 @@ impl InputError {
         }
     }
 }
+
+/// A file operation that failed: what was being done, the file, and the cause (kept as the
+/// error's source, so `{:#}` prints "writing tracks.csv: No space left on device").
+#[derive(Debug, Error)]
+#[error("{doing} {}", path.display())]
+pub struct FileError {
+    /// What was being done: "writing", "creating", "reading", …
+    pub doing: &'static str,
+    /// The file.
+    pub path: PathBuf,
+    /// The cause.
+    #[source]
+    pub source: std::io::Error,
+}
+
+impl FileError {
+    /// A `map_err` adapter: `.map_err(FileError::at("writing", path))`.
+    pub fn at<'a>(doing: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> Self + 'a {
+        move |source| Self {
+            doing,
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// An error and its causes as one line ("a: b: c"), as anyhow's `{:#}` prints them (the
+/// library's errors keep their causes as sources; the library itself has no anyhow).
+pub fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        s.push_str(": ");
+        s.push_str(&c.to_string());
+        cause = c.source();
+    }
+    s
+}

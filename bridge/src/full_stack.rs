@@ -17,7 +17,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use anyhow::Context as _;
+use thiserror::Error;
 use tokio::runtime::Runtime;
 use tramline_core::autopilot::WheelCommand;
 use tramline_core::kinematics::WheelSpeeds;
@@ -49,6 +49,17 @@ pub struct WireStats {
     pub unapplied_commands: u64,
 }
 
+/// Why the full stack did not start.
+#[derive(Debug, Error)]
+pub enum FullStackError {
+    /// The tokio runtime could not be built.
+    #[error("full stack: starting the runtime")]
+    Runtime(#[source] std::io::Error),
+    /// The compass was not configured or the RoboteQ watchdog not set in time.
+    #[error("full stack: the simulated devices did not get ready")]
+    NotReady,
+}
+
 /// The trial's sensors and motors through the drivers and the device simulators.
 #[derive(Debug)]
 pub struct FullStack {
@@ -69,7 +80,7 @@ impl FullStack {
     /// # Errors
     /// The runtime cannot start, or the devices do not get ready (compass configured,
     /// watchdog set).
-    pub fn new(max_mps: f64) -> anyhow::Result<Self> {
+    pub fn new(max_mps: f64) -> Result<Self, FullStackError> {
         Self::logged(max_mps, &LogHandle::disabled())
     }
 
@@ -78,7 +89,7 @@ impl FullStack {
     ///
     /// # Errors
     /// As [`FullStack::new`].
-    pub fn logged(max_mps: f64, log: &LogHandle) -> anyhow::Result<Self> {
+    pub fn logged(max_mps: f64, log: &LogHandle) -> Result<Self, FullStackError> {
         let now = Arc::new(AtomicU64::new(0f64.to_bits()));
         let time: TimeFn = {
             let now = now.clone();
@@ -88,7 +99,7 @@ impl FullStack {
             .enable_all()
             .start_paused(true)
             .build()
-            .context("starting the runtime")?;
+            .map_err(FullStackError::Runtime)?;
         let (sims, mut devices) = rt.block_on(async {
             let (sims, ends) = bench::spawn_duplex(SimOptions::default());
             let devices = spawn_drivers(
@@ -100,7 +111,7 @@ impl FullStack {
             (sims, devices)
         });
         if !rt.block_on(devices.wait_ready(WAIT)) {
-            anyhow::bail!("full stack: the simulated devices did not get ready");
+            return Err(FullStackError::NotReady);
         }
         Ok(Self {
             rt,

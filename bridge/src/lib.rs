@@ -15,6 +15,7 @@
 //! | [`flightlog`] | the MCAP flight log: writer thread, schemas, raw-byte taps, reading, recovery, lines from a log |
 //! | [`report`] | `report.json` and the table beside the paper's Table 2 |
 //! | [`tracks`] | `tracks.csv`, `tracks.geojson`, atomic file writes |
+//! | [`run`] | `tramline run` as a function: `run(config, devices, links, clock, shutdown) -> RunSummary` |
 //! | [`saver`] | the persistence thread of `tramline run`: state files written off the control task, acknowledgements after |
 //! | [`persist`] | the state files of `tramline run`: atomic writes, CRC-32 and version checks, refused files kept aside |
 //! | [`plot`] | `tracks.png` |
@@ -32,6 +33,7 @@ pub mod mavlink;
 pub mod persist;
 pub mod plot;
 pub mod report;
+pub mod run;
 pub mod saver;
 pub mod sitl;
 pub mod tracks;

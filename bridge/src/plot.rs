@@ -6,7 +6,9 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, anyhow};
+use thiserror::Error;
+
+use crate::error::FileError;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use tramline_core::geo::En;
@@ -34,16 +36,33 @@ pub struct PlotLine {
     pub paper_mean_cm: Option<f64>,
 }
 
+/// Why a picture was not written.
+#[derive(Debug, Error)]
+pub enum PlotError {
+    /// The embedded font could not be registered with plotters.
+    #[error("the embedded font could not be loaded")]
+    Font,
+    /// Plotters could not draw or encode the picture (its errors are not `Send`: kept as text).
+    #[error("drawing {}: {message}", path.display())]
+    Draw {
+        /// The picture.
+        path: std::path::PathBuf,
+        /// Plotters' message.
+        message: String,
+    },
+    /// The finished picture could not be renamed into place.
+    #[error(transparent)]
+    File(#[from] FileError),
+}
+
+type Result<T, E = PlotError> = std::result::Result<T, E>;
+
 fn register_font() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *ONCE.get_or_init(|| {
         plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).is_ok()
     });
-    if ok {
-        Ok(())
-    } else {
-        Err(anyhow!("the embedded font could not be loaded"))
-    }
+    if ok { Ok(()) } else { Err(PlotError::Font) }
 }
 
 fn line_colour(i: usize, n: usize) -> HSLColor {
@@ -66,9 +85,12 @@ fn write_png(
     let tmp = path.with_file_name(tmp_name);
     draw(&tmp).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
-        anyhow!("drawing {}: {e}", path.display())
+        PlotError::Draw {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }
     })?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    std::fs::rename(&tmp, path).map_err(|e| FileError::at("writing", path)(e).into())
 }
 
 /// The centre (east, north) of `pts` and the half-size of a square that holds them with a

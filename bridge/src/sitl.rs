@@ -7,15 +7,27 @@
 //! time it is asked about with the command last sent, as `run_trial` does.
 
 use tramline_core::autopilot::WheelCommand;
+use tramline_core::geo::GeoError;
 use tramline_core::geo::{EnuFrame, LatLon};
 use tramline_core::kinematics::{Pose, WheelSpeeds};
 use tramline_core::sensors::{CompassReading, GpsFix};
-use tramline_core::sim::{Plant, SimConfig};
+use tramline_core::sim::{Plant, SimConfig, SimError};
 
 use crate::devices::simulators::bench::{self, DeviceSims, DuplexEnds, SimOptions};
 use crate::devices::simulators::compass::CompassSample;
 use crate::devices::simulators::gps::GpsEpoch;
 use crate::devices::{CompassSource, DeviceError, GpsSource, MotorSink};
+
+/// Why the simulated robot could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SitlError {
+    /// The start is not a position (`--home`).
+    #[error("the SITL robot's start")]
+    Start(#[from] GeoError),
+    /// The simulator's configuration was refused.
+    #[error("the SITL robot's configuration")]
+    Plant(#[from] SimError),
+}
 
 /// The simulated robot.
 #[derive(Debug)]
@@ -35,7 +47,7 @@ impl Sitl {
         start: LatLon,
         heading_deg: f64,
         seed: u64,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, SitlError> {
         let frame = EnuFrame::new(start)?;
         let pose = Pose {
             position: frame.to_local(start),
@@ -127,7 +139,7 @@ impl SimFeeder {
         start: LatLon,
         heading_deg: f64,
         seed: u64,
-    ) -> anyhow::Result<(Self, DuplexEnds)> {
+    ) -> Result<(Self, DuplexEnds), SitlError> {
         let frame = EnuFrame::new(start)?;
         let pose = Pose {
             position: frame.to_local(start),

@@ -7,14 +7,14 @@
 use std::io::Write;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use crate::error::FileError;
 use serde_json::{Value, json};
 use tramline_core::geo::EnuFrame;
 use tramline_core::mission::Mission;
 use tramline_core::trial::TrialRecord;
 
 /// Writes `bytes` to `path` atomically (temporary file, fsync, rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), FileError> {
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -30,7 +30,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .inspect_err(|_| {
             let _ = std::fs::remove_file(&tmp);
         })
-        .with_context(|| format!("writing {}", path.display()))
+        .map_err(FileError::at("writing", path))
 }
 
 /// The column names of `tracks.csv`, in order.
@@ -66,7 +66,7 @@ pub const CSV_COLUMNS: [&str; 27] = [
 
 /// `tracks.csv`: one row per control tick. Empty cells where a value does not exist (no
 /// estimate yet, no GPS fix).
-pub fn csv_bytes(frame: &EnuFrame, records: &[TrialRecord]) -> Result<Vec<u8>> {
+pub fn csv_bytes(frame: &EnuFrame, records: &[TrialRecord]) -> Result<Vec<u8>, csv::Error> {
     let mut w = csv::Writer::from_writer(Vec::with_capacity(records.len() * 300));
     w.write_record(CSV_COLUMNS)?;
     let f = |v: f64| {
@@ -113,7 +113,7 @@ pub fn csv_bytes(frame: &EnuFrame, records: &[TrialRecord]) -> Result<Vec<u8>> {
             f(r.xte_gps_m),
         ])?;
     }
-    w.into_inner().context("finishing tracks.csv")
+    w.into_inner().map_err(|e| csv::Error::from(e.into_error()))
 }
 
 /// `tracks.geojson`: a FeatureCollection of the reference lines (`kind: "reference"`) and the

@@ -4,11 +4,65 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
 use zip::write::SimpleFileOptions;
 
 use crate::model::Model;
 use crate::xml::{FmiVersion, model_description};
+
+/// Why the FMUs could not be packaged.
+#[derive(Debug, thiserror::Error)]
+pub enum PackageError {
+    /// The zip library refused.
+    #[error("writing the archive")]
+    Zip(#[from] zip::result::ZipError),
+    /// Writing into the archive in memory failed.
+    #[error("writing the archive")]
+    Archive(#[from] std::io::Error),
+    /// Two libraries were given for one platform.
+    #[error("two libraries for {0}")]
+    TwoLibraries(&'static str),
+    /// No library at all.
+    #[error("no library to package")]
+    NoLibrary,
+    /// A platform's library could not be read.
+    #[error(
+        "reading the {platform} FMU library {} (build it: cargo build -p tramline-fmu)",
+        path.display()
+    )]
+    Library {
+        /// The platform's name.
+        platform: &'static str,
+        /// The library.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An output file or folder could not be written.
+    #[error("{doing} {}", path.display())]
+    Output {
+        /// "creating", "writing".
+        doing: &'static str,
+        /// The file or folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+type Result<T, E = PackageError> = std::result::Result<T, E>;
+
+fn output<'a>(
+    doing: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(std::io::Error) -> PackageError + 'a {
+    move |source| PackageError::Output {
+        doing,
+        path: path.to_path_buf(),
+        source,
+    }
+}
 
 /// A platform an FMU can carry a binary for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -160,14 +214,12 @@ pub fn write_all(libraries: &[(Platform, PathBuf)], out: &Path) -> Result<Vec<Pa
     let mut binaries = Vec::new();
     for (platform, path) in libraries {
         if binaries.iter().any(|b: &Binary| b.platform == *platform) {
-            anyhow::bail!("two libraries for {}", platform.name());
+            return Err(PackageError::TwoLibraries(platform.name()));
         }
-        let lib = std::fs::read(path).with_context(|| {
-            format!(
-                "reading the {} FMU library {} (build it: cargo build -p tramline-fmu)",
-                platform.name(),
-                path.display()
-            )
+        let lib = std::fs::read(path).map_err(|source| PackageError::Library {
+            platform: platform.name(),
+            path: path.clone(),
+            source,
         })?;
         binaries.push(Binary {
             platform: *platform,
@@ -175,17 +227,17 @@ pub fn write_all(libraries: &[(Platform, PathBuf)], out: &Path) -> Result<Vec<Pa
         });
     }
     if binaries.is_empty() {
-        anyhow::bail!("no library to package");
+        return Err(PackageError::NoLibrary);
     }
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(output("creating", out))?;
     let mut written = Vec::new();
     for version in [FmiVersion::V2, FmiVersion::V3] {
         for model in Model::ALL {
             let path = out.join(fmu_file_name(model, version));
             let bytes = fmu_bytes(model, version, &mut binaries)?;
             let tmp = path.with_extension("fmu.tmp");
-            std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-            std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+            std::fs::write(&tmp, bytes).map_err(output("writing", &tmp))?;
+            std::fs::rename(&tmp, &path).map_err(output("writing", &path))?;
             written.push(path);
         }
     }

@@ -433,7 +433,8 @@ fn write_what_if(dir: &std::path::Path, w: &FieldWhatIf, log: &std::path::Path) 
             w.changed_config.guidance.kind().name(),
         ),
         &w.plot,
-    )
+    )?;
+    Ok(())
 }
 
 /// A logged tick's sensor errors, relative to the logged estimate: what the what-if adds to

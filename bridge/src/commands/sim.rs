@@ -378,7 +378,10 @@ pub fn start_log(path: &Path, cfg: &TrialConfig) -> Result<FlightLog> {
         "application/json".into(),
         tramline_core::plan::to_plan(&cfg.items()?).into_bytes(),
     ));
-    FlightLog::start(flightlog::writer::Naming::Single(path.to_path_buf()), opts)
+    Ok(FlightLog::start(
+        flightlog::writer::Naming::Single(path.to_path_buf()),
+        opts,
+    )?)
 }
 
 /// `tramline sim`.

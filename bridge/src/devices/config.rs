@@ -239,6 +239,13 @@ impl fmt::Display for ConfigError {
     }
 }
 
+/// A field whose value is out of its range (the file and line are added by
+/// [`RobotToml::parse`]).
+struct Invalid {
+    field: String,
+    message: String,
+}
+
 const BAUDS: [u32; 9] = [
     1200, 2400, 4800, 9600, 19_200, 38_400, 57_600, 115_200, 230_400,
 ];
@@ -276,17 +283,23 @@ impl RobotToml {
                 message: e.message().trim().to_string(),
             }
         })?;
-        cfg.validate().map_err(|(field, message)| ConfigError {
-            file: file.to_path_buf(),
-            line: locate(text, &field),
-            field: Some(field),
-            message,
-        })?;
+        cfg.validate()
+            .map_err(|Invalid { field, message }| ConfigError {
+                file: file.to_path_buf(),
+                line: locate(text, &field),
+                field: Some(field),
+                message,
+            })?;
         Ok(cfg)
     }
 
-    fn validate(&self) -> Result<(), (String, String)> {
-        let err = |f: &str, m: String| Err((f.to_string(), m));
+    fn validate(&self) -> Result<(), Invalid> {
+        let err = |f: &str, m: String| {
+            Err(Invalid {
+                field: f.to_string(),
+                message: m,
+            })
+        };
         let positive = |f: &str, v: f64| {
             if v.is_finite() && v > 0.0 {
                 Ok(())

@@ -6,6 +6,7 @@
 //! chunks and flushes and fsyncs them at least once a second, so after a `kill -9` the file
 //! holds everything up to the last flush, which [`recover`] re-indexes. See docs/flightlog.md.
 
+pub mod error;
 pub mod read;
 pub mod recorder;
 pub mod recover;
@@ -19,6 +20,7 @@ use std::sync::mpsc::{SyncSender, TrySendError};
 
 use serde::Serialize;
 
+pub use error::LogError;
 pub use writer::{FlightLog, LogOptions, LogSummary, Rotation};
 
 thread_local! {

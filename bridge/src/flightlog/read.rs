@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Context as _, Result};
+use super::error::{FileError, LogError, Result};
 use serde::de::DeserializeOwned;
 
 /// One message of a log.
@@ -72,8 +72,11 @@ impl LogFile {
     ///
     /// The file cannot be read or is not MCAP at all.
     pub fn read(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-        Self::parse(&bytes).with_context(|| format!("reading {}", path.display()))
+        let bytes = std::fs::read(path).map_err(FileError::at("reading", path))?;
+        Self::parse(&bytes).map_err(|e| LogError::Reading {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })
     }
 
     /// Reads a log from memory.
@@ -83,15 +86,14 @@ impl LogFile {
     /// Not an MCAP file (no magic at the start).
     pub fn parse(bytes: &[u8]) -> Result<Self> {
         if !bytes.starts_with(mcap::MAGIC) {
-            anyhow::bail!("not an MCAP file (no magic at the start)");
+            return Err(LogError::NotMcap);
         }
         let mut out = LogFile {
             finished: has_end_magic(bytes),
             ..LogFile::default()
         };
         let opts = enumset::enum_set!(mcap::read::Options::IgnoreEndMagic);
-        let stream = mcap::MessageStream::new_with_options(bytes, opts)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let stream = mcap::MessageStream::new_with_options(bytes, opts)?;
         for m in stream {
             match m {
                 Ok(m) => {
@@ -117,8 +119,7 @@ impl LogFile {
                 }
             }
         }
-        let records = mcap::read::LinearReader::new_with_options(bytes, opts)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let records = mcap::read::LinearReader::new_with_options(bytes, opts)?;
         for r in records {
             match r {
                 Ok(mcap::records::Record::Metadata(m)) => {
@@ -155,8 +156,11 @@ impl LogFile {
             .iter()
             .filter(|m| m.topic == topic)
             .map(|m| {
-                serde_json::from_slice(&m.data)
-                    .with_context(|| format!("{topic} message #{}", m.sequence))
+                serde_json::from_slice(&m.data).map_err(|source| LogError::Decode {
+                    topic: topic.to_string(),
+                    sequence: m.sequence,
+                    source,
+                })
             })
             .collect()
     }
@@ -180,7 +184,7 @@ impl LogFile {
             .metadata
             .get("configuration")
             .and_then(|m| m.get("json"))
-            .context("the log has no configuration metadata")?;
-        serde_json::from_str(text).context("the log's configuration metadata is not JSON")
+            .ok_or(LogError::NoConfiguration)?;
+        serde_json::from_str(text).map_err(LogError::Configuration)
     }
 }

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context as _, Result};
+use super::error::{FileError, LogError, Result};
 
 use super::read::{LogFile, has_end_magic};
 
@@ -44,7 +44,7 @@ pub fn recover(path: &Path) -> Result<Recovered> {
     );
     let tmp = out.with_file_name(format!(".{name}.tmp"));
     let result = write(&log, &tmp).and_then(|()| {
-        std::fs::rename(&tmp, &out).with_context(|| format!("renaming to {}", out.display()))
+        std::fs::rename(&tmp, &out).map_err(|e| FileError::at("renaming to", &out)(e).into())
     });
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -58,23 +58,24 @@ pub fn recover(path: &Path) -> Result<Recovered> {
 }
 
 fn write(log: &LogFile, path: &Path) -> Result<()> {
-    let file =
-        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let sync = file.try_clone()?;
-    let err = |e: mcap::McapError| anyhow::anyhow!("{}: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(FileError::at("creating", path))?;
+    let sync = file
+        .try_clone()
+        .map_err(FileError::at("opening for fsync", path))?;
+    let err = LogError::mcap(path);
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         // zstd on this thread: no worker threads competing with the control loop.
         .compression_threads(0)
         .profile("")
         .create(BufWriter::new(file))
-        .map_err(err)?;
+        .map_err(&err)?;
     for (name, md) in &log.metadata {
         w.write_metadata(&mcap::records::Metadata {
             name: name.clone(),
             metadata: md.clone(),
         })
-        .map_err(err)?;
+        .map_err(&err)?;
     }
     for a in &log.attachments {
         w.attach(&mcap::Attachment {
@@ -84,7 +85,7 @@ fn write(log: &LogFile, path: &Path) -> Result<()> {
             media_type: a.media_type.clone(),
             data: std::borrow::Cow::Borrowed(&a.data),
         })
-        .map_err(err)?;
+        .map_err(&err)?;
     }
     let mut channels: BTreeMap<String, u16> = BTreeMap::new();
     for m in &log.messages {
@@ -93,10 +94,10 @@ fn write(log: &LogFile, path: &Path) -> Result<()> {
             None => {
                 let sid = w
                     .add_schema(&m.schema_name, &m.schema_encoding, &m.schema)
-                    .map_err(err)?;
+                    .map_err(&err)?;
                 let id = w
                     .add_channel(sid, &m.topic, &m.encoding, &BTreeMap::new())
-                    .map_err(err)?;
+                    .map_err(&err)?;
                 channels.insert(m.topic.clone(), id);
                 id
             }
@@ -110,11 +111,11 @@ fn write(log: &LogFile, path: &Path) -> Result<()> {
             },
             &m.data,
         )
-        .map_err(err)?;
+        .map_err(&err)?;
     }
-    w.finish().map_err(err)?;
+    w.finish().map_err(&err)?;
     drop(w);
-    sync.sync_all()?;
+    sync.sync_all().map_err(FileError::at("fsync of", path))?;
     Ok(())
 }
 
@@ -139,7 +140,10 @@ pub fn repair_dir(dir: &Path) -> Vec<Result<Recovered>> {
         }
         let finished = std::fs::read(&p).map(|b| has_end_magic(&b)).unwrap_or(true);
         if !finished {
-            out.push(recover(&p).with_context(|| format!("recovering {}", p.display())));
+            out.push(recover(&p).map_err(|e| LogError::Recovering {
+                path: p.clone(),
+                source: Box::new(e),
+            }));
         }
     }
     out

@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context as _, Result};
+use super::error::{FileError, LogError, Result};
 use serde::Serialize;
 
 use super::{Counters, Entry, Item, LogHandle, QUEUE, Topic, now_epoch_ns, schemas};
@@ -139,7 +139,7 @@ impl FlightLog {
     pub fn start_at(naming: Naming, opts: LogOptions, epoch_ns: u64) -> Result<Self> {
         if let Naming::Rotating { dir, .. } = &naming {
             std::fs::create_dir_all(dir)
-                .with_context(|| format!("creating the log directory {}", dir.display()))?;
+                .map_err(FileError::at("creating the log directory", dir))?;
         }
         let first = Part::open(naming.path(0, now_epoch_ns()), &opts)?;
         let current = Arc::new(Mutex::new(first.path.clone()));
@@ -152,7 +152,7 @@ impl FlightLog {
             std::thread::Builder::new()
                 .name("flightlog".into())
                 .spawn(move || run(rx, &stop, first, &naming, &opts, &current))
-                .context("starting the flight-log thread")?
+                .map_err(LogError::Thread)?
         };
         Ok(Self {
             handle: LogHandle {
@@ -187,7 +187,7 @@ impl FlightLog {
         self.stop.store(true, Ordering::SeqCst);
         let files = match self.thread.take().map(JoinHandle::join) {
             Some(Ok(r)) => r?,
-            Some(Err(_)) => anyhow::bail!("the flight-log thread panicked"),
+            Some(Err(_)) => return Err(LogError::Panicked),
             None => Vec::new(),
         };
         let c = &self.handle.counters;
@@ -266,10 +266,10 @@ struct Part {
 
 impl Part {
     fn open(path: PathBuf, opts: &LogOptions) -> Result<Self> {
-        let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        let file = File::create(&path).map_err(FileError::at("creating", &path))?;
         let sync = file
             .try_clone()
-            .with_context(|| format!("opening {} for fsync", path.display()))?;
+            .map_err(FileError::at("opening for fsync", &path))?;
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             // Level 1, zstd's fastest positive level (0, the crate's default, is zstd's 3): zstd
@@ -279,17 +279,18 @@ impl Part {
             .compression_threads(0)
             .profile("")
             .create(BufWriter::new(file))
-            .with_context(|| format!("writing the MCAP header of {}", path.display()))?;
-        let err = |e: mcap::McapError| anyhow::anyhow!("{}: {e}", path.display());
+            .map_err(LogError::mcap(&path))?;
+        let err = LogError::mcap(&path);
         let mut channels = [0u16; Topic::ALL.len()];
         for (i, t) in Topic::ALL.iter().enumerate() {
-            let schema = serde_json::to_vec(&schemas::schema(t.schema_name()))?;
+            let schema = serde_json::to_vec(&schemas::schema(t.schema_name()))
+                .map_err(|e| LogError::Serialise("schemas", e))?;
             let sid = writer
                 .add_schema(t.schema_name(), "jsonschema", &schema)
-                .map_err(err)?;
+                .map_err(&err)?;
             channels[i] = writer
                 .add_channel(sid, t.name(), "json", &BTreeMap::new())
-                .map_err(err)?;
+                .map_err(&err)?;
         }
         let now = now_epoch_ns();
         writer
@@ -301,16 +302,17 @@ impl Part {
                     ("version".to_string(), env!("CARGO_PKG_VERSION").to_string()),
                 ]),
             })
-            .map_err(err)?;
+            .map_err(&err)?;
         writer
             .write_metadata(&mcap::records::Metadata {
                 name: "configuration".into(),
                 metadata: BTreeMap::from([(
                     "json".to_string(),
-                    serde_json::to_string(&opts.configuration)?,
+                    serde_json::to_string(&opts.configuration)
+                        .map_err(|e| LogError::Serialise("configuration", e))?,
                 )]),
             })
-            .map_err(err)?;
+            .map_err(&err)?;
         for (name, media_type, data) in &opts.attachments {
             writer
                 .attach(&mcap::Attachment {
@@ -320,8 +322,9 @@ impl Part {
                     media_type: media_type.clone(),
                     data: Cow::Borrowed(data),
                 })
-                .map_err(err)?;
+                .map_err(&err)?;
         }
+        drop(err);
         let mut p = Self {
             path,
             writer,
@@ -349,7 +352,7 @@ impl Part {
                     name: name.clone(),
                     metadata: map.clone(),
                 })
-                .map_err(|err| anyhow::anyhow!("{}: {err}", self.path.display())),
+                .map_err(LogError::mcap(&self.path)),
         }
     }
 
@@ -366,31 +369,27 @@ impl Part {
                 },
                 &e.data,
             )
-            .map_err(|err| anyhow::anyhow!("{}: {err}", self.path.display()))?;
+            .map_err(LogError::mcap(&self.path))?;
         self.counts[i] += 1;
         self.bytes += e.data.len() as u64;
         Ok(())
     }
 
     fn flush(&mut self) -> Result<()> {
-        self.writer
-            .flush()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
+        self.writer.flush().map_err(LogError::mcap(&self.path))?;
         self.sync
             .sync_data()
-            .with_context(|| format!("fsync of {}", self.path.display()))?;
+            .map_err(FileError::at("fsync of", &self.path))?;
         self.last_flush = Instant::now();
         self.flushes += 1;
         Ok(())
     }
 
     fn finish(mut self) -> Result<FileSummary> {
-        self.writer
-            .finish()
-            .map_err(|e| anyhow::anyhow!("{}: {e}", self.path.display()))?;
+        self.writer.finish().map_err(LogError::mcap(&self.path))?;
         self.sync
             .sync_all()
-            .with_context(|| format!("fsync of {}", self.path.display()))?;
+            .map_err(FileError::at("fsync of", &self.path))?;
         let messages: BTreeMap<String, u64> = Topic::ALL
             .iter()
             .zip(self.counts)
@@ -405,7 +404,9 @@ impl Part {
         };
         crate::tracks::write_atomic(
             &sidecar(&self.path),
-            serde_json::to_string_pretty(&summary)?.as_bytes(),
+            serde_json::to_string_pretty(&summary)
+                .map_err(|e| LogError::Serialise("statistics", e))?
+                .as_bytes(),
         )?;
         Ok(summary)
     }
@@ -603,8 +604,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("x.mcap");
         std::fs::write(&p, b"hello").unwrap();
-        let e = LogFile::read(&p).unwrap_err();
-        assert!(format!("{e:#}").contains("x.mcap"), "{e:#}");
-        assert!(format!("{e:#}").contains("not an MCAP file"), "{e:#}");
+        let e = crate::error::chain(&LogFile::read(&p).unwrap_err());
+        assert!(e.contains("x.mcap"), "{e}");
+        assert!(e.contains("not an MCAP file"), "{e}");
     }
 }

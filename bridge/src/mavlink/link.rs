@@ -131,6 +131,18 @@ pub enum LinkError {
     },
 }
 
+/// A link that could not be opened: its address did not resolve, its port could not be bound,
+/// or its serial port could not be opened.
+#[derive(Debug, Error)]
+#[error("{spec}")]
+pub struct OpenError {
+    /// The URL.
+    pub spec: String,
+    /// The cause.
+    #[source]
+    pub source: std::io::Error,
+}
+
 impl FromStr for LinkSpec {
     type Err = LinkError;
 
@@ -568,30 +580,31 @@ async fn resolve(addr: &str) -> std::io::Result<SocketAddr> {
 /// # Errors
 ///
 /// The address does not resolve, the port cannot be bound, or the serial port cannot be opened.
-pub async fn spawn(spec: &LinkSpec, ctx: LinkCtx) -> anyhow::Result<JoinHandle<()>> {
-    use anyhow::Context as _;
+pub async fn spawn(spec: &LinkSpec, ctx: LinkCtx) -> Result<JoinHandle<()>, OpenError> {
     let name = spec.to_string();
+    let open = |source: std::io::Error| OpenError {
+        spec: spec.to_string(),
+        source,
+    };
     Ok(match spec {
         LinkSpec::UdpOut(a) => {
-            let target = resolve(a).await.with_context(|| name.clone())?;
+            let target = resolve(a).await.map_err(open)?;
             let local: SocketAddr = if target.is_ipv4() {
                 ([0, 0, 0, 0], 0).into()
             } else {
                 (std::net::Ipv6Addr::UNSPECIFIED, 0).into()
             };
-            let sock = UdpSocket::bind(local).await.with_context(|| name.clone())?;
+            let sock = UdpSocket::bind(local).await.map_err(open)?;
             tokio::spawn(udp_task(sock, Some(target), ctx, name))
         }
         LinkSpec::UdpIn(a) => {
-            let addr = resolve(a).await.with_context(|| name.clone())?;
-            let sock = UdpSocket::bind(addr).await.with_context(|| name.clone())?;
+            let addr = resolve(a).await.map_err(open)?;
+            let sock = UdpSocket::bind(addr).await.map_err(open)?;
             tokio::spawn(udp_task(sock, None, ctx, name))
         }
         LinkSpec::TcpIn(a) => {
-            let addr = resolve(a).await.with_context(|| name.clone())?;
-            let l = TcpListener::bind(addr)
-                .await
-                .with_context(|| name.clone())?;
+            let addr = resolve(a).await.map_err(open)?;
+            let l = TcpListener::bind(addr).await.map_err(open)?;
             tokio::spawn(tcp_accept(l, ctx, name))
         }
         LinkSpec::TcpOut(a) => tokio::spawn(tcp_out(a.clone(), ctx, name)),
@@ -599,7 +612,7 @@ pub async fn spawn(spec: &LinkSpec, ctx: LinkCtx) -> anyhow::Result<JoinHandle<(
             use tokio_serial::SerialPortBuilderExt as _;
             let port = tokio_serial::new(path, *baud)
                 .open_native_async()
-                .with_context(|| name.clone())?;
+                .map_err(|e| open(e.into()))?;
             let (id, rx) = ctx.router.register();
             let mut sd = ctx.shutdown.clone();
             tokio::spawn(async move {

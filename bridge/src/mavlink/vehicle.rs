@@ -27,17 +27,14 @@ use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 mod failsafes;
 
 use super::dialect::{
-    ATTITUDE_DATA, AUTOPILOT_VERSION_DATA, COMMAND_ACK_DATA, FILE_TRANSFER_PROTOCOL_DATA,
-    GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, GpsFixType, HEARTBEAT_DATA, HOME_POSITION_DATA,
-    MISSION_CURRENT_DATA, MISSION_ITEM_REACHED_DATA, MavAutopilot, MavCmd, MavMessage,
-    MavMissionResult, MavModeFlag, MavParamType, MavProtocolCapability, MavResult, MavSeverity,
-    MavState, MavSysStatusSensor, MavType, MissionState, NAV_CONTROLLER_OUTPUT_DATA,
-    PARAM_VALUE_DATA, STATUSTEXT_DATA, SYS_STATUS_DATA, VFR_HUD_DATA,
+    COMMAND_ACK_DATA, FILE_TRANSFER_PROTOCOL_DATA, MISSION_ITEM_REACHED_DATA, MavCmd, MavMessage,
+    MavMissionResult, MavParamType, MavResult, MavSeverity, MavType, MissionState,
+    PARAM_VALUE_DATA, STATUSTEXT_DATA,
 };
 use super::failsafe::{Action, Failsafes, Which};
 use super::mission::{Change, FENCE, Item, MissionProtocol};
 use super::params::{PARAMS, ParamKind, ParamStore, Params, wide};
-use super::telemetry::{self, Rates};
+use super::telemetry::{self, Snapshot, Telemetry};
 use super::{Dest, Out, Peer, SYSTEM_ID, chars, text};
 use crate::devices::driver::roboteq::RoboteqStatus;
 use crate::devices::wired::{Level, Notice};
@@ -66,6 +63,30 @@ pub struct VehicleConfig {
     pub home: LatLon,
     /// The firmware version sent in AUTOPILOT_VERSION (major, minor, patch).
     pub version: (u8, u8, u8),
+}
+
+/// Why a vehicle could not be set up, or a mission file not loaded into it.
+#[derive(Debug, Error)]
+pub enum VehicleError {
+    /// The parameters give a configuration the autopilot refuses.
+    #[error(transparent)]
+    Params(#[from] super::params::ParamError),
+    /// Home is not a position the autopilot can centre its frame on.
+    #[error("home {lat:.7},{lon:.7}", lat = home.lat_deg, lon = home.lon_deg)]
+    Home {
+        /// The home given.
+        home: LatLon,
+        /// Why not.
+        source: tramline_core::runner::RunnerError,
+    },
+    /// A mission item the mission protocol refuses (0-based index, MAVLink's reason).
+    #[error("mission item {index}: refused ({result:?})")]
+    Item {
+        /// The item's index.
+        index: usize,
+        /// Why.
+        result: MavMissionResult,
+    },
 }
 
 /// A state file to write, atomically and fsynced ([`crate::persist::save`]), and what to send
@@ -144,7 +165,6 @@ pub struct Vehicle {
     pub(super) mission: MissionProtocol,
     pub(super) mode: Mode,
     pub(super) armed: bool,
-    version: (u8, u8, u8),
     pub(super) last_fix: Option<(GpsFix, f64)>,
     pub(super) last_compass: Option<(CompassReading, f64)>,
     pub(super) motors_ok: bool,
@@ -159,7 +179,7 @@ pub struct Vehicle {
     /// `--auto-start`: arm and enter AUTO at the first control step (see
     /// [`Vehicle::auto_start`]).
     auto_start: bool,
-    rates: Rates,
+    telemetry: Telemetry,
     gcs_heartbeat_wall_s: Option<f64>,
     /// The failsafes (see [`super::failsafe`] and `docs/run.md`).
     pub(super) fs: Failsafes,
@@ -249,10 +269,12 @@ impl Vehicle {
         cfg: VehicleConfig,
         params: Params,
         store: Option<ParamStore>,
-    ) -> anyhow::Result<Self> {
+    ) -> Result<Self, VehicleError> {
         let config = params.to_runner_config(&cfg.autopilot)?;
-        let runner = MissionRunner::new(config, cfg.home)
-            .map_err(|e| anyhow::anyhow!("home {:?}: {e}", cfg.home))?;
+        let runner = MissionRunner::new(config, cfg.home).map_err(|source| VehicleError::Home {
+            home: cfg.home,
+            source,
+        })?;
         Ok(Self {
             params,
             store,
@@ -261,7 +283,6 @@ impl Vehicle {
             mission: MissionProtocol::default(),
             mode: Mode::Hold,
             armed: false,
-            version: cfg.version,
             last_fix: None,
             last_compass: None,
             motors_ok: false,
@@ -272,7 +293,7 @@ impl Vehicle {
             sticks: None,
             guided: None,
             auto_start: false,
-            rates: Rates::default(),
+            telemetry: Telemetry::new(cfg.version),
             gcs_heartbeat_wall_s: None,
             fs: Failsafes::default(),
             fence: Fence::default(),
@@ -424,10 +445,10 @@ impl Vehicle {
     /// # Errors
     ///
     /// The first bad item's index and reason.
-    pub fn load_mission(&mut self, items: Vec<Item>) -> anyhow::Result<()> {
+    pub fn load_mission(&mut self, items: Vec<Item>) -> Result<(), VehicleError> {
         self.mission
             .load(items)
-            .map_err(|(i, r)| anyhow::anyhow!("mission item {i}: refused ({r:?})"))?;
+            .map_err(|(index, result)| VehicleError::Item { index, result })?;
         self.runner.set_items(self.mission.items().to_vec());
         Ok(())
     }
@@ -1010,7 +1031,11 @@ impl Vehicle {
                 if !(id.is_finite() && id >= 0.0 && id.fract() == 0.0) {
                     return R::MAV_RESULT_DENIED;
                 }
-                if self.rates.set_interval(id as u32, p[1], self.now.wall_s) {
+                if self
+                    .telemetry
+                    .rates
+                    .set_interval(id as u32, p[1], self.now.wall_s)
+                {
                     R::MAV_RESULT_ACCEPTED
                 } else {
                     R::MAV_RESULT_DENIED
@@ -1032,7 +1057,7 @@ impl Vehicle {
             C::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
                 out.push(Out {
                     to: reply,
-                    msg: self.autopilot_version(),
+                    msg: telemetry::autopilot_version(self.telemetry.version),
                 });
                 R::MAV_RESULT_ACCEPTED
             }
@@ -1597,346 +1622,64 @@ impl Vehicle {
             };
             self.trigger(Which::Gcs, action, text, now.wall_s - hb, out);
         }
-        for id in self.rates.due(now.wall_s) {
-            if let Some(m) = self.build(id) {
-                out.push(out_all(m));
-            }
+        let due = self.telemetry.rates.due(now.wall_s);
+        let snapshot = self.snapshot();
+        out.extend(
+            due.into_iter()
+                .filter_map(|id| self.telemetry.build(id, &snapshot))
+                .map(out_all),
+        );
+    }
+
+    /// The vehicle's state as telemetry reports it.
+    fn snapshot(&self) -> Snapshot<'_> {
+        let autopilot = &self.runner.config().autopilot;
+        Snapshot {
+            now: self.now,
+            mode: self.mode,
+            armed: self.armed,
+            critical: self.fs.any() || self.sensor_hold.is_some(),
+            last_fix: self.last_fix,
+            last_compass: self.last_compass,
+            gps_timeout_s: autopilot.gps_timeout_s,
+            compass_timeout_s: autopilot.compass_timeout_s,
+            last_out: self.last_out.as_ref(),
+            estimator_failsafe: self.fs.is_active(Which::Estimator),
+            motors_ok: self.motors_ok,
+            motor_status: self.motor_status,
+            fence_present: !self.fence.is_empty() || self.params.get("FENCE_RADIUS") > 0.0,
+            fence_enabled: self.fence_enabled(),
+            fence_breached: self.fs.is_active(Which::Fence),
+            logging: self.logging,
+            comm_errors: self.comm_errors,
+            wheels: self.wheels,
+            track_width_m: autopilot.track_width_m,
+            max_wheel_speed_mps: autopilot.max_wheel_speed_mps,
+            position: self.position(),
+            home: self.home(),
+            mission_items: self.mission.items().len(),
+            current_item: self.runner.current(),
+            mission_state: self.mission_state(),
+            mission_id: self.mission.id(),
         }
     }
 
     /// The message `id` as it stands now, if this vehicle sends it.
     pub fn build(&self, id: u32) -> Option<MavMessage> {
-        Some(match id {
-            telemetry::HEARTBEAT => self.heartbeat(),
-            telemetry::SYS_STATUS => self.sys_status(),
-            telemetry::GPS_RAW_INT => self.gps_raw()?,
-            telemetry::ATTITUDE => self.attitude()?,
-            telemetry::GLOBAL_POSITION_INT => self.global_position()?,
-            telemetry::MISSION_CURRENT => self.mission_current(),
-            telemetry::NAV_CONTROLLER_OUTPUT => self.nav_controller()?,
-            telemetry::VFR_HUD => self.vfr_hud(),
-            telemetry::AUTOPILOT_VERSION => self.autopilot_version(),
-            telemetry::HOME_POSITION => self.home_position(),
-            _ => return None,
-        })
+        self.telemetry.build(id, &self.snapshot())
     }
 
     /// HEARTBEAT as ArduPilot Rover.
     pub fn heartbeat(&self) -> MavMessage {
-        let mut base = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-        if self.armed {
-            base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-        }
-        match self.mode {
-            Mode::Auto | Mode::Guided | Mode::Rtl => {
-                base |= MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED;
-                if self.mode == Mode::Auto {
-                    base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED;
-                }
-            }
-            Mode::Manual => base |= MavModeFlag::MAV_MODE_FLAG_MANUAL_INPUT_ENABLED,
-            Mode::Hold => {}
-        }
-        let status = if self.fs.any() || self.sensor_hold.is_some() {
-            MavState::MAV_STATE_CRITICAL
-        } else if self.armed {
-            MavState::MAV_STATE_ACTIVE
-        } else {
-            MavState::MAV_STATE_STANDBY
-        };
-        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: self.mode.number(),
-            mavtype: MavType::MAV_TYPE_GROUND_ROVER,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA,
-            base_mode: base,
-            system_status: status,
-            mavlink_version: 3,
-        })
-    }
-
-    /// AUTOPILOT_VERSION: MISSION_INT, COMMAND_INT, MAVLINK2, PARAM_ENCODE_C_CAST, FTP.
-    pub fn autopilot_version(&self) -> MavMessage {
-        let (a, b, c) = self.version;
-        MavMessage::AUTOPILOT_VERSION(AUTOPILOT_VERSION_DATA {
-            capabilities: MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                // QGroundControl offers its GeoFence editor's upload only with this bit.
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                | MavProtocolCapability::MAV_PROTOCOL_CAPABILITY_FTP,
-            uid: 0x7472_616d_6c69_6e65,
-            // ArduPilot's layout: major, minor, patch, release type (255 = official).
-            flight_sw_version: (u32::from(a) << 24)
-                | (u32::from(b) << 16)
-                | (u32::from(c) << 8)
-                | 255,
-            middleware_sw_version: 0,
-            os_sw_version: 0,
-            board_version: 0,
-            vendor_id: 0,
-            product_id: 0,
-            flight_custom_version: *b"tramline",
-            middleware_custom_version: [0; 8],
-            os_custom_version: [0; 8],
-            uid2: [0; 18],
-        })
-    }
-
-    /// True while the last usable fix is younger than the GPS timeout (`TL_GPS_TMO`).
-    fn fix_fresh(&self) -> bool {
-        let timeout = self.runner.config().autopilot.gps_timeout_s;
-        self.last_fix
-            .is_some_and(|(f, at)| f.quality.is_measurement() && self.now.sim_s - at <= timeout)
-    }
-
-    /// SYS_STATUS's present, enabled and health bits, as ArduPilot sets them: a sensor that is
-    /// there is present and enabled, and healthy while it works; the geofence is present
-    /// when there is one (a zone or `FENCE_RADIUS`), enabled with `FENCE_ENABLE`, and healthy
-    /// unless breached (a ground station such as MAVProxy says "fence breach" when the bit is
-    /// missing); the AHRS (the estimator) is healthy while it has an estimate without a fault;
-    /// logging is present when the flight log records, healthy while it drops nothing.
-    fn sensors(&self) -> (MavSysStatusSensor, MavSysStatusSensor, MavSysStatusSensor) {
-        use MavSysStatusSensor as S;
-        let mut present = S::MAV_SYS_STATUS_SENSOR_3D_MAG
-            | S::MAV_SYS_STATUS_SENSOR_GPS
-            | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            | S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
-            | S::MAV_SYS_STATUS_AHRS;
-        let mut health = S::MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL;
-        let t = self.now.sim_s;
-        if self.fix_fresh() {
-            health |= S::MAV_SYS_STATUS_SENSOR_GPS;
-        }
-        let compass_timeout = self.runner.config().autopilot.compass_timeout_s;
-        if self
-            .last_compass
-            .is_some_and(|(c, at)| c.valid && t - at <= compass_timeout)
-        {
-            health |= S::MAV_SYS_STATUS_SENSOR_3D_MAG;
-        }
-        if self
-            .last_out
-            .is_some_and(|o| o.estimate.is_some() && o.fault.is_none())
-            && !self.fs.is_active(super::failsafe::Which::Estimator)
-        {
-            health |= S::MAV_SYS_STATUS_AHRS;
-        }
-        let faults = self
-            .motor_status
-            .and_then(|s| s.faults)
-            .is_some_and(|f| f.0 != 0);
-        if self.motors_ok && !faults {
-            health |= S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
-        }
-        if let Some(s) = self.motor_status.filter(|s| s.battery_v.is_some()) {
-            present |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
-            if !s.battery_low {
-                health |= S::MAV_SYS_STATUS_SENSOR_BATTERY;
-            }
-        }
-        let mut enabled = present;
-        if !self.fence.is_empty() || self.params.get("FENCE_RADIUS") > 0.0 {
-            present |= S::MAV_SYS_STATUS_GEOFENCE;
-            if self.fence_enabled() {
-                enabled |= S::MAV_SYS_STATUS_GEOFENCE;
-            }
-        }
-        if !self.fs.is_active(super::failsafe::Which::Fence) {
-            health |= S::MAV_SYS_STATUS_GEOFENCE;
-        }
-        if let Some(ok) = self.logging {
-            present |= S::MAV_SYS_STATUS_LOGGING;
-            enabled |= S::MAV_SYS_STATUS_LOGGING;
-            if ok {
-                health |= S::MAV_SYS_STATUS_LOGGING;
-            }
-        }
-        (present, enabled, health)
-    }
-
-    fn sys_status(&self) -> MavMessage {
-        let (present, enabled, health) = self.sensors();
-        MavMessage::SYS_STATUS(SYS_STATUS_DATA {
-            onboard_control_sensors_present: present,
-            onboard_control_sensors_enabled: enabled,
-            onboard_control_sensors_health: health,
-            load: 0,
-            // mV; u16::MAX is "unknown" (no controller reading yet, or `--sitl direct`).
-            voltage_battery: self
-                .motor_status
-                .and_then(|s| s.battery_v)
-                .filter(|v| v.is_finite())
-                .map_or(u16::MAX, |v| {
-                    (v * 1000.0).round().clamp(0.0, 65_534.0) as u16
-                }),
-            current_battery: -1,
-            drop_rate_comm: 0,
-            errors_comm: self.comm_errors.min(u64::from(u16::MAX)) as u16,
-            errors_count1: 0,
-            errors_count2: 0,
-            errors_count3: 0,
-            errors_count4: 0,
-            battery_remaining: -1,
-            ..Default::default()
-        })
-    }
-
-    fn time_boot_ms(&self) -> u32 {
-        (self.now.wall_s * 1000.0) as u32
-    }
-
-    /// GPS_RAW_INT: the last fix, with its own time; once no usable fix has come within the
-    /// GPS timeout, NO_FIX (at the last position, as ArduPilot keeps it), so that no ground
-    /// station shows a fix the robot no longer has.
-    fn gps_raw(&self) -> Option<MavMessage> {
-        let (f, at) = self.last_fix?;
-        let fresh = self.fix_fresh();
-        let fix_type = match f.quality {
-            _ if !fresh => GpsFixType::GPS_FIX_TYPE_NO_FIX,
-            FixQuality::RtkFixed => GpsFixType::GPS_FIX_TYPE_RTK_FIXED,
-            FixQuality::RtkFloat => GpsFixType::GPS_FIX_TYPE_RTK_FLOAT,
-            FixQuality::Dgps => GpsFixType::GPS_FIX_TYPE_DGPS,
-            FixQuality::Gps | FixQuality::Pps | FixQuality::Simulation => {
-                GpsFixType::GPS_FIX_TYPE_3D_FIX
-            }
-            _ => GpsFixType::GPS_FIX_TYPE_NO_FIX,
-        };
-        let hacc_mm = f
-            .sigma_m
-            .filter(|_| fresh)
-            .map_or(0, |s| (s * 1000.0).clamp(0.0, 4e9) as u32);
-        Some(MavMessage::GPS_RAW_INT(GPS_RAW_INT_DATA {
-            // The fix's own time: its age shows against the vehicle's clock.
-            time_usec: (at * 1e6) as u64,
-            lat: (f.position.lat_deg * 1e7).round() as i32,
-            lon: (f.position.lon_deg * 1e7).round() as i32,
-            alt: 0,
-            eph: f
-                .hdop
-                .filter(|_| fresh)
-                .map_or(u16::MAX, |h| (h * 100.0).clamp(0.0, 65534.0) as u16),
-            epv: u16::MAX,
-            vel: (self.speed_mps() * 100.0).clamp(0.0, 65534.0) as u16,
-            cog: u16::MAX,
-            fix_type,
-            satellites_visible: u8::MAX,
-            h_acc: hacc_mm,
-            ..Default::default()
-        }))
-    }
-
-    fn speed_mps(&self) -> f64 {
-        let w = self.wheels;
-        ((w.left_mps + w.right_mps) / 2.0).abs()
-    }
-
-    fn heading_deg(&self) -> Option<f64> {
-        self.last_out
-            .and_then(|o| o.estimate)
-            .map(|e| e.heading_deg)
-    }
-
-    fn attitude(&self) -> Option<MavMessage> {
-        let h = self.heading_deg()?;
-        let yaw = if h > 180.0 { h - 360.0 } else { h };
-        let track = self.runner.config().autopilot.track_width_m;
-        let w = self.wheels;
-        Some(MavMessage::ATTITUDE(ATTITUDE_DATA {
-            time_boot_ms: self.time_boot_ms(),
-            roll: 0.0,
-            pitch: 0.0,
-            yaw: yaw.to_radians() as f32,
-            rollspeed: 0.0,
-            pitchspeed: 0.0,
-            yawspeed: ((w.left_mps - w.right_mps) / track) as f32,
-        }))
-    }
-
-    fn global_position(&self) -> Option<MavMessage> {
-        let p = self.position()?;
-        let h = self.heading_deg().unwrap_or(0.0);
-        let v = (self.wheels.left_mps + self.wheels.right_mps) / 2.0;
-        let (s, c) = h.to_radians().sin_cos();
-        Some(MavMessage::GLOBAL_POSITION_INT(GLOBAL_POSITION_INT_DATA {
-            time_boot_ms: self.time_boot_ms(),
-            lat: (p.lat_deg * 1e7).round() as i32,
-            lon: (p.lon_deg * 1e7).round() as i32,
-            alt: 0,
-            relative_alt: 0,
-            vx: (v * c * 100.0) as i16,
-            vy: (v * s * 100.0) as i16,
-            vz: 0,
-            hdg: ((h * 100.0).round() as u16) % 36000,
-        }))
-    }
-
-    fn vfr_hud(&self) -> MavMessage {
-        let max = self.runner.config().autopilot.max_wheel_speed_mps;
-        MavMessage::VFR_HUD(VFR_HUD_DATA {
-            airspeed: 0.0,
-            groundspeed: self.speed_mps() as f32,
-            alt: 0.0,
-            climb: 0.0,
-            heading: self.heading_deg().map_or(0, |h| h.round() as i16 % 360),
-            throttle: ((self.speed_mps() / max) * 100.0).clamp(0.0, 100.0) as u16,
-        })
+        telemetry::heartbeat(&self.snapshot())
     }
 
     fn mission_current(&self) -> MavMessage {
-        let n = self.mission.items().len();
-        MavMessage::MISSION_CURRENT(MISSION_CURRENT_DATA {
-            seq: if n == 0 {
-                0
-            } else {
-                self.runner.current().min((n - 1) as u16)
-            },
-            total: if n == 0 { u16::MAX } else { (n - 1) as u16 },
-            mission_state: self.mission_state(),
-            mission_mode: u8::from(self.mode == Mode::Auto),
-            mission_id: self.mission.id(),
-            fence_id: 0,
-            rally_points_id: 0,
-        })
-    }
-
-    fn nav_controller(&self) -> Option<MavMessage> {
-        if !matches!(self.mode, Mode::Auto | Mode::Guided | Mode::Rtl) {
-            return None;
-        }
-        let o = self.last_out?;
-        let t = o.tracking?;
-        let h = o.estimate.map_or(0.0, |e| e.heading_deg);
-        let b = |x: f64| {
-            let x = x.rem_euclid(360.0);
-            (if x > 180.0 { x - 360.0 } else { x }).round() as i16
-        };
-        Some(MavMessage::NAV_CONTROLLER_OUTPUT(
-            NAV_CONTROLLER_OUTPUT_DATA {
-                nav_roll: 0.0,
-                nav_pitch: 0.0,
-                alt_error: 0.0,
-                aspd_error: 0.0,
-                // The core's XTE is positive right of the leg; ArduPilot's xtrack_error is positive
-                // left, so the sign is flipped here.
-                xtrack_error: (-t.xte_m) as f32,
-                nav_bearing: b(h - t.heading_error_deg),
-                target_bearing: b(t.azimuth_deg),
-                wp_dist: t.distance_to_target_m.clamp(0.0, 65535.0) as u16,
-            },
-        ))
+        telemetry::mission_current(&self.snapshot())
     }
 
     fn home_position(&self) -> MavMessage {
-        MavMessage::HOME_POSITION(HOME_POSITION_DATA {
-            latitude: (self.home().lat_deg * 1e7).round() as i32,
-            longitude: (self.home().lon_deg * 1e7).round() as i32,
-            altitude: 0,
-            q: [1.0, 0.0, 0.0, 0.0],
-            time_usec: (self.now.sim_s * 1e6) as u64,
-            ..Default::default()
-        })
+        telemetry::home_position(&self.snapshot())
     }
 }
 
