@@ -571,7 +571,7 @@ pub async fn run(
     if fence_file.exists() {
         vehicle.set_fence(plan::load_fence(&fence_file)?);
     }
-    vehicle.mission_file = Some(mission_file.clone());
+    vehicle.set_mission_file(mission_file.clone());
     if !from_state && config.mission.is_some() {
         vehicle.save_mission().map_err(|source| RunError::State {
             what: format!("saving {}", mission_file.display()),
@@ -579,7 +579,7 @@ pub async fn run(
         })?;
     }
     let state_file = state_dir.join("vehicle.state");
-    vehicle.state_file = Some(state_file.clone());
+    vehicle.set_state_file(state_file.clone());
     if let Some((w, refused)) = vehicle.restore_state().map_err(|source| RunError::State {
         what: format!("reading {}", state_file.display()),
         source,
@@ -787,7 +787,7 @@ pub async fn run(
                 let gps = devices.take_fix(t.sim_s);
                 let compass = devices.take_heading(t.sim_s);
                 let ok = devices.answering();
-                vehicle.comm_errors = router.stats.skipped.load(Ordering::Relaxed);
+                vehicle.set_comm_errors(router.stats.skipped.load(Ordering::Relaxed));
                 // The log is healthy unless it dropped messages within the last 10 s.
                 let dropped = log.dropped();
                 if dropped != log_drops.0 {

@@ -57,11 +57,11 @@ fn start(
     if let Some(m) = from_state.or(fallback) {
         v.load_mission(m).unwrap();
     }
-    v.mission_file = Some(file);
+    v.set_mission_file(file);
     if !stored {
         v.save_mission().unwrap();
     }
-    v.state_file = Some(dir.join("vehicle.state"));
+    v.set_state_file(dir.join("vehicle.state"));
     if let Some((w, _)) = v.restore_state().unwrap() {
         warnings.push(w);
     }
@@ -167,7 +167,7 @@ fn a_truncated_mission_is_refused_kept_and_a_failed_save_keeps_the_old_one() {
     let blocked = dir.path().join("blocked");
     std::fs::create_dir(&blocked).unwrap();
     std::fs::write(blocked.join("x"), "x").unwrap();
-    v.mission_file = Some(blocked.clone());
+    v.set_mission_file(blocked.clone());
     assert!(v.save_mission().is_err());
     assert_eq!(std::fs::read(&plan).unwrap(), good);
 

@@ -1661,7 +1661,7 @@ fn a_fence_uploaded_as_fence_items_is_stored_downloaded_saved_and_cleared() {
     let fence_type = MavMissionType::MAV_MISSION_TYPE_FENCE;
     let dir = tempfile::tempdir().unwrap();
     let mut v = vehicle();
-    v.mission_file = Some(dir.path().join("mission.plan"));
+    v.set_mission_file(dir.path().join("mission.plan"));
     // The U fence and an exclusion circle, as QGroundControl sends them: 8 vertices with
     // param1 = 8, then the circle with param1 = its radius.
     let mut fence = u_fence();
@@ -1850,7 +1850,7 @@ fn fence_refuses_a_mission_outside_and_holds_before_the_robot_crosses() {
     );
     // The fence is saved with the mission.
     let dir = tempfile::tempdir().unwrap();
-    v.mission_file = Some(dir.path().join("mission.plan"));
+    v.set_mission_file(dir.path().join("mission.plan"));
     v.save_mission().unwrap();
     let text = std::fs::read_to_string(dir.path().join("mission.plan")).unwrap();
     assert_eq!(super::plan::parse_fence(&text).unwrap(), u_fence());

@@ -5,6 +5,20 @@
 //! * [`Vehicle::control`]: the 10 Hz step with the sensor samples → the wheel command;
 //! * [`Vehicle::tick`]: telemetry streams and protocol timeouts.
 //!
+//! The vehicle owns modes and arming (the mode, armed, manual input, the GUIDED target, a
+//! sensor hold, the compass swing) and is made of components that each own their state and
+//! turn messages and time into messages and effects, none of them doing IO:
+//!
+//! | component | state | module |
+//! |---|---|---|
+//! | the mission runner | the autopilot, the mission's execution, home | `tramline_core::runner` |
+//! | the mission and fence protocol | the stored items, uploads and downloads in progress | [`super::mission::MissionProtocol`] |
+//! | parameters | the values, their file | `parameters` ([`Parameters`]) |
+//! | state files | where the mission and the vehicle's state are kept, what was last written, deferred writes ([`Save`]) | `state_files` |
+//! | telemetry | the streams and their intervals, the version; every message from a [`Snapshot`] | [`super::telemetry`] |
+//! | failsafes | which are active, debounce, the event record; the decisions are the vehicle's (`failsafes`), since they change the mode | [`super::failsafe`] |
+//! | MAVLink FTP | sessions, bursts | [`super::ftp`] |
+//!
 //! Modes are Rover's numbers (MANUAL 0, HOLD 4, AUTO 10, RTL 11, GUIDED 15). Disarmed, the
 //! wheels are stopped whatever the mode. Every COMMAND_LONG / COMMAND_INT gets a COMMAND_ACK;
 //! commands not listed in [`Vehicle::command`] get `MAV_RESULT_UNSUPPORTED`. Messages for
@@ -17,7 +31,7 @@
 use thiserror::Error;
 use tramline_core::autopilot::{Autopilot, AutopilotConfig, AutopilotOutput, WheelCommand};
 use tramline_core::fence::Fence;
-use tramline_core::geo::{GeoError, LatLon};
+use tramline_core::geo::LatLon;
 use tramline_core::kinematics::WheelSpeeds;
 use tramline_core::mission::Mission;
 use tramline_core::mission::item::NAV_WAYPOINT;
@@ -25,15 +39,21 @@ use tramline_core::runner::{Directive, MissionRunner, RunnerEvent, RunnerInput, 
 use tramline_core::sensors::{CompassReading, FixQuality, GpsFix};
 
 mod failsafes;
+mod parameters;
+mod state_files;
+
+use parameters::{Confirm, Parameters};
+
+pub use state_files::Save;
+use state_files::{StateFiles, StateKey};
 
 use super::dialect::{
     COMMAND_ACK_DATA, FILE_TRANSFER_PROTOCOL_DATA, MISSION_ITEM_REACHED_DATA, MavCmd, MavMessage,
-    MavMissionResult, MavParamType, MavResult, MavSeverity, MavType, MissionState,
-    PARAM_VALUE_DATA, STATUSTEXT_DATA,
+    MavMissionResult, MavResult, MavSeverity, MavType, MissionState, STATUSTEXT_DATA,
 };
 use super::failsafe::{Action, Failsafes, Which};
 use super::mission::{Change, FENCE, Item, MissionProtocol};
-use super::params::{PARAMS, ParamKind, ParamStore, Params, wide};
+use super::params::{ParamStore, Params, wide};
 use super::telemetry::{self, Snapshot, Telemetry};
 use super::{Dest, Out, Peer, SYSTEM_ID, chars, text};
 use crate::devices::driver::roboteq::RoboteqStatus;
@@ -89,56 +109,6 @@ pub enum VehicleError {
     },
 }
 
-/// A state file to write, atomically and fsynced ([`crate::persist::save`]), and what to send
-/// once it is durable: "acknowledged means durable" (a PARAM_SET's PARAM_VALUE, an upload's
-/// MISSION_ACK go out only after the write). With deferred saves
-/// ([`Vehicle::defer_saves`]) the run loop hands these to the persistence thread and sends
-/// `then` (or `failed`) when it reports; else the vehicle writes at once.
-#[derive(Debug, Clone)]
-pub struct Save {
-    /// The file.
-    pub path: std::path::PathBuf,
-    /// Its check line's format.
-    pub format: crate::persist::Format,
-    /// The body to write; `None` removes the file.
-    pub body: Option<String>,
-    /// Sent once the write is durable.
-    pub then: Vec<Out>,
-    /// Sent instead when the write failed (the acknowledgement says so).
-    pub failed: Vec<Out>,
-    /// What the file holds, for the log line of a failure ("parameters", "mission", …).
-    pub what: &'static str,
-}
-
-impl Save {
-    /// Performs the save now; returns the messages to send (`then`, or `failed` after logging
-    /// the error).
-    pub fn perform(self) -> Vec<Out> {
-        match self.write() {
-            Ok(()) => self.then,
-            Err(e) => {
-                tracing::error!("saving the {} to {}: {e}", self.what, self.path.display());
-                self.failed
-            }
-        }
-    }
-
-    /// The write alone.
-    ///
-    /// # Errors
-    ///
-    /// The I/O error; the old file is intact.
-    pub fn write(&self) -> std::io::Result<()> {
-        match &self.body {
-            Some(b) => crate::persist::save(&self.path, self.format, b),
-            None => match std::fs::remove_file(&self.path) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e),
-                _ => Ok(()),
-            },
-        }
-    }
-}
-
 /// Manual input: forward and turn in −1..1, and when it came (wall).
 #[derive(Debug, Clone, Copy)]
 struct Sticks {
@@ -157,9 +127,8 @@ pub const MOTOR_RECOVERY_S: f64 = 2.0;
 /// The vehicle.
 #[derive(Debug)]
 pub struct Vehicle {
-    pub(super) params: Params,
-    store: Option<ParamStore>,
-    base: AutopilotConfig,
+    /// The parameters and their file.
+    pub(super) params: Parameters,
     /// The one step: the autopilot, the mission's execution, home.
     runner: MissionRunner,
     pub(super) mission: MissionProtocol,
@@ -190,22 +159,14 @@ pub struct Vehicle {
     fence_items: MissionProtocol,
     pub(super) now: Now,
     /// Frames decoded and skipped on all links (for SYS_STATUS drop rate).
-    pub comm_errors: u64,
+    comm_errors: u64,
     /// The flight log, for SYS_STATUS: `None` when nothing is recorded, else whether it has
     /// dropped nothing ([`Vehicle::set_logging`]).
     logging: Option<bool>,
-    /// Where the stored mission is kept across restarts (written on every change).
-    pub mission_file: Option<std::path::PathBuf>,
-    /// Where the mission's current item and a ground station's home are kept across restarts
-    /// (written when they change; see [`Vehicle::restore_state`]).
-    pub state_file: Option<std::path::PathBuf>,
-    /// What [`Vehicle::state_file`] was last written with (current item, done, home).
-    saved_state: Option<StateKey>,
+    /// The stored mission and the vehicle's state across restarts, and their writes.
+    files: StateFiles,
     /// Home as configured (`--home`, robot.toml), before a ground station or a mission moved it.
     cfg_home: LatLon,
-    /// Saves handed to the run loop instead of written here (see [`Save`]); `None`: written at
-    /// once.
-    deferred: Option<Vec<Save>>,
     /// The compass swing in progress (`MAV_CMD_DO_START_MAG_CAL`).
     pub(super) swing: Option<super::swing::SwingRun>,
     /// Held for lost sensors: the mode to resume when they are back (see [`Vehicle::control`]).
@@ -276,9 +237,7 @@ impl Vehicle {
             source,
         })?;
         Ok(Self {
-            params,
-            store,
-            base: cfg.autopilot,
+            params: Parameters::new(params, store, cfg.autopilot),
             runner,
             mission: MissionProtocol::default(),
             mode: Mode::Hold,
@@ -301,11 +260,8 @@ impl Vehicle {
             now: Now::default(),
             comm_errors: 0,
             logging: None,
-            mission_file: None,
-            state_file: None,
-            saved_state: None,
+            files: StateFiles::default(),
             cfg_home: cfg.home,
-            deferred: None,
             swing: None,
             sensor_hold: None,
             motor_status: None,
@@ -318,23 +274,33 @@ impl Vehicle {
     /// writing them in the call that changed them: the run loop gives them to its persistence
     /// thread, so that no control step waits for a disk.
     pub fn defer_saves(&mut self) {
-        self.deferred.get_or_insert_with(Vec::new);
+        self.files.defer();
     }
 
     /// The saves waiting for the caller, in order (empty unless [`Vehicle::defer_saves`]).
     pub fn take_saves(&mut self) -> Vec<Save> {
-        self.deferred
-            .as_mut()
-            .map(std::mem::take)
-            .unwrap_or_default()
+        self.files.take()
+    }
+
+    /// Keeps the stored mission (and geofence) in `path`, written on every change.
+    pub fn set_mission_file(&mut self, path: std::path::PathBuf) {
+        self.files.set_mission_file(path);
+    }
+
+    /// Keeps the mission's current item and a ground station's home in `path` across
+    /// restarts (written when they change; see [`Vehicle::restore_state`]).
+    pub fn set_state_file(&mut self, path: std::path::PathBuf) {
+        self.files.set_state_file(path);
     }
 
     /// A save: deferred, or performed now with its messages into `out`.
     fn save(&mut self, s: Save, out: &mut Vec<Out>) {
-        match self.deferred.as_mut() {
-            Some(q) => q.push(s),
-            None => out.extend(s.perform()),
-        }
+        self.files.save(s, out);
+    }
+
+    /// Frames decoded and skipped on all links so far (SYS_STATUS's `errors_comm`).
+    pub fn set_comm_errors(&mut self, n: u64) {
+        self.comm_errors = n;
     }
 
     /// The folder MAVLink FTP serves as `logs/` (the flight logs; none: no `logs/`).
@@ -371,7 +337,7 @@ impl Vehicle {
 
     /// The parameters.
     pub fn params(&self) -> &Params {
-        &self.params
+        self.params.values()
     }
 
     /// Home.
@@ -533,19 +499,14 @@ impl Vehicle {
                 }
             }
             MavMessage::PARAM_REQUEST_LIST(_) => {
-                for i in 0..PARAMS.len() {
-                    out.push(self.param_value(i, Dest::Link(peer.link)));
-                }
+                out.extend(self.params.list(Dest::Link(peer.link)));
             }
             MavMessage::PARAM_REQUEST_READ(r) => {
-                let index = if r.param_index >= 0 {
-                    Some(r.param_index as usize).filter(|&i| i < PARAMS.len())
-                } else {
-                    super::params::index_of(&text(&r.param_id))
-                };
-                if let Some(i) = index {
-                    out.push(self.param_value(i, Dest::Link(peer.link)));
-                }
+                out.extend(self.params.read(
+                    r.param_index,
+                    &text(&r.param_id),
+                    Dest::Link(peer.link),
+                ));
             }
             MavMessage::PARAM_SET(s) => self.param_set(&text(&s.param_id), s.param_value, out),
             MavMessage::MISSION_COUNT(d) => {
@@ -594,7 +555,7 @@ impl Vehicle {
             MavMessage::MISSION_ACK(_) => {}
             MavMessage::FILE_TRANSFER_PROTOCOL(f) => {
                 let req = super::ftp::Packet::parse(&f.payload);
-                let params = &self.params;
+                let params = self.params.values();
                 let replies = self
                     .ftp
                     .handle(now.wall_s, peer, &req, &|i| params.at(i).unwrap_or(0.0));
@@ -740,36 +701,13 @@ impl Vehicle {
         )
     }
 
-    /// The save of the stored mission (and fence) to [`Vehicle::mission_file`]: its `.plan`,
-    /// or the file's removal when both are empty; `None` without a file.
+    /// The save of the stored mission (and fence); `None` without a mission file.
     fn mission_save(&self) -> Option<Save> {
-        let path = self.mission_file.clone()?;
-        let body = if self.mission.items().is_empty() && self.fence.is_empty() {
-            None
-        } else {
-            // A fence without a mission is kept in a plan of home alone.
-            let home_only;
-            let items = if self.mission.items().is_empty() {
-                let home = self.home();
-                home_only =
-                    tramline_core::mission::item::waypoint_items((home.lat_deg, home.lon_deg), &[]);
-                &home_only[..]
-            } else {
-                self.mission.items()
-            };
-            Some(super::plan::to_plan_with_fence(items, &self.fence))
-        };
-        Some(Save {
-            path,
-            format: crate::persist::Format::Json,
-            body,
-            then: Vec::new(),
-            failed: Vec::new(),
-            what: "mission",
-        })
+        self.files
+            .mission_save(self.mission.items(), &self.fence, self.home())
     }
 
-    /// Writes the stored mission to [`Vehicle::mission_file`] now (removes the file when the
+    /// Writes the stored mission to its file ([`Vehicle::set_mission_file`]) now (removes the file when the
     /// mission is empty).
     ///
     /// # Errors
@@ -792,14 +730,6 @@ impl Vehicle {
         crate::persist::load(path, crate::persist::Format::Json, super::plan::parse_plan)
     }
 
-    /// The stored mission's identity in the state file: the CRC-32 of its `.plan` text.
-    fn mission_id(&self) -> String {
-        format!(
-            "{:08x}",
-            crc32fast::hash(super::plan::to_plan(self.mission.items()).as_bytes())
-        )
-    }
-
     fn state_key(&self) -> StateKey {
         StateKey {
             current: self.runner.current(),
@@ -808,46 +738,15 @@ impl Vehicle {
         }
     }
 
-    /// The state file's body: `NAME VALUE` lines.
-    fn state_text(&self, k: &StateKey) -> String {
-        let mut s = String::from(
-            "# tramline vehicle state: the mission's current item, and home when moved from the configured one\n",
-        );
-        s.push_str(&format!("MISSION_ID {}\n", self.mission_id()));
-        s.push_str(&format!("MISSION_CURRENT {}\n", k.current));
-        s.push_str(&format!("MISSION_DONE {}\n", u8::from(k.done)));
-        if let Some(h) = k.home {
-            s.push_str(&format!("HOME {:.9} {:.9}\n", h.lat_deg, h.lon_deg));
-        }
-        s
-    }
-
-    /// Writes [`Vehicle::state_file`] when the current item, completion or home changed. A
-    /// failure is logged and reported once per change, and tried again on the next change.
+    /// Writes the state file when the current item, completion or home changed.
     fn save_state_if_changed(&mut self, out: &mut Vec<Out>) {
-        let Some(path) = &self.state_file else {
-            return;
-        };
-        let k = self.state_key();
-        if self.saved_state.as_ref() == Some(&k) {
-            return;
+        let key = self.state_key();
+        if let Some(s) = self.files.state_if_changed(key, self.mission.items()) {
+            self.save(s, out);
         }
-        let save = Save {
-            path: path.clone(),
-            format: crate::persist::Format::Lines,
-            body: Some(self.state_text(&k)),
-            then: Vec::new(),
-            failed: vec![statustext(
-                MavSeverity::MAV_SEVERITY_ERROR,
-                "vehicle state not saved",
-            )],
-            what: "vehicle state",
-        };
-        self.saved_state = Some(k);
-        self.save(save, out);
     }
 
-    /// Reads [`Vehicle::state_file`] after the mission is loaded: the current item comes back
+    /// Reads the state file ([`Vehicle::set_state_file`]) after the mission is loaded: the current item comes back
     /// when the state was saved for this same mission (its CRC matches) and it was not done,
     /// so AUTO resumes there; a home moved by a ground station or a mission comes back too.
     /// Returns a warning for the operator when the file was refused (then moved aside to
@@ -857,10 +756,9 @@ impl Vehicle {
     ///
     /// An I/O error reading the file or moving it aside.
     pub fn restore_state(&mut self) -> std::io::Result<Option<(String, bool)>> {
-        let Some(path) = self.state_file.clone() else {
+        let Some(outcome) = self.files.load_state()? else {
             return Ok(None);
         };
-        let outcome = crate::persist::load(&path, crate::persist::Format::Lines, parse_state)?;
         let refused = matches!(outcome, crate::persist::Outcome::Refused(_));
         let warning = outcome.warning().map(|w| (w.to_string(), refused));
         if let Some(st) = outcome.value() {
@@ -868,7 +766,8 @@ impl Vehicle {
                 self.runner.set_home(h);
             }
             let n = self.mission.items().len();
-            if st.mission_id.as_deref() == Some(self.mission_id().as_str())
+            if st.mission_id.as_deref()
+                == Some(state_files::mission_id(self.mission.items()).as_str())
                 && !st.done
                 && let Some(c) = st.current
                 && c >= 1
@@ -878,7 +777,7 @@ impl Vehicle {
                 tracing::info!("resuming the stored mission at item {c}");
             }
         }
-        self.saved_state = Some(self.state_key());
+        self.files.mark_saved(self.state_key());
         Ok(warning)
     }
 
@@ -1168,66 +1067,20 @@ impl Vehicle {
         MavResult::MAV_RESULT_ACCEPTED
     }
 
-    fn param_value(&self, i: usize, to: Dest) -> Out {
-        let d = &PARAMS[i];
-        let ty = match d.kind {
-            ParamKind::Int8 => MavParamType::MAV_PARAM_TYPE_INT8,
-            ParamKind::Int32 => MavParamType::MAV_PARAM_TYPE_INT32,
-            ParamKind::Real32 => MavParamType::MAV_PARAM_TYPE_REAL32,
-        };
-        Out {
-            to,
-            msg: MavMessage::PARAM_VALUE(PARAM_VALUE_DATA {
-                param_value: self.params.at(i).unwrap_or(0.0),
-                param_count: PARAMS.len() as u16,
-                param_index: i as u16,
-                param_id: chars(d.name),
-                param_type: ty,
-            }),
-        }
-    }
-
     fn param_set(&mut self, name: &str, value: f32, out: &mut Vec<Out>) {
-        match self.params.set(name, value, &self.base) {
-            Ok((i, cfg)) => {
-                if let Err(e) = self.runner.set_config(cfg) {
-                    out.push(statustext(
-                        MavSeverity::MAV_SEVERITY_ERROR,
-                        &format!("{name}: {e}"),
-                    ));
-                }
-                if let Some(note) = self.params.unused_note(name) {
-                    out.push(statustext(MavSeverity::MAV_SEVERITY_INFO, &note));
-                }
-                let value = self.param_value(i, Dest::All);
-                match &self.store {
-                    // The PARAM_VALUE that confirms the set goes out once the file is durable.
-                    Some(store) => {
-                        let save = Save {
-                            path: store.path().to_path_buf(),
-                            format: crate::persist::Format::Lines,
-                            body: Some(self.params.to_text()),
-                            failed: vec![
-                                statustext(MavSeverity::MAV_SEVERITY_ERROR, "parameters not saved"),
-                                value.clone(),
-                            ],
-                            then: vec![value],
-                            what: "parameters",
-                        };
-                        self.save(save, out);
-                    }
-                    None => out.push(value),
-                }
-            }
-            Err(e) => {
-                out.push(statustext(
-                    MavSeverity::MAV_SEVERITY_WARNING,
-                    &e.to_string(),
-                ));
-                if let Some(i) = super::params::index_of(name) {
-                    out.push(self.param_value(i, Dest::All));
-                }
-            }
+        let set = self.params.set(name, value);
+        if let Some(cfg) = set.config
+            && let Err(e) = self.runner.set_config(cfg)
+        {
+            out.push(statustext(
+                MavSeverity::MAV_SEVERITY_ERROR,
+                &format!("{name}: {e}"),
+            ));
+        }
+        out.extend(set.notes);
+        match set.confirm {
+            Confirm::Send(value) => out.extend(value),
+            Confirm::Save(save) => self.save(save, out),
         }
     }
 
@@ -1693,91 +1546,4 @@ pub fn waypoints_mission(items: &[Item]) -> Option<Mission> {
         .filter_map(|(a, b)| LatLon::new(a, b).ok())
         .collect();
     Mission::from_waypoints(&pts).ok()
-}
-
-/// What the state file holds, to compare before writing.
-#[derive(Debug, Clone, PartialEq)]
-struct StateKey {
-    current: u16,
-    done: bool,
-    home: Option<LatLon>,
-}
-
-/// The state file, parsed.
-#[derive(Debug, Default)]
-struct StoredState {
-    mission_id: Option<String>,
-    current: Option<u16>,
-    done: bool,
-    home: Option<LatLon>,
-}
-
-/// Why the state file was refused: the line, its text and what is wrong with it.
-#[derive(Debug, Clone, PartialEq, Error)]
-#[error("line {line}: {problem} in '{text}'")]
-struct StateFileError {
-    /// The line, 1-based.
-    line: usize,
-    /// Its text, comment and surrounding blanks removed.
-    text: String,
-    /// What is wrong with it.
-    problem: StateProblem,
-}
-
-/// What is wrong with a line of the state file.
-#[derive(Debug, Clone, PartialEq, Error)]
-enum StateProblem {
-    #[error("not an item number")]
-    ItemNumber,
-    #[error("not 0 or 1")]
-    NotZeroOrOne,
-    #[error("latitude not a number")]
-    Latitude,
-    #[error("longitude not a number")]
-    Longitude,
-    #[error(transparent)]
-    Home(#[from] GeoError),
-    #[error("unknown or malformed entry")]
-    Entry,
-}
-
-/// Parses the state file's `NAME VALUE` lines (`#` starts a comment).
-fn parse_state(text: &str) -> Result<StoredState, StateFileError> {
-    let mut st = StoredState::default();
-    for (n, raw) in text.lines().enumerate() {
-        let line = raw.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let bad = |problem: StateProblem| StateFileError {
-            line: n + 1,
-            text: line.to_string(),
-            problem,
-        };
-        let mut it = line.split_whitespace();
-        let name = it.next().unwrap_or("");
-        let rest: Vec<&str> = it.collect();
-        match (name, rest.as_slice()) {
-            ("MISSION_ID", [id]) if id.len() == 8 && id.chars().all(|c| c.is_ascii_hexdigit()) => {
-                st.mission_id = Some(id.to_ascii_lowercase());
-            }
-            ("MISSION_CURRENT", [c]) => {
-                st.current = Some(c.parse().map_err(|_| bad(StateProblem::ItemNumber))?);
-            }
-            ("MISSION_DONE", [d]) => {
-                st.done = match *d {
-                    "0" => false,
-                    "1" => true,
-                    _ => return Err(bad(StateProblem::NotZeroOrOne)),
-                };
-            }
-            ("HOME", [lat, lon]) => {
-                let lat: f64 = lat.parse().map_err(|_| bad(StateProblem::Latitude))?;
-                let lon: f64 = lon.parse().map_err(|_| bad(StateProblem::Longitude))?;
-                st.home = Some(LatLon::new(lat, lon).map_err(|e| bad(e.into()))?);
-            }
-            _ => return Err(bad(StateProblem::Entry)),
-        }
-    }
-    Ok(st)
 }
