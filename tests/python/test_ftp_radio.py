@@ -9,10 +9,14 @@ pymavlink's own MAVFTP client (`pymavlink.mavftp`, the one MAVProxy uses) on UDP
 bridge. While it fetches a 48 kB file from `logs/`, the test times every HEARTBEAT that
 leaves the bridge.
 
+The radio runs in a process of its own, as the hardware would: in a thread beside pymavlink's
+parser it waited for the interpreter's lock and carried half its rate on a slower machine.
+
 (A pseudo-terminal cannot stand in for the serial port here: its kernel buffer holds 20 kB
 and reports none of it through TIOCOUTQ, which a USB serial adapter does.)
 """
 
+import multiprocessing
 import os
 import socket
 import subprocess
@@ -28,7 +32,7 @@ BYTES_PER_S = 5760
 HOME = "36.94,30.84"
 
 
-class Radio:
+class _RadioLink:
     """Bytes from the robot's TCP link to a UDP ground station at the radio's rate; back at
     once."""
 
@@ -98,6 +102,43 @@ class Radio:
         self.tcp.close()
 
 
+def _radio_process(robot_port: int, gcs_port: int, conn) -> None:
+    """The radio's process: runs until the parent says stop, then sends back the heartbeats'
+    times (CLOCK_MONOTONIC, the same in every process)."""
+    link = _RadioLink(robot_port, gcs_port).start()
+    conn.send("up")
+    conn.recv()
+    link.close()
+    conn.send(link.heartbeats)
+
+
+class Radio:
+    """The radio in a process of its own (see the module's doc): the same start/close and
+    heartbeat times as the link it runs."""
+
+    def __init__(self, robot_port: int, gcs_port: int):
+        ctx = multiprocessing.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(target=_radio_process, args=(robot_port, gcs_port, child),
+                                   daemon=True)
+        self.heartbeats = []
+
+    def start(self):
+        self.process.start()
+        if not self.conn.poll(40) or self.conn.recv() != "up":
+            raise RuntimeError("the radio process did not connect")
+        return self
+
+    def close(self):
+        if self.process.is_alive():
+            self.conn.send("stop")
+            if self.conn.poll(10):
+                self.heartbeats = self.conn.recv()
+        self.process.join(timeout=10)
+        if self.process.is_alive():
+            self.process.kill()
+
+
 def largest_gap(times, start, end):
     inside = [t for t in times if start <= t <= end]
     return max(b - a for a, b in zip(inside, inside[1:]))
@@ -141,6 +182,7 @@ def test_a_download_over_a_slow_radio_loses_nothing_and_telemetry_keeps_coming(
         assert ftp.cmd_get(["logs/field.bin", str(out)]).error_code == 0
         ret = ftp.process_ftp_reply("OpenFileRO", timeout=120)
         t1 = time.monotonic()
+        radio.close()
         assert ret.error_code == 0, ret
         got = out.read_bytes()
         assert got == payload, f"{len(got)} of {len(payload)} bytes, or different ones"

@@ -36,15 +36,20 @@ const HEADER_LEN: usize = PAYLOAD_LEN - DATA_LEN;
 /// a worker thread that waits for the link; here a burst joins its link's paced backlog
 /// ([`super::link`]), and its length follows the link: each burst should be through it in
 /// about [`BURST_TARGET_S`], because pymavlink's MAVFTP client gives up on a transfer after
-/// 3.7 s without sending (`idle_detection_time`). The first burst of a session is this
-/// long (7.6 kB: 1.3 s at 57600 baud); the next ones are sized by the rate at which the
+/// 3.7 s without sending (`idle_detection_time`) and a burst that arrives without a pause of
+/// 0.5 s makes it send nothing. The first burst of a session is this long (4.2 kB: 0.7 s at
+/// 57600 baud, 1.6 s when telemetry and a radio's buffers leave FTP half the link); the next
+/// ones are sized by the rate at which the
 /// client came back for more (`burst_complete` on a full packet, as MAVProxy and QGC ask),
 /// from [`MIN_BURST_PACKETS`] to [`MAX_BURST_PACKETS`].
-pub const BURST_PACKETS: usize = 32;
+pub const BURST_PACKETS: usize = 16;
 /// The shortest burst (a link slower than 1.4 kB/s).
 pub const MIN_BURST_PACKETS: usize = 8;
 /// The longest burst (30 kB, the most a link's paced backlog holds twice).
 pub const MAX_BURST_PACKETS: usize = 128;
+/// A burst asked for again from the same place this long after its last progress was lost
+/// on the way, seconds (wall).
+const RESEND_AFTER_S: f64 = 2.0;
 /// The time a burst should take to cross its link.
 const BURST_TARGET_S: f64 = 1.5;
 /// A burst packet on the wire: the 251-byte payload and MAVLink 2's 12 bytes around it.
@@ -263,6 +268,12 @@ struct LastBurst {
     at_s: f64,
     /// The packets it was answered with (a continuation asks with seq + packets + 1).
     packets: usize,
+    /// The offset just past the burst's data.
+    end: u32,
+    /// The furthest offset the client has asked this burst again from (its progress).
+    progress: u32,
+    /// When that progress was last seen (the burst's answer, or a retry from further on).
+    progress_s: f64,
     /// The length of this client's bursts from now on.
     next_len: usize,
 }
@@ -354,9 +365,11 @@ impl FtpServer {
             op::NONE => Ok(()),
             op::RESET_SESSIONS => {
                 self.sessions.retain(|s| s.client != client);
+                self.bursts.retain(|b| b.client != client);
                 Ok(())
             }
             op::TERMINATE_SESSION => {
+                self.forget_bursts(client, req.session);
                 let before = self.sessions.len();
                 self.sessions
                     .retain(|s| !(s.client == client && s.id == req.session));
@@ -445,6 +458,9 @@ impl FtpServer {
             Content::Bytes(b) => b.len() as u64,
             Content::File(f) => f.metadata().map_err(io_err)?.len(),
         };
+        // A new file: its bursts start afresh (a repeated sequence number is no retry of the
+        // last file's).
+        self.forget_bursts(client, req.session);
         if let Some(s) = self.session(now_s, client, req.session) {
             s.content = Some(content);
         } else {
@@ -498,11 +514,36 @@ impl FtpServer {
         Ok(())
     }
 
+    fn forget_bursts(&mut self, client: Peer, session: u8) {
+        self.bursts
+            .retain(|b| !(b.client == client && b.session == session));
+    }
+
     fn burst(&mut self, now_s: f64, client: Peer, req: &Packet, first: Packet) -> Vec<Packet> {
         let mine = |b: &LastBurst| b.client == client && b.session == req.session;
         let last = self.bursts.iter().copied().find(|b| mine(b));
-        if last.is_some_and(|b| b.seq == req.seq) && self.waiting > 0 {
-            return Vec::new();
+        // The same request again: the client heard nothing for 0.5 s and asks again from what
+        // it has. While the burst's frames still wait for the link, while what it has keeps
+        // growing inside the burst (its packets are arriving, only slower than the client's
+        // patience), or for [`RESEND_AFTER_S`] after the last sign of progress (a slow
+        // radio's buffers hold about a second of the link), the rest is on its way: answering
+        // again would put a second copy behind the first, whose sequence numbers the client
+        // has moved past (pymavlink drops them as stale and gives up after 3.7 s without a
+        // packet it wants). Asked again from the same place after that, the rest was lost,
+        // and is sent again. The client's retries every 0.5 s keep its own transfer alive.
+        // (From the burst's end on it asks for data not sent yet: answered.)
+        if let Some(b) = last.filter(|b| b.seq == req.seq && req.offset < b.end) {
+            let advanced = req.offset > b.progress;
+            let patient = now_s - b.progress_s < RESEND_AFTER_S;
+            if self.waiting > 0 || advanced || patient {
+                if let Some(x) = self.bursts.iter_mut().find(|x| mine(x))
+                    && advanced
+                {
+                    x.progress = req.offset;
+                    x.progress_s = now_s;
+                }
+                return Vec::new();
+            }
         }
         let len = match last {
             // The client came back for more: its last burst crossed the link in that time.
@@ -515,6 +556,12 @@ impl FtpServer {
             None => BURST_PACKETS,
         };
         let out = self.burst_of(now_s, client, req, first, len);
+        let end = out
+            .iter()
+            .filter(|r| r.opcode == op::ACK)
+            .map(|r| r.offset.saturating_add(u32::from(r.size)))
+            .max()
+            .unwrap_or(req.offset);
         self.bursts.retain(|b| !mine(b));
         self.bursts.push(LastBurst {
             client,
@@ -522,6 +569,9 @@ impl FtpServer {
             seq: req.seq,
             at_s: now_s,
             packets: out.len(),
+            end,
+            progress: req.offset,
+            progress_s: now_s,
             next_len: len,
         });
         if self.bursts.len() > LAST_REPLIES {

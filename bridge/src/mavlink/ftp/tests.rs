@@ -236,12 +236,54 @@ fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
     // pymavlink resumes at what it has: the same request number, a later offset.
     assert!(ask(&mut s, 1.0, 1, 1, op::BURST_READ_FILE, 2390, &[]).is_empty());
     s.set_waiting(0);
-    let again = ask(&mut s, 1.5, 1, 1, op::BURST_READ_FILE, 2390, &[]);
+    // Sent again once it has been stuck there for 2 s (see the next test).
+    let again = ask(&mut s, 3.5, 1, 1, op::BURST_READ_FILE, 2390, &[]);
     assert_eq!((again.len(), again[0].offset), (BURST_PACKETS, 2390));
     // The next burst while frames wait: a new request, answered.
     s.set_waiting(20);
-    let next = ask(&mut s, 2.0, 34, 1, op::BURST_READ_FILE, 7648, &[]);
+    let next = ask(&mut s, 4.0, 34, 1, op::BURST_READ_FILE, 7648, &[]);
     assert_eq!(next[0].seq, 35);
+}
+
+/// On a link slower than the client's patience the client asks for the same burst again
+/// every 0.5 s from what it has (pymavlink's retry), while the burst's packets are still
+/// arriving: as long as what it has grows inside the burst, or for 2 s after it last grew,
+/// the rest is on its way and nothing is sent again; asked again from the same place after
+/// that, the rest was lost and is sent again. (Measured against pymavlink's own client through a 5760 B/s radio:
+/// answering each such retry put a second copy behind the first, with sequence numbers the
+/// client had moved past, and it gave up: tests/python/test_ftp_radio.py.)
+#[test]
+fn a_burst_still_arriving_is_not_sent_again_but_a_lost_tail_is() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("run-1.mcap"), vec![3; 40_000]).unwrap();
+    let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
+    ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
+    let first = ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
+    assert_eq!(first.len(), BURST_PACKETS);
+    // Every frame has left the link's queue (the kernel and the radio hold the rest).
+    s.set_waiting(0);
+    // A slow radio's latency: nothing yet, twice.
+    for (t, offset) in [(0.5, 0), (1.0, 0), (1.5, 478), (2.0, 1673), (2.5, 3107)] {
+        assert!(
+            ask(&mut s, t, 1, 1, op::BURST_READ_FILE, offset, &[]).is_empty(),
+            "asked again from {offset} at {t} s while the burst is arriving"
+        );
+    }
+    // Stuck at the same offset: patience for 2 s after the last progress (2.5 s), then the
+    // rest again.
+    for t in [3.0, 3.5, 4.0] {
+        assert!(ask(&mut s, t, 1, 1, op::BURST_READ_FILE, 3107, &[]).is_empty());
+    }
+    let again = ask(&mut s, 4.5, 1, 1, op::BURST_READ_FILE, 3107, &[]);
+    assert_eq!(again[0].offset, 3107);
+    assert_eq!(again[0].seq, 2);
+    // Past the burst's end it is a request for more data, answered.
+    let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
+    ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
+    ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
+    let end = (BURST_PACKETS * DATA_LEN) as u32;
+    let more = ask(&mut s, 0.5, 1, 1, op::BURST_READ_FILE, end, &[]);
+    assert_eq!(more[0].offset, end);
 }
 
 /// Bursts follow the link: the client's return for more says how fast the last one crossed
@@ -252,7 +294,7 @@ fn bursts_are_as_long_as_the_link_carries_in_a_second_and_a_half() {
     std::fs::write(dir.path().join("run-1.mcap"), vec![3; 200_000]).unwrap();
     // (seconds the client takes to come back, the next burst's length)
     for (back_s, want) in [
-        (1.3, 36),
+        (1.3, 18),
         (0.05, MAX_BURST_PACKETS),
         (10.0, MIN_BURST_PACKETS),
     ] {
