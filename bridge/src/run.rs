@@ -132,6 +132,9 @@ pub struct RunConfig {
     pub state_dir: PathBuf,
     /// The robot.toml file given (`--config`), attached to the log.
     pub config_file: Option<PathBuf>,
+    /// That file as parsed, recorded in the log's configuration (also with `sitl = true`,
+    /// when the devices it names are not used).
+    pub robot_toml: Option<RobotToml>,
     /// The flight log.
     pub log: LogSettings,
     /// Arm and enter AUTO at the first control step (`--auto-start`).
@@ -195,19 +198,39 @@ pub enum RunError {
     /// The robot.toml geometry gives an autopilot configuration that is refused.
     #[error("robot.toml")]
     Robot(#[source] AutopilotError),
-    /// The stored parameters could not be read, or the `--defaults` file applied or saved.
-    #[error("{}", path.display())]
-    Params {
-        /// The parameter file or the `--defaults` file.
+    /// The stored parameters could not be read.
+    #[error("reading {}", path.display())]
+    ParamsRead {
+        /// The parameter file.
         path: PathBuf,
         /// The cause.
         #[source]
-        source: ParamsFailure,
+        source: std::io::Error,
     },
-    /// The vehicle refused its configuration or the mission.
+    /// A line of the `--defaults` file is refused (the line and why are in the message).
+    #[error("{}: {error}", path.display())]
+    Defaults {
+        /// The `--defaults` file.
+        path: PathBuf,
+        /// What is wrong with it (not a `source`: its message already has its cause).
+        error: ParmFileError,
+    },
+    /// The parameters could not be saved.
+    #[error("saving {}", path.display())]
+    ParamsSave {
+        /// The parameter file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The vehicle refused the configuration the parameters give, or home.
+    #[error("setting up the vehicle")]
+    Vehicle(#[source] VehicleError),
+    /// The mission (`--mission`, or the stored one: `what` says which) was refused.
     #[error("{what}")]
-    Vehicle {
-        /// "--mission", the stored mission's path, or "the vehicle".
+    Mission {
+        /// "--mission" or the stored mission's path.
         what: String,
         /// The cause.
         #[source]
@@ -219,7 +242,7 @@ pub enum RunError {
     /// A state file could not be read or written.
     #[error("{what}")]
     State {
-        /// Which file.
+        /// Which file, and what was being done.
         what: String,
         /// The cause.
         #[source]
@@ -241,30 +264,9 @@ impl RunError {
     pub fn is_input(&self) -> bool {
         matches!(
             self,
-            Self::Robot(_)
-                | Self::Vehicle { .. }
-                | Self::Input(_)
-                | Self::Sitl(_)
-                | Self::Params {
-                    source: ParamsFailure::Defaults(_),
-                    ..
-                }
+            Self::Robot(_) | Self::Defaults { .. } | Self::Mission { .. } | Self::Input(_)
         )
     }
-}
-
-/// What went wrong with the parameters.
-#[derive(Debug, Error)]
-pub enum ParamsFailure {
-    /// The stored file could not be read.
-    #[error("reading")]
-    Read(#[source] std::io::Error),
-    /// The `--defaults` file has a bad line.
-    #[error(transparent)]
-    Defaults(ParmFileError),
-    /// The parameters could not be saved.
-    #[error("saving")]
-    Save(#[source] std::io::Error),
 }
 
 /// The autopilot configuration a robot.toml gives: the lever arm, the track width and the
@@ -376,10 +378,6 @@ fn start_log(
             Err(e) => tracing::warn!("{}", chain(&e)),
         }
     }
-    let robot = match devices {
-        DeviceSetup::Robot(r) => Some(r.as_ref()),
-        _ => None,
-    };
     let mut opts = LogOptions::new(
         s.robot_id.clone(),
         serde_json::json!({
@@ -390,7 +388,7 @@ fn start_log(
             "seed": config.seed,
             "speedup": clock.setting().to_string(),
             "sitl": devices.sitl_name(),
-            "robot": robot,
+            "robot": config.robot_toml,
             "mavlink": config.mavlink,
         }),
     );
@@ -447,7 +445,10 @@ fn statustext(severity: dialect::MavSeverity, text: &str) -> Out {
 /// # Errors
 ///
 /// [`RunError`]: what could not be started (a bad state or mission file, a link that cannot be
-/// opened, …). Once running, failures are reported (STATUSTEXT, the log) and it goes on.
+/// opened, …). The only failure after the devices have started is a link that cannot be
+/// opened: the motors are then commanded to stop and the drivers end before it returns (the log
+/// is closed when it is dropped). Once running, failures are reported (STATUSTEXT, the log)
+/// and it goes on.
 pub async fn run(
     config: RunConfig,
     devices: DeviceSetup,
@@ -463,22 +464,24 @@ pub async fn run(
     base.validate().map_err(RunError::Robot)?;
     let state_dir = &config.state_dir;
     let store = ParamStore::new(state_dir);
-    let mut loaded = store.load(&base).map_err(|e| RunError::Params {
+    let mut loaded = store.load(&base).map_err(|source| RunError::ParamsRead {
         path: store.path().to_path_buf(),
-        source: ParamsFailure::Read(e),
+        source,
     })?;
     if let Some((path, text)) = &config.defaults {
         let n = loaded
             .params
             .apply_text(text, &base)
-            .map_err(|e| RunError::Params {
+            .map_err(|error| RunError::Defaults {
                 path: path.clone(),
-                source: ParamsFailure::Defaults(e),
+                error,
             })?;
-        store.save(&loaded.params).map_err(|e| RunError::Params {
-            path: store.path().to_path_buf(),
-            source: ParamsFailure::Save(e),
-        })?;
+        store
+            .save(&loaded.params)
+            .map_err(|source| RunError::ParamsSave {
+                path: store.path().to_path_buf(),
+                source,
+            })?;
         eprintln!(
             "tramline run: {n} parameters set from {} (--defaults)",
             path.display()
@@ -497,11 +500,10 @@ pub async fn run(
             version.get(2).copied().unwrap_or(0),
         ),
     };
-    let mut vehicle =
-        Vehicle::new(cfg, loaded.params, Some(store)).map_err(|source| RunError::Vehicle {
-            what: "the vehicle".into(),
-            source,
-        })?;
+    let mut vehicle = Vehicle::new(cfg, loaded.params, Some(store)).map_err(RunError::Vehicle)?;
+    // State files are written by the persistence thread once the loop runs (started here, before
+    // any device, so that no failure to start it leaves devices running).
+    let mut saver = Saver::start().map_err(RunError::Saver)?;
     // Ground stations download the logs through MAVLink FTP (`logs/`), this run's and earlier.
     vehicle.set_ftp_logs(Some(config.log.dir.clone()));
     // A log that cannot be started does not keep the robot from running.
@@ -553,7 +555,7 @@ pub async fn run(
         let n = items.len();
         vehicle
             .load_mission(items)
-            .map_err(|source| RunError::Vehicle {
+            .map_err(|source| RunError::Mission {
                 what: if from_state {
                     mission_file.display().to_string()
                 } else {
@@ -750,7 +752,6 @@ pub async fn run(
     // State files are written by the persistence thread from here on; what they promise goes
     // out when they are durable.
     vehicle.defer_saves();
-    let mut saver = Saver::start().map_err(RunError::Saver)?;
     let mut latency = TickLatency::default();
     let mut log_drops: (u64, Option<f64>) = (0, None);
     // Every link task holds a sender: once they have all ended (a lost serial port), the

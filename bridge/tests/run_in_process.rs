@@ -54,6 +54,7 @@ fn config(dir: &Path, items: Vec<Item>, defaults: &str) -> RunConfig {
         defaults: Some((dir.join("law.parm"), defaults.to_string())),
         state_dir: dir.join("state"),
         config_file: None,
+        robot_toml: None,
         log: LogSettings {
             dir: dir.join("logs"),
             record: true,
@@ -97,8 +98,9 @@ fn simulator_digest(items: Vec<Item>, kind: GuidanceKind) -> (String, usize) {
 }
 
 /// A ground station that only listens: counts the datagrams whose MAVLink 2 frame is a
-/// HEARTBEAT (message id 0) on its own thread, so that the kernel's buffer never overflows
-/// while the paused clock runs the robot's minutes in a fraction of a second.
+/// HEARTBEAT (message id 0) on its own thread. The paused clock runs the robot's minutes in a
+/// fraction of a second, so loopback UDP may drop some on a busy machine: the count says that
+/// heartbeats reach the wire, the flight log says how many were sent when.
 struct Listener {
     socket: UdpSocket,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
@@ -166,7 +168,6 @@ async fn a_mission_in_deterministic_sitl_gives_the_simulators_commands_bit_for_b
         .await;
         let (want, steps) = simulator_digest(items(), kind);
         assert_eq!(sum.ended, Ended::MissionComplete, "{kind:?}");
-        assert!(sum.mission_complete);
         assert_eq!(
             sum.command_digest.as_deref(),
             Some(want.as_str()),
@@ -176,13 +177,7 @@ async fn a_mission_in_deterministic_sitl_gives_the_simulators_commands_bit_for_b
         // it: as many steps as the simulator's.
         assert_eq!(sum.steps as usize, steps, "{kind:?}");
         assert!(sum.robot_time_s > 60.0, "{}", sum.robot_time_s);
-        // Telemetry runs on the same (paused) clock: a heartbeat a second of robot time.
-        let hb = gcs.heartbeats();
-        let expected = sum.robot_time_s;
-        assert!(
-            (hb as f64 - expected).abs() <= 2.0,
-            "{hb} heartbeats in {expected:.1} s"
-        );
+        let on_the_wire = gcs.heartbeats();
         // What the run wrote: its parameters and mission, durable, and one finished log.
         let parm = std::fs::read_to_string(dir.path().join("state/params.parm")).unwrap();
         assert!(
@@ -201,7 +196,34 @@ async fn a_mission_in_deterministic_sitl_gives_the_simulators_commands_bit_for_b
             log.counts().get("/autopilot/output").copied(),
             Some(steps as u64)
         );
+        // Telemetry runs on the same (paused) clock as the control interval: a heartbeat a
+        // second of robot time (and one at each of the two mode changes, HOLD to AUTO, AUTO to
+        // HOLD at the end), all of which left on the link.
+        let sent = heartbeats_logged(&log);
+        let expected = sum.robot_time_s;
+        assert!(
+            (sent.len() as f64 - expected).abs() <= 3.0,
+            "{} heartbeats in {expected:.1} s",
+            sent.len()
+        );
+        let gaps = sent.windows(2).map(|w| w[1] - w[0]);
+        assert!(gaps.fold(0.0, f64::max) <= 1.05, "{sent:?}");
+        assert!(
+            on_the_wire >= 1 && on_the_wire <= sent.len(),
+            "{on_the_wire} received of {}",
+            sent.len()
+        );
     }
+}
+
+/// The robot times of the HEARTBEATs the log says went out.
+fn heartbeats_logged(log: &LogFile) -> Vec<f64> {
+    log.decode::<serde_json::Value>("/mavlink/out")
+        .unwrap()
+        .iter()
+        .filter(|m| m["name"] == "HEARTBEAT")
+        .map(|m| m["time_s"].as_f64().unwrap())
+        .collect()
 }
 
 #[tokio::test(start_paused = true)]
@@ -230,9 +252,12 @@ async fn shutdown_stops_the_run_at_its_time() {
         "{}",
         sum.robot_time_s
     );
-    let hb = gcs.heartbeats();
-    assert!((19..=22).contains(&hb), "{hb}");
-    assert_eq!(sum.latency.count(), sum.steps);
+    let on_the_wire = gcs.heartbeats();
+    let (path, _) = &sum.log_files[0];
+    let sent = heartbeats_logged(&LogFile::read(path).unwrap());
+    // 20 s, a heartbeat a second, one more as AUTO starts.
+    assert!((20..=22).contains(&sent.len()), "{sent:?}");
+    assert!(on_the_wire >= 1 && on_the_wire <= sent.len());
 }
 
 #[tokio::test(start_paused = true)]
@@ -252,6 +277,8 @@ async fn a_bad_defaults_line_is_refused_by_name_before_anything_starts() {
     let text = tramline_bridge::error::chain(&e);
     assert!(text.contains("law.parm"), "{text}");
     assert!(text.contains("TL_NO_SUCH"), "{text}");
+    // Once: the cause is not repeated.
+    assert_eq!(text.matches("TL_NO_SUCH").count(), 1, "{text}");
     // Nothing was stored and no log started.
     assert!(!dir.path().join("state/params.parm").exists());
     assert!(!dir.path().join("logs").exists());

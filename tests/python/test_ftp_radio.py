@@ -130,17 +130,22 @@ class Radio:
         return self
 
     def close(self):
-        if self.process.is_alive():
-            self.conn.send("stop")
-            if self.conn.poll(10):
-                self.heartbeats = self.conn.recv()
+        """Stops the radio; its heartbeat times come back (an AssertionError if they do not)."""
+        if not self.process.is_alive():
+            return
+        self.conn.send("stop")
+        reported = self.conn.poll(10)
+        if reported:
+            self.heartbeats = self.conn.recv()
         self.process.join(timeout=10)
         if self.process.is_alive():
             self.process.kill()
+        assert reported, "the radio process did not report its heartbeats"
 
 
 def largest_gap(times, start, end):
     inside = [t for t in times if start <= t <= end]
+    assert len(inside) >= 2, f"{len(inside)} heartbeats during the download"
     return max(b - a for a, b in zip(inside, inside[1:]))
 
 

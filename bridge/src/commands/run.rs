@@ -139,6 +139,7 @@ pub fn main(a: &RunArgs) -> anyhow::Result<()> {
             .map(|(path, items)| MissionFile { path, items }),
         defaults,
         config_file: a.config.clone(),
+        robot_toml: robot.clone(),
         log: LogSettings {
             dir: log_dir(a, robot.as_ref(), &state_dir),
             record: !a.no_log,

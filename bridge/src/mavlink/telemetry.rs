@@ -1,7 +1,7 @@
 //! Telemetry, a component of the vehicle without IO: which messages stream, how often, when
 //! each is next due (wall-clock seconds), and each message as ArduPilot Rover fills it, built
 //! from a [`Snapshot`] of the vehicle's state (the vehicle owns that state; telemetry owns its
-//! streams, the firmware version and the counters it reports).
+//! streams and the firmware version).
 //!
 //! Ground stations see the robot at a steady rate whatever `--speedup` is: the streams run on
 //! the wall clock, the robot on the simulated one. `SET_MESSAGE_INTERVAL` changes a stream's

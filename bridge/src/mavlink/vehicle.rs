@@ -7,13 +7,14 @@
 //!
 //! The vehicle owns modes and arming (the mode, armed, manual input, the GUIDED target, a
 //! sensor hold, the compass swing) and is made of components that each own their state and
-//! turn messages and time into messages and effects, none of them doing IO:
+//! turn messages and time into messages and effects; in `tramline run` none of them does IO on
+//! the control task (the state files' writes go to the persistence thread):
 //!
 //! | component | state | module |
 //! |---|---|---|
 //! | the mission runner | the autopilot, the mission's execution, home | `tramline_core::runner` |
 //! | the mission and fence protocol | the stored items, uploads and downloads in progress | [`super::mission::MissionProtocol`] |
-//! | parameters | the values, their file | `parameters` ([`Parameters`]) |
+//! | parameters | the values, their file | `parameters` (`Parameters`) |
 //! | state files | where the mission and the vehicle's state are kept, what was last written, deferred writes ([`Save`]) | `state_files` |
 //! | telemetry | the streams and their intervals, the version; every message from a [`Snapshot`] | [`super::telemetry`] |
 //! | failsafes | which are active, debounce, the event record; the decisions are the vehicle's (`failsafes`), since they change the mode | [`super::failsafe`] |

@@ -222,7 +222,8 @@ fn a_long_file_comes_in_bursts_of_bounded_length() {
 
 /// A client that times out on a slow link asks for the same burst again (same sequence
 /// number): while the link still holds that burst's packets it gets nothing more, once the
-/// link is clear the burst again (it was lost), and a new request its own burst.
+/// link is clear and 2 s have passed without progress the burst again (it was lost), and a new
+/// request its own burst.
 #[test]
 fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
     let dir = tempfile::tempdir().unwrap();
@@ -239,10 +240,15 @@ fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
     // Sent again once it has been stuck there for 2 s (see the next test).
     let again = ask(&mut s, 3.5, 1, 1, op::BURST_READ_FILE, 2390, &[]);
     assert_eq!((again.len(), again[0].offset), (BURST_PACKETS, 2390));
-    // The next burst while frames wait: a new request, answered.
+    // Frames wait for the link: the same request again, long after its last progress, is not
+    // answered either.
     s.set_waiting(20);
-    let next = ask(&mut s, 4.0, 34, 1, op::BURST_READ_FILE, 7648, &[]);
-    assert_eq!(next[0].seq, 35);
+    assert!(ask(&mut s, 10.0, 1, 1, op::BURST_READ_FILE, 2390, &[]).is_empty());
+    // The next burst while frames wait: a new request (the continuation), answered.
+    let seq = 1 + BURST_PACKETS as u16 + 1;
+    let offset = 2390 + (BURST_PACKETS * DATA_LEN) as u32;
+    let next = ask(&mut s, 10.5, seq, 1, op::BURST_READ_FILE, offset, &[]);
+    assert_eq!((next[0].seq, next[0].offset), (seq + 1, offset));
 }
 
 /// On a link slower than the client's patience the client asks for the same burst again

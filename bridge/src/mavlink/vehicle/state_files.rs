@@ -1,9 +1,10 @@
-//! The vehicle's state files, a component without IO of its own: where the stored mission
-//! (`mission.plan`, with the geofence) and the vehicle's state (`vehicle.state`: the current
-//! item, completion, a moved home) are kept, what the state file was last written with, and
-//! whether writes are handed to the caller. Changes become [`Save`] effects; the run loop's
-//! persistence thread performs them ([`crate::saver`]) and sends what they promised once they
-//! are durable.
+//! The vehicle's state files: where the stored mission (`mission.plan`, with the geofence) and
+//! the vehicle's state (`vehicle.state`: the current item, completion, a moved home) are kept,
+//! what the state file was last written with, and whether writes are handed to the caller.
+//! Changes become [`Save`] effects; in `tramline run` the persistence thread performs them
+//! ([`crate::saver`]) and sends what they promised once they are durable, so that the control
+//! task never writes a file. Without [`StateFiles::defer`] (tests, tools) a save is written at
+//! once; [`StateFiles::load_state`] reads the state file at start.
 
 use std::path::PathBuf;
 
