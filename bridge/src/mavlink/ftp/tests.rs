@@ -220,18 +220,24 @@ fn a_long_file_comes_in_bursts_of_bounded_length() {
     assert!(fetch(&mut s, "logs/empty").is_empty());
 }
 
-/// A client that times out on a slow link asks for the same burst again (same sequence
-/// number): while the link still holds that burst's packets it gets nothing more, once the
-/// link is clear and 2 s have passed without progress the burst again (it was lost), and a new
-/// request its own burst.
-#[test]
-fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
+/// A server with a 40 kB log open (session 1) and its first burst (request 1) answered.
+fn first_burst_of_a_40_kb_log() -> (tempfile::TempDir, FtpServer) {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("run-1.mcap"), vec![3; 40_000]).unwrap();
     let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
     ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
     let first = ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
     assert_eq!(first.len(), BURST_PACKETS);
+    (dir, s)
+}
+
+/// A client that times out on a slow link asks for the same burst again (same sequence
+/// number): while the link still holds that burst's packets it gets nothing more, once the
+/// link is clear and 2 s have passed without progress the burst again (it was lost), and a new
+/// request its own burst.
+#[test]
+fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
+    let (_dir, mut s) = first_burst_of_a_40_kb_log();
     s.set_waiting(20);
     assert!(ask(&mut s, 0.5, 1, 1, op::BURST_READ_FILE, 0, &[]).is_empty());
     // pymavlink resumes at what it has: the same request number, a later offset.
@@ -255,17 +261,12 @@ fn a_repeated_burst_is_not_sent_twice_while_the_first_is_on_its_way() {
 /// every 0.5 s from what it has (pymavlink's retry), while the burst's packets are still
 /// arriving: as long as what it has grows inside the burst, or for 2 s after it last grew,
 /// the rest is on its way and nothing is sent again; asked again from the same place after
-/// that, the rest was lost and is sent again. (Measured against pymavlink's own client through a 5760 B/s radio:
-/// answering each such retry put a second copy behind the first, with sequence numbers the
-/// client had moved past, and it gave up: tests/python/test_ftp_radio.py.)
+/// that, the rest was lost and is sent again. (Measured against pymavlink's own client through
+/// a 5760 B/s radio: answering each such retry put a second copy behind the first, with
+/// sequence numbers the client had moved past, and it gave up: tests/python/test_ftp_radio.py.)
 #[test]
 fn a_burst_still_arriving_is_not_sent_again_but_a_lost_tail_is() {
-    let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("run-1.mcap"), vec![3; 40_000]).unwrap();
-    let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
-    ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
-    let first = ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
-    assert_eq!(first.len(), BURST_PACKETS);
+    let (_dir, mut s) = first_burst_of_a_40_kb_log();
     // Every frame has left the link's queue (the kernel and the radio hold the rest).
     s.set_waiting(0);
     // A slow radio's latency: nothing yet, twice.
@@ -284,9 +285,7 @@ fn a_burst_still_arriving_is_not_sent_again_but_a_lost_tail_is() {
     assert_eq!(again[0].offset, 3107);
     assert_eq!(again[0].seq, 2);
     // Past the burst's end it is a request for more data, answered.
-    let mut s = FtpServer::new(Some(dir.path().to_path_buf()));
-    ask(&mut s, 0.0, 0, 1, op::OPEN_FILE_RO, 0, b"/logs/run-1.mcap");
-    ask(&mut s, 0.0, 1, 1, op::BURST_READ_FILE, 0, &[]);
+    let (_dir, mut s) = first_burst_of_a_40_kb_log();
     let end = (BURST_PACKETS * DATA_LEN) as u32;
     let more = ask(&mut s, 0.5, 1, 1, op::BURST_READ_FILE, end, &[]);
     assert_eq!(more[0].offset, end);
