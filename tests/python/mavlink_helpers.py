@@ -116,6 +116,26 @@ class Bridge:
 
     # ---- missions -------------------------------------------------------------------------
 
+    def fly(self, items, timeout=180):
+        """Uploads `items`, arms, enters AUTO and waits for "Mission complete" (each text at most
+        `timeout` s after the last); returns the "Reached waypoint #N" texts on the way, in
+        order. Fails naming the step that did not happen."""
+        ack = self.upload(items)
+        assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED, ack
+        ack = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED, ("arm", ack)
+        ack = self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                           10)  # AUTO
+        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED, ("AUTO", ack)
+        reached = []
+        while True:
+            m = self.recv("STATUSTEXT", timeout,
+                          lambda m: "Reached" in m.text or "Mission complete" in m.text)
+            assert m is not None, (reached, self.log.read_text()[-3000:])
+            if "Mission complete" in m.text:
+                return reached
+            reached.append(m.text)
+
     def upload(self, items, timeout=30.0, mission_type=mavlink.MAV_MISSION_TYPE_MISSION):
         """Uploads MISSION_ITEM_INT tuples (of mission_type); returns the MISSION_ACK."""
         self.conn.mav.mission_count_send(1, 1, len(items), mission_type)

@@ -129,20 +129,7 @@ def test_the_arm64_program_flies_a_mission_under_qemu(dist, tmp_path):
     try:
         hb = b.recv("HEARTBEAT", 10)
         assert hb is not None and hb.type == mavlink.MAV_TYPE_GROUND_ROVER
-        ack = b.upload(small_mission())
-        assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED
-        ack = b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
-        ack = b.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        10)  # AUTO
-        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
-        reached = []
-        while True:
-            m = b.recv("STATUSTEXT", 180, lambda m: "Reached" in m.text or "complete" in m.text)
-            assert m is not None, (reached, b.log.read_text())
-            if "Mission complete" in m.text:
-                break
-            reached.append(m.text)
+        reached = b.fly(small_mission())
         assert reached == ["Reached waypoint #1", "Reached waypoint #2", "Reached waypoint #3"], \
             reached
     finally:

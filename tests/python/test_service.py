@@ -97,15 +97,8 @@ def test_a_robot_toml_with_sitl_true_flies_the_simulated_robot(tramline_bin, tmp
     b = Bridge(tramline_bin, tmp_path / "state",
                extra=["--config", str(packaged_robot_toml(tmp_path)), "--no-log"]).start()
     try:
-        ack = b.upload(small_mission())
-        assert ack is not None and ack.type == mavlink.MAV_MISSION_ACCEPTED
-        ack = b.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
-        ack = b.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
-                        10)  # AUTO
-        assert ack is not None and ack.result == mavlink.MAV_RESULT_ACCEPTED
-        done = b.recv("STATUSTEXT", 120, lambda m: "Mission complete" in m.text)
-        assert done is not None, b.log.read_text()
+        assert b.fly(small_mission()) == [
+            "Reached waypoint #1", "Reached waypoint #2", "Reached waypoint #3"]
     finally:
         code = b.stop()
     assert code == 0
