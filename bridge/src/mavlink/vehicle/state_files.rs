@@ -20,8 +20,8 @@ use super::statustext;
 /// A state file to write, atomically and fsynced ([`crate::persist::save`]), and what to send
 /// once it is durable: "acknowledged means durable" (a PARAM_SET's PARAM_VALUE, an upload's
 /// MISSION_ACK go out only after the write). With deferred saves
-/// ([`StateFiles::defer`]) the run loop hands these to the persistence thread and sends
-/// `then` (or `failed`) when it reports; else the vehicle writes at once.
+/// ([`super::Vehicle::defer_saves`]) the run loop hands these to the persistence thread and
+/// sends `then` (or `failed`) when it reports; else the vehicle writes at once.
 #[derive(Debug, Clone)]
 pub struct Save {
     /// The file.
