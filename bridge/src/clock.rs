@@ -82,6 +82,16 @@ impl std::fmt::Display for Speedup {
     }
 }
 
+/// Time as the vehicle sees it: the simulated (robot) clock and the wall clock, seconds from
+/// start. In real time they advance together; with `--speedup N` the simulated one runs N×.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Now {
+    /// Robot time: control, holds, delays, sensor timeouts.
+    pub sim_s: f64,
+    /// Wall time: telemetry rates, protocol timeouts, the GCS failsafe.
+    pub wall_s: f64,
+}
+
 /// Wall and simulated time since start.
 #[derive(Debug, Clone, Copy)]
 pub struct Clock {

@@ -93,3 +93,18 @@ pub fn text<const N: usize>(c: &::mavlink::types::CharArray<N>) -> String {
 
 #[cfg(test)]
 mod tests;
+
+/// `msg` to every link.
+pub(crate) fn out_all(msg: dialect::MavMessage) -> Out {
+    Out { to: Dest::All, msg }
+}
+
+/// A STATUSTEXT of severity `sev` to every link (one chunk: `s` is cut to 50 bytes).
+pub(crate) fn statustext(sev: dialect::MavSeverity, s: &str) -> Out {
+    out_all(dialect::MavMessage::STATUSTEXT(dialect::STATUSTEXT_DATA {
+        severity: sev,
+        text: chars(s),
+        id: 0,
+        chunk_seq: 0,
+    }))
+}

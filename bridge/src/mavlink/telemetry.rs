@@ -18,7 +18,7 @@ use super::dialect::{
     NAV_CONTROLLER_OUTPUT_DATA, SYS_STATUS_DATA, VFR_HUD_DATA,
 };
 use super::mode::Mode;
-use super::vehicle::Now;
+use crate::clock::Now;
 use crate::devices::driver::roboteq::RoboteqStatus;
 
 /// `HEARTBEAT`.

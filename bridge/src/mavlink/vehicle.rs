@@ -56,7 +56,7 @@ use super::failsafe::{Action, Failsafes, Which};
 use super::mission::{Change, FENCE, Item, MissionProtocol};
 use super::params::{ParamStore, Params, wide};
 use super::telemetry::{self, Snapshot, Telemetry};
-use super::{Dest, Out, Peer, SYSTEM_ID, chars, text};
+use super::{Dest, Out, Peer, SYSTEM_ID, out_all, statustext, text};
 use crate::devices::driver::roboteq::RoboteqStatus;
 use crate::devices::wired::{Level, Notice};
 
@@ -64,16 +64,7 @@ use crate::devices::wired::{Level, Notice};
 pub const FORCE_ARM: f32 = 21196.0;
 
 pub use super::mode::Mode;
-
-/// Time as the vehicle sees it: the simulated (robot) clock and the wall clock, seconds from
-/// start. In real time they advance together; with `--speedup N` the simulated one runs N×.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Now {
-    /// Robot time: control, holds, delays, sensor timeouts.
-    pub sim_s: f64,
-    /// Wall time: telemetry rates, protocol timeouts, the GCS failsafe.
-    pub wall_s: f64,
-}
+pub use crate::clock::Now;
 
 /// What the vehicle starts with.
 #[derive(Debug, Clone)]
@@ -178,19 +169,6 @@ pub struct Vehicle {
     text_id: u16,
     /// MAVLink FTP: the parameters' `param.pck` and the flight logs.
     ftp: super::ftp::FtpServer,
-}
-
-pub(super) fn out_all(msg: MavMessage) -> Out {
-    Out { to: Dest::All, msg }
-}
-
-pub(super) fn statustext(sev: MavSeverity, s: &str) -> Out {
-    out_all(MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-        severity: sev,
-        text: chars(s),
-        id: 0,
-        chunk_seq: 0,
-    }))
 }
 
 pub(super) fn rank(q: FixQuality) -> u8 {

@@ -10,8 +10,8 @@ use tramline_core::runner::RunnerConfig;
 
 use super::super::dialect::{MavMessage, MavParamType, MavSeverity, PARAM_VALUE_DATA};
 use super::super::params::{PARAMS, ParamKind, ParamStore, Params, index_of};
-use super::super::{Dest, Out, chars};
-use super::{Save, statustext};
+use super::super::{Dest, Out, chars, statustext};
+use super::state_files::Save;
 
 /// The parameters and their file.
 #[derive(Debug)]

@@ -14,8 +14,7 @@ use tramline_core::geo::{GeoError, LatLon};
 
 use super::super::dialect::MavSeverity;
 use super::super::mission::Item;
-use super::super::{Out, plan};
-use super::statustext;
+use super::super::{Out, plan, statustext};
 
 /// A state file to write, atomically and fsynced ([`crate::persist::save`]), and what to send
 /// once it is durable: "acknowledged means durable" (a PARAM_SET's PARAM_VALUE, an upload's
