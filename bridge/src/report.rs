@@ -120,13 +120,34 @@ pub struct Summary {
 /// The digest of a mission's wheel commands (see [`Summary::command_digest`]): SHA-256 over
 /// 16 bytes a step, the left and then the right command, f64 little-endian.
 pub fn command_digest(commands: impl IntoIterator<Item = (f64, f64)>) -> String {
-    use sha2::Digest as _;
-    let mut h = sha2::Sha256::new();
+    let mut h = CommandDigest::default();
     for (l, r) in commands {
-        h.update(l.to_le_bytes());
-        h.update(r.to_le_bytes());
+        h.push(l, r);
     }
-    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    h.finish()
+}
+
+/// [`command_digest`] step by step, in constant memory (a run loop feeds it as it steps).
+#[derive(Clone, Default)]
+pub struct CommandDigest(sha2::Sha256);
+
+impl CommandDigest {
+    /// One step's left and right wheel commands, m/s.
+    pub fn push(&mut self, left_mps: f64, right_mps: f64) {
+        use sha2::Digest as _;
+        self.0.update(left_mps.to_le_bytes());
+        self.0.update(right_mps.to_le_bytes());
+    }
+
+    /// The lowercase hex SHA-256 of the steps pushed.
+    pub fn finish(self) -> String {
+        use sha2::Digest as _;
+        self.0
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
 }
 
 /// The paper's summary figures.

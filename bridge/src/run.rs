@@ -333,10 +333,11 @@ enum Rig {
 }
 
 /// The mission's command digest, built step by step (see [`RunSummary::command_digest`]).
+/// Constant memory: a mission that never completes (a loiter) runs for days.
 #[derive(Default)]
 struct MissionDigest {
-    commands: Vec<(f64, f64)>,
-    started: bool,
+    /// From the first step in AUTO until the mission completes.
+    running: Option<crate::report::CommandDigest>,
     done: Option<String>,
 }
 
@@ -346,11 +347,16 @@ impl MissionDigest {
         if self.done.is_some() {
             return;
         }
-        self.started |= auto;
-        if self.started {
-            self.commands.push((left_mps, right_mps));
+        if auto && self.running.is_none() {
+            self.running = Some(crate::report::CommandDigest::default());
+        }
+        if let Some(h) = self.running.as_mut() {
+            h.push(left_mps, right_mps);
             if complete {
-                self.done = Some(crate::report::command_digest(self.commands.drain(..)));
+                self.done = self
+                    .running
+                    .take()
+                    .map(crate::report::CommandDigest::finish);
             }
         }
     }
