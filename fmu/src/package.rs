@@ -93,6 +93,23 @@ impl Platform {
         }
     }
 
+    /// The Rust target triple this platform's library is built for.
+    pub fn triple(self) -> &'static str {
+        match self {
+            Self::X86_64Linux => "x86_64-unknown-linux-gnu",
+            Self::X86_64Windows => "x86_64-pc-windows-gnu",
+            Self::Aarch64Linux => "aarch64-unknown-linux-gnu",
+        }
+    }
+
+    /// The shared library's file name as cargo writes it for this platform.
+    pub fn library_file(self) -> &'static str {
+        match self {
+            Self::X86_64Windows => "tramline_fmu.dll",
+            Self::X86_64Linux | Self::Aarch64Linux => "libtramline_fmu.so",
+        }
+    }
+
     /// The folder under `binaries/` for `version`. FMI 3 names every platform
     /// (`<arch>-<system>`); FMI 2 only `linux64`, `win64` and their kin, so its ARM binary
     /// takes the FMI 3 name, `aarch64-linux`, as FMI 2.0.4's importers that know ARM look for it

@@ -1,7 +1,8 @@
-"""What tests/dist.sh ships (target/dist/, or TRAMLINE_DIST_DIR): the Debian packages for amd64
-and arm64 and their debug-symbol packages. Each package's contents and control data as
-`dpkg-deb` reads them; the arm64 program flying a mission under `qemu-aarch64` (user mode,
-Debian's arm64 sysroot) from the package's own robot.toml, driven by pymavlink over loopback;
+"""What tests/dist.sh ships (target/dist/, or TRAMLINE_DIST_DIR): the Debian packages for amd64,
+arm64 and armhf and their debug-symbol packages. Each package's contents and control data as
+`dpkg-deb` reads them; the arm64 and armhf programs flying a mission under `qemu-aarch64` and
+`qemu-arm` (user mode, Debian's cross sysroots) from the package's own robot.toml, driven by
+pymavlink over loopback;
 and the amd64 package installed on this machine (as root), its unit verified by
 `systemd-analyze verify`, `tramline check` from the installed program against the device
 simulators on ptys, then purged."""
@@ -24,8 +25,14 @@ ARCHES = {
     # Debian architecture: (readelf's machine, the cross tools' prefix)
     "amd64": ("Advanced Micro Devices X86-64", ""),
     "arm64": ("AArch64", "aarch64-linux-gnu-"),
+    "armhf": ("ARM", "arm-linux-gnueabihf-"),
 }
-QEMU = ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"]
+# How each foreign architecture's programs run here: qemu in user mode with Debian's sysroot.
+QEMU_FOR = {
+    "arm64": ["qemu-aarch64", "-L", "/usr/aarch64-linux-gnu"],
+    "armhf": ["qemu-arm", "-L", "/usr/arm-linux-gnueabihf"],
+}
+QEMU = QEMU_FOR["arm64"]
 
 
 def version():
@@ -117,14 +124,17 @@ def test_each_package_holds_the_program_the_service_and_the_configuration(dist, 
           f"bytes; debug info {dbg[want]} bytes; glibc {newest}")
 
 
-@pytest.mark.skipif(shutil.which("qemu-aarch64") is None, reason="tests/dist.sh installs qemu-user")
-def test_the_arm64_program_flies_a_mission_under_qemu(dist, tmp_path):
-    root = extract(deb(dist, "arm64"), tmp_path / "root")
+@pytest.mark.skipif(shutil.which("qemu-aarch64") is None or shutil.which("qemu-arm") is None,
+                    reason="tests/dist.sh installs qemu-user")
+@pytest.mark.parametrize("arch", sorted(QEMU_FOR))
+def test_the_arm_programs_fly_a_mission_under_qemu(dist, arch, tmp_path):
+    root = extract(deb(dist, arch), tmp_path / "root")
     binary = root / "usr/bin/tramline"
-    assert run(*QEMU, binary, "--version").strip() == f"tramline {version()}"
+    qemu = QEMU_FOR[arch]
+    assert run(*qemu, binary, "--version").strip() == f"tramline {version()}"
     # As the service starts it: the package's robot.toml (sitl = true), the MAVLink link the
     # test's, the state in a folder of its own.
-    b = Bridge(binary, tmp_path / "state", prefix=QEMU,
+    b = Bridge(binary, tmp_path / "state", prefix=qemu,
                extra=["--config", str(root / "etc/tramline/robot.toml"), "--no-log"]).start()
     try:
         hb = b.recv("HEARTBEAT", 10)
@@ -293,7 +303,8 @@ def test_the_paper_field_gives_the_same_wheel_commands_on_every_platform(
                        capture_output=True)
     assert out.returncode == 0, out.stdout + out.stderr
     digests["fmu x86_64-windows (wine)"] = out.stdout.split()[0]
-    # `tramline sim`: this machine's debug build, and the arm64 package's program under qemu.
+    # `tramline sim`: this machine's debug build, and the arm64 and armhf packages' programs
+    # under qemu.
     def sim(*prefix, binary):
         r = subprocess.run([*prefix, str(binary), "sim", "--seed", seed, "--json", "--out",
                             str(tmp_path / f"sim-{len(prefix)}")], capture_output=True,
@@ -302,6 +313,9 @@ def test_the_paper_field_gives_the_same_wheel_commands_on_every_platform(
     digests["tramline sim x86_64-linux"] = sim(binary=tramline_bin)
     root = extract(deb(dist, "arm64"), tmp_path / "arm64")
     digests["tramline sim aarch64-linux (qemu)"] = sim(*QEMU, binary=root / "usr/bin/tramline")
+    root = extract(deb(dist, "armhf"), tmp_path / "armhf")
+    digests["tramline sim armv7-linux (qemu)"] = sim(*QEMU_FOR["armhf"],
+                                                     binary=root / "usr/bin/tramline")
     for k, v in digests.items():
         print(f"{k:36} {v}")
     assert len(set(digests.values())) == 1, digests
