@@ -322,8 +322,9 @@ pub struct BenchGuidanceArgs {
     #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u64).range(1..=10_000))]
     pub tune_budget: u64,
     /// Tuning seeds: N seeds from 1001 (or from just above --seeds when that is larger), so
-    /// never one of the bench's own.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    /// never one of the bench's own (fewer run faster, and the search follows more of their
+    /// noise).
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=1000))]
     pub tune_seeds: u64,
     /// Cruise speed of every law, m/s (default: each law's own, 1.08 m/s, the paper's); the
     /// tuning, with --tune, is done at this speed too.

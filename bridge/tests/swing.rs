@@ -68,7 +68,14 @@ fn the_text_report_sets_fitted_beside_true() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("8 of 8 headings covered"), "{text}");
-    assert!(text.contains("5-coefficient model δ(θ) = +6.6"), "{text}");
+    // The fitted offset within 0.15° of the simulator's 6.630° (seed 1: 6.568°).
+    let fitted: f64 = text
+        .split("5-coefficient model δ(θ) = ")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(f64::NAN);
+    assert!((fitted - 6.630).abs() < 0.15, "{fitted}: {text}");
     assert!(
         text.contains(
             "simulator's true  δ(θ) = +6.630 +0.062·sinθ -0.021·cosθ +1.065·sin2θ +2.547·cos2θ"

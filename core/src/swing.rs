@@ -376,10 +376,18 @@ pub fn feed(
     }
 }
 
-/// The autopilot that drives a swing: Tramline's line follower, with no compass calibration
-/// (the swing measures the raw compass) and no bias learner.
+/// The autopilot that drives a swing: Tramline's line follower with a gentle return (0.8 m,
+/// damping 1.5), with no compass calibration (the swing measures the raw compass) and no bias
+/// learner. The shipped return (0.44 m, tuned for the least XTE on a calibrated compass) chases
+/// an uncalibrated compass's error at more than the 12°/s a stretch may turn, and the swing
+/// then found too few straight stretches in some headings.
 pub fn swing_autopilot() -> AutopilotConfig {
     let mut ap = AutopilotConfig::for_guidance(GuidanceKind::Tramline);
+    if let crate::guide::Guidance::Tramline(law) = &mut ap.guidance {
+        law.params.return_length_m = 0.8;
+        law.params.damping = 1.5;
+        law.params.integral_gain_per_m3 = 0.3 / (0.8 * 0.8 * 0.8);
+    }
     ap.calibration = Calibration::None;
     ap.compass_bias.enabled = false;
     ap

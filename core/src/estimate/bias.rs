@@ -42,7 +42,10 @@ pub struct CompassBiasParams {
     pub baseline_m: f64,
     /// Slowest speed that counts as driving, m/s.
     pub min_speed_mps: f64,
-    /// Fastest estimated yaw rate that counts as straight, degrees per second.
+    /// Fastest estimated yaw rate that counts as straight, degrees per second. 6°/s: the line
+    /// follower's tuned return (0.44 m) answers the compass's noise with corrections of a few
+    /// degrees a second, and at 3°/s too few stretches were left to learn from (a 4-line
+    /// east–west field learned nothing); a pivot turns at 16.7°/s.
     pub max_yaw_rate_dps: f64,
     /// Standard deviation of one residual sample, degrees (course noise, compass noise,
     /// wander within the stretch).
@@ -61,7 +64,7 @@ impl Default for CompassBiasParams {
             enabled: false,
             baseline_m: 2.0,
             min_speed_mps: 0.5,
-            max_yaw_rate_dps: 3.0,
+            max_yaw_rate_dps: 6.0,
             sample_sigma_deg: 1.0,
             prior_sigma_deg: 5.0,
             walk_sigma_deg: 0.05,

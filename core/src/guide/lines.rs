@@ -349,10 +349,11 @@ fn degenerate(input: &GuideInput) -> GuideOutput {
 pub struct PurePursuitParams {
     /// Shared pivot, arrival and limits.
     pub common: LineCommon,
-    /// Look-ahead at standstill, metres (AgOpenGPS's hold distance; 1 m for a 1.6 m robot).
+    /// Look-ahead at standstill, metres (AgOpenGPS's hold distance). 0.245 m with 0.69 s:
+    /// `tramline bench guidance --tune` (10 tuning seeds, 1001–1010; it was 1 m + 1 s, about
+    /// AgOpenGPS's default for a small vehicle, 2.07 cm mean |XTE| there against 1.34).
     pub lookahead_min_m: f64,
-    /// Look-ahead added per m/s of speed, seconds (AgOpenGPS's multiplier; 1 s gives 2.1 m at
-    /// 1.08 m/s, about its default for a small vehicle).
+    /// Look-ahead added per m/s of speed, seconds (AgOpenGPS's multiplier).
     pub lookahead_time_s: f64,
     /// Longest look-ahead, metres.
     pub lookahead_max_m: f64,
@@ -362,8 +363,8 @@ impl Default for PurePursuitParams {
     fn default() -> Self {
         Self {
             common: LineCommon::default(),
-            lookahead_min_m: 1.0,
-            lookahead_time_s: 1.0,
+            lookahead_min_m: 0.2446,
+            lookahead_time_s: 0.6875,
             lookahead_max_m: 5.0,
         }
     }
@@ -430,8 +431,9 @@ impl PurePursuit {
 pub struct StanleyParams {
     /// Shared pivot, arrival and limits.
     pub common: LineCommon,
-    /// Cross-track gain `k`, 1/s (Hoffmann et al. 2007 use 2.5 on a car; 1.0 for a 1 m/s robot
-    /// with 0.3 s motor lag, above which it oscillates here).
+    /// Cross-track gain `k`, 1/s (Hoffmann et al. 2007 use 2.5 on a car). 0.95 /s with
+    /// `τ` 0.21 s: `tramline bench guidance --tune` (10 tuning seeds, 1001–1010; it was 1.0 /s
+    /// and 0.5 s by hand, 1.37 cm mean |XTE| there against 1.16).
     pub gain_per_s: f64,
     /// Softening speed, m/s, so that the law stays finite at low speed.
     pub softening_mps: f64,
@@ -443,9 +445,9 @@ impl Default for StanleyParams {
     fn default() -> Self {
         Self {
             common: LineCommon::default(),
-            gain_per_s: 1.0,
+            gain_per_s: 0.9543,
             softening_mps: 0.1,
-            heading_time_constant_s: 0.5,
+            heading_time_constant_s: 0.2108,
         }
     }
 }
@@ -494,11 +496,18 @@ impl Stanley {
 
 /// Parameters of Tramline's line-following law.
 ///
-/// The law makes the cross-track error obey `e'' + (2ζ/ℓ) e' + e/ℓ² = 0` in distance along the
-/// line (`'` is d/ds), so the robot comes back onto the line within about `ℓ` metres whatever its
-/// speed: with `e' = sin θ`, the yaw rate is
-/// `ω = −v · (2ζ sin θ / ℓ + e / ℓ² + k_i ∫e ds)`, clockwise positive. Scheduling on speed is
-/// built in (every term is a curvature times `v`). The integral takes out what a steady
+/// At the reference speed `v₀` the law makes the cross-track error obey
+/// `e'' + (2ζ/ℓ) e' + e/ℓ² = 0` in distance along the line (`'` is d/ds), so the robot comes
+/// back onto the line within about `ℓ` metres: with `e' = sin θ`, the yaw rate is
+/// `ω = −v₀ · (2ζ sin θ / ℓ + e / ℓ²) − v · k_i ∫e ds`, clockwise positive.
+///
+/// **Scheduled with speed.** At another speed `v` the two yaw-rate gains stay those of `v₀`:
+/// the return is then `ℓ·√(v/v₀)` long with damping `ζ·√(v₀/v)`. The robot's delays (the
+/// motor lag, the command latency, the compass's filter) are times, and a return that kept its
+/// length in metres at every speed would get quicker in time as the speed rose, until it rang;
+/// each speed tuned on its own found this schedule: `tramline bench guidance --tune` at 1.08
+/// m/s gave ℓ 0.44 m and ζ 1.64, at 2 m/s 0.56 m and 1.15 (the schedule from 1.08 m/s:
+/// 0.60 m and 1.20), both a heading gain `2ζv/ℓ` of about 8 /s. The integral takes out what a steady
 /// disturbance leaves (cross slope, a left/right gain mismatch, a compass bias); it only
 /// integrates near the line and while the actuators are not at a limit, and is clamped
 /// (anti-windup).
@@ -507,13 +516,15 @@ impl Stanley {
 pub struct TramlineParams {
     /// Shared pivot, arrival and limits.
     pub common: LineCommon,
-    /// Return length `ℓ`, metres. 0.8 m with `ζ` 1.5 (overdamped, for the 0.3 s motor lag and
-    /// the 0.1 s loop): chosen on seeds 1–3 of the field replica on three layouts, where shorter
-    /// returns began to ring and longer ones left more XTE (1.5 m: 2.5 cm mean, 0.8 m: 1.5 cm).
+    /// Return length `ℓ` at the reference speed, metres. 0.44 m with `ζ` 1.5 and `k_i` 1.21:
+    /// `tramline bench guidance --tune` (10 tuning seeds, 1001–1010; it was 0.8 m and 0.3/ℓ³ by
+    /// hand, 1.27 cm mean |XTE| there against 1.14).
     pub return_length_m: f64,
-    /// Damping ratio `ζ` of the return.
+    /// Damping ratio `ζ` of the return at the reference speed.
     pub damping: f64,
-    /// Integral gain `k_i`, 1/m³ (`0.3/ℓ³`: the integral acts over a few return lengths).
+    /// The reference speed `v₀` of `ℓ` and `ζ`, m/s (the paper's 1.08 m/s cruise).
+    pub reference_speed_mps: f64,
+    /// Integral gain `k_i`, 1/m³ (the integral acts over a few return lengths).
     pub integral_gain_per_m3: f64,
     /// The integral's largest share of the curvature, 1/m: 0.4 /m holds the 5° bias that the
     /// paper's single offset leaves on east–west lines (`2ζ·sin 5°/ℓ ≈ 0.33 /m`).
@@ -526,9 +537,10 @@ impl Default for TramlineParams {
     fn default() -> Self {
         Self {
             common: LineCommon::default(),
-            return_length_m: 0.8,
+            return_length_m: 0.4375,
             damping: 1.5,
-            integral_gain_per_m3: 0.3 / (0.8 * 0.8 * 0.8),
+            reference_speed_mps: 1.08,
+            integral_gain_per_m3: 1.2109,
             integral_limit_per_m: 0.4,
             integral_band_m: 0.3,
         }
@@ -552,6 +564,12 @@ impl TramlineLaw {
         params.common.validate()?;
         in_range("return_length_m", params.return_length_m, 0.05, 100.0)?;
         in_range("damping", params.damping, 0.05, 10.0)?;
+        in_range(
+            "reference_speed_mps",
+            params.reference_speed_mps,
+            0.05,
+            10.0,
+        )?;
         in_range(
             "integral_gain_per_m3",
             params.integral_gain_per_m3,
@@ -587,9 +605,9 @@ impl TramlineLaw {
         };
         let l = p.return_length_m;
         let theta = g.heading_error_deg.to_radians();
-        let curvature =
-            2.0 * p.damping * theta.sin_p() / l + g.xte_m / (l * l) + self.integral_per_m;
-        let rate = -(v * curvature).to_degrees();
+        let return_curvature = 2.0 * p.damping * theta.sin_p() / l + g.xte_m / (l * l);
+        let rate =
+            -(p.reference_speed_mps * return_curvature + v * self.integral_per_m).to_degrees();
         let (wheels, limited) = to_wheels(&p.common, input, v, rate);
         out.wheels = wheels;
         if !limited && g.xte_m.abs() <= p.integral_band_m {
@@ -744,9 +762,9 @@ mod tests {
     fn the_integral_takes_out_a_steady_offset_and_is_clamped() {
         let mut law = TramlineLaw::default();
         let p = law.params;
-        // 2 cm right: the yaw rate stays under its ceiling, so the integral winds up to its
-        // clamp (at 10 cm the ceiling is reached first and anti-windup stops it short).
-        let mut i = input(0.02, 10.0, 0.0, LegPhase::Drive);
+        // 1 cm right: the yaw rate stays under its ceiling, so the integral winds up to its
+        // clamp (at 8 cm the ceiling is reached first and anti-windup stops it short).
+        let mut i = input(0.01, 10.0, 0.0, LegPhase::Drive);
         for _ in 0..2000 {
             law.step(&i);
         }
@@ -762,7 +780,7 @@ mod tests {
         assert_eq!(law.integral_per_m, before);
         // At the yaw-rate ceiling it does not wind up further.
         law.reset_leg();
-        i.pose.position = En::new(0.1, 10.0);
+        i.pose.position = En::new(0.08, 10.0);
         for _ in 0..2000 {
             law.step(&i);
         }
@@ -792,7 +810,7 @@ mod tests {
         .unwrap_err();
         assert!(e.to_string().contains("damping"), "{e}");
         let e = PurePursuit::new(PurePursuitParams {
-            lookahead_max_m: 0.5,
+            lookahead_max_m: 0.1,
             ..PurePursuitParams::default()
         })
         .unwrap_err();
