@@ -16,9 +16,27 @@ fn folder(name: &str) -> PathBuf {
     dir
 }
 
+/// The cdylib cargo built beside this test's executable (`target/<profile>/deps`; the copy
+/// beside the program is only there after a `cargo build`).
+fn library() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().unwrap();
+    [
+        dir.join("libtramline_fmu.so"),
+        dir.join("../libtramline_fmu.so"),
+    ]
+    .into_iter()
+    .find(|p| p.exists())
+    .expect("libtramline_fmu.so next to the test (cargo builds the cdylib with the rlib)")
+}
+
 fn package(out: &Path, env: &[(&str, &str)]) -> (String, Vec<String>) {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_tramline-fmu"));
-    cmd.arg("--out").arg(out).env_remove("CARGO");
+    cmd.arg("--out")
+        .arg(out)
+        .arg("--lib")
+        .arg(library())
+        .env_remove("CARGO");
     for (k, v) in env {
         cmd.env(k, v);
     }
