@@ -71,6 +71,11 @@ fn main() -> Result<()> {
     let mut left_out: Vec<(Platform, String)> = Vec::new();
     let cargo = std::env::var_os("CARGO");
     let cross = args.lib_for.is_empty() && !args.native_only;
+    let sysroot = if cross && cargo.is_some() {
+        rust_sysroot()
+    } else {
+        None
+    };
     for platform in Platform::ALL {
         if libs.iter().any(|(p, _)| *p == platform) {
             continue;
@@ -80,7 +85,7 @@ fn main() -> Result<()> {
             (None, true) => "not run by cargo: `cargo run -p tramline-fmu` cross-builds \
                              where the targets are installed"
                 .to_string(),
-            (Some(cargo), true) => match missing_tools(platform) {
+            (Some(cargo), true) => match missing_tools(sysroot.as_deref(), platform) {
                 Some(missing) => format!("to build it here, install {missing}"),
                 None => {
                     libs.push((platform, cross_build(cargo, exe_dir, platform)?));
@@ -116,11 +121,14 @@ fn linker(platform: Platform) -> Option<(&'static str, &'static str)> {
     }
 }
 
-/// What is missing to cross-build for `platform` on this machine, or None when nothing is.
-fn missing_tools(platform: Platform) -> Option<String> {
+/// What is missing to cross-build for `platform` on this machine (with the toolchain's
+/// `sysroot`), or None when nothing is.
+fn missing_tools(sysroot: Option<&Path>, platform: Platform) -> Option<String> {
     let triple = platform.triple();
     let mut missing = Vec::new();
-    if !rust_target_installed(triple) {
+    let installed =
+        sysroot.is_some_and(|root| root.join("lib/rustlib").join(triple).join("lib").is_dir());
+    if !installed {
         missing.push(format!("the Rust target (rustup target add {triple})"));
     }
     if let Some((program, package)) = linker(platform)
@@ -131,19 +139,17 @@ fn missing_tools(platform: Platform) -> Option<String> {
     (!missing.is_empty()).then(|| missing.join(" and "))
 }
 
-/// Whether the toolchain in use has the standard library for `triple`.
-fn rust_target_installed(triple: &str) -> bool {
+/// The sysroot of the toolchain in use (where each installed target's standard library is),
+/// or None when rustc cannot be run.
+fn rust_sysroot() -> Option<PathBuf> {
     let rustc = std::env::var_os("RUSTC").unwrap_or_else(|| OsString::from("rustc"));
-    let Ok(out) = Command::new(rustc).args(["--print", "sysroot"]).output() else {
-        return false;
-    };
-    let sysroot = String::from_utf8_lossy(&out.stdout);
-    out.status.success()
-        && Path::new(sysroot.trim())
-            .join("lib/rustlib")
-            .join(triple)
-            .join("lib")
-            .is_dir()
+    let out = Command::new(rustc)
+        .args(["--print", "sysroot"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
 }
 
 fn on_path(program: &str) -> bool {
