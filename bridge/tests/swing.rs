@@ -68,7 +68,7 @@ fn the_text_report_sets_fitted_beside_true() {
     assert!(out.status.success());
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("8 of 8 headings covered"), "{text}");
-    // The fitted offset within 0.15° of the simulator's 6.630° (seed 1: 6.568°).
+    // The fitted offset within 0.15° of the simulator's 6.630° (seed 1: 6.536°).
     let fitted: f64 = text
         .split("5-coefficient model δ(θ) = ")
         .nth(1)

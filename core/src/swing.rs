@@ -390,6 +390,14 @@ pub fn swing_autopilot() -> AutopilotConfig {
     }
     ap.calibration = Calibration::None;
     ap.compass_bias.enabled = false;
+    // The compass is not calibrated yet: its headings are off by the deviation the swing is
+    // there to find, up to 10° on the paper's robot. Trusted at the calibrated 0.5°, the
+    // filter's heading sits that far from the GPS's course, the fixes fail its gate in turn
+    // and the robot weaves at ±13°/s, beyond what a stretch may turn (north and south kept 2–4
+    // stretches of 6, seeds 1–6). Over those seeds 3° fitted best (worst coefficient 0.07–0.22°
+    // off, mean 0.14°; 2°: 0.13–0.30°; 5°: 0.10–0.20°, mean 0.16°; 8°: 0.11–0.22°).
+    ap.filter.compass_sigma_deg = 3.0;
+    ap.filter.compass_warning_sigma_deg = 3.0;
     ap
 }
 

@@ -258,18 +258,12 @@ pub const CONTROLLER: &[Structure] = &[
     c("est_lat_deg", GPS_COMPASS, &[INIT_ESTIMATE]),
     c("est_lon_deg", GPS_COMPASS, &[INIT_ESTIMATE]),
     c("est_heading_deg", GPS_COMPASS, INIT_HEADING),
-    // The compass reading calibrated, less the learnt bias, plus the lag the estimated yaw
-    // rate gives (line laws): the GPS moves it through the estimate.
+    // The compass reading calibrated, less the learnt bias, plus what the compass's lag still
+    // owes (line laws): both follow from earlier steps, so of this step's inputs only the
+    // compass moves it.
     c(
         "calibrated_heading_deg",
-        &[
-            "gps_lat_deg",
-            "gps_lon_deg",
-            "gps_fix_quality",
-            "gps_reported_sigma_m",
-            "compass_heading_deg",
-            "compass_valid",
-        ],
+        &["compass_heading_deg", "compass_valid"],
         &[INIT_CALIBRATED],
     ),
     c(

@@ -240,7 +240,8 @@ impl KalmanFilter {
     /// # Errors
     ///
     /// - [`EstimateError::Invalid`] for a non-finite position (`gps_east_m`, `gps_north_m`) or a
-    ///   `sigma_m` that is not finite and positive (at most 10⁶); nothing is changed.
+    ///   `sigma_m` that is negative, not finite or above 10⁶; nothing is changed. A `sigma_m` of
+    ///   exactly 0 counts as no figure (the per-quality value is used).
     /// - [`EstimateError::NotPositiveDefinite`] or [`EstimateError::Diverged`]: the filter has
     ///   been reset.
     pub fn update_gps(
@@ -255,6 +256,9 @@ impl KalmanFilter {
         let e = finite("gps_east_m", position.east_m)?;
         let n = finite("gps_north_m", position.north_m)?;
         let reported = match sigma_m {
+            // A receiver that has no figure fills GST with zeros (and rounding to the
+            // millimetre gives 0 below half of one): no figure, not a perfect fix.
+            Some(0.0) => None,
             Some(s) => Some(measurement_sigma("gps_sigma_m", s)?),
             None => None,
         };

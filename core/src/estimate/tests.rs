@@ -510,10 +510,18 @@ fn non_finite_inputs_are_named_and_change_nothing() {
         "gps_north_m must be a finite number, got inf"
     );
     assert!(
-        kf.update_gps(En::default(), FixQuality::Gps, Some(0.0))
+        kf.update_gps(En::default(), FixQuality::Gps, Some(-0.01))
             .is_err()
     );
     assert_eq!(kf, before);
+    // A zero σ (a receiver's GST without a figure) is no figure: the fix counts, with the
+    // per-quality σ, as one without GST.
+    let (mut zero, mut none) = (kf.clone(), kf.clone());
+    let p = En::new(0.01, -0.02);
+    zero.update_gps(p, FixQuality::RtkFixed, Some(0.0)).unwrap();
+    none.update_gps(p, FixQuality::RtkFixed, None).unwrap();
+    assert_eq!(zero, none);
+    assert_ne!(zero, kf);
     // A fix that is not a measurement is skipped whatever it holds.
     for q in [
         FixQuality::Invalid,
