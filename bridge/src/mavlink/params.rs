@@ -274,8 +274,11 @@ impl Params {
         // with Tramline's estimation and their own arrival radius); otherwise the base's.
         let switched = base.guidance.kind() != kind;
         let preset = if switched {
+            // What robot.toml says of the robot stays: the filter and the antenna's place.
             AutopilotConfig {
                 filter: base.filter,
+                gps_lever_forward_m: base.gps_lever_forward_m,
+                gps_lever_right_m: base.gps_lever_right_m,
                 ..AutopilotConfig::for_guidance(kind)
             }
         } else {
@@ -623,6 +626,11 @@ mod tests {
             let preset = AutopilotConfig::for_guidance(kind);
             assert_eq!(cfg.compass_bias, preset.compass_bias, "{kind:?}");
             assert_eq!(cfg.compass_lag_s, preset.compass_lag_s, "{kind:?}");
+            assert_eq!(cfg.command_latency_s, preset.command_latency_s, "{kind:?}");
+            assert_eq!(
+                cfg.max_wheel_accel_mps2, preset.max_wheel_accel_mps2,
+                "{kind:?}"
+            );
             assert_eq!(
                 cfg.guidance.arrival_radius_m(),
                 preset.guidance.arrival_radius_m(),
@@ -630,6 +638,22 @@ mod tests {
             );
         }
         assert!(Params::default().set("TL_GUIDANCE", 9.0, &base).is_err());
+        // A robot's GPS antenna 0.35 m ahead of the axle and 0.1 m right (robot.toml) is where
+        // it is whichever law steers: switching the law used to put it back on the axle.
+        let robot = AutopilotConfig {
+            gps_lever_forward_m: 0.35,
+            gps_lever_right_m: 0.1,
+            ..AutopilotConfig::default()
+        };
+        let (_, cfg) = Params::default()
+            .set(
+                "TL_GUIDANCE",
+                GuidanceKind::Tramline.number() as f32,
+                &robot,
+            )
+            .unwrap();
+        assert_eq!(cfg.autopilot.gps_lever_forward_m, 0.35);
+        assert_eq!(cfg.autopilot.gps_lever_right_m, 0.1);
     }
 
     #[test]
