@@ -269,8 +269,9 @@ impl RunError {
     }
 }
 
-/// The autopilot configuration a robot.toml gives: the lever arm, the track width and the
-/// full-command wheel speed (the compass mounting offset is taken off each reading by the
+/// The autopilot configuration a robot.toml gives: the lever arm, the track width, the
+/// full-command wheel speed and, when given, the command latency and the wheels' acceleration
+/// limit (the compass mounting offset is taken off each reading by the
 /// driver layer, before the calibration).
 pub fn autopilot_for(robot: Option<&RobotToml>) -> AutopilotConfig {
     let mut c = AutopilotConfig::default();
@@ -279,6 +280,8 @@ pub fn autopilot_for(robot: Option<&RobotToml>) -> AutopilotConfig {
         c.gps_lever_right_m = r.gps.lever_right_m;
         c.track_width_m = r.robot.track_width_m;
         c.max_wheel_speed_mps = r.robot.max_speed_mps;
+        c.command_latency_s = r.robot.command_latency_s;
+        c.max_wheel_accel_mps2 = r.robot.max_accel_mps2;
     }
     c
 }

@@ -113,24 +113,26 @@ pub struct AutopilotConfig {
     /// Without it an in-place pivot at 20°/s ends some 5° past the bearing.
     pub compass_lag_s: f64,
     /// Time from a wheel command leaving the autopilot to the motors starting to follow it,
-    /// seconds (the serial link, the motor controller's loop). The filter predicts each step
-    /// with the command that was in force at each moment of it: the one before the last
-    /// until `latency` after the last was sent. Default 0 (the paper's filter applies a command
-    /// at once); [`AutopilotConfig::for_guidance`] sets 0.05 s for the line-following laws, the
-    /// simulator's default (an assumption for a RoboteQ on a serial link: measure it on the
-    /// robot from the command log and the wheel encoders). Without it, at a drive-off from a
-    /// pivot at 2 m/s the estimate runs centimetres ahead of the robot, the GPS fixes fail the
-    /// gate for a second and the line's largest error follows.
+    /// seconds (the serial link, the motor controller's loop), as measured on this robot
+    /// (robot.toml's `robot.command_latency_s`); `None`: the law's own assumption
+    /// ([`AutopilotConfig::command_latency`]: 0.05 s for the line-following laws, the
+    /// simulator's default; none for the paper's law, whose filter applies a command at once).
+    /// The filter predicts each step with the command that was in force at each moment of it:
+    /// the one before the last until `latency` after the last was sent. Without it, at a
+    /// drive-off from a pivot at 2 m/s the estimate runs centimetres ahead of the robot, the
+    /// GPS fixes fail the gate for a second and the line's largest error follows.
     #[serde(default)]
-    pub command_latency_s: f64,
-    /// The fastest a wheel's speed changes, m/s² (the motor controller's acceleration limit,
-    /// a RoboteQ's `MAC`/`MDEC`, or the traction); 0 for none. The filter predicts each wheel
-    /// reaching for its command at this rate at most, as the plant does, rather than along the
-    /// motors' lag alone. Default 0 (the paper's filter); [`AutopilotConfig::for_guidance`]
-    /// sets 2 m/s² for the line-following laws, the simulator's default. Without it the
-    /// estimate of a drive-off at full command runs 0.2 m ahead of the robot.
+    pub command_latency_s: Option<f64>,
+    /// The fastest a wheel's speed changes on this robot, m/s² (the motor controller's
+    /// acceleration limit, a RoboteQ's `MAC`/`MDEC`, or the traction; robot.toml's
+    /// `robot.max_accel_mps2`), 0 for none; `None`: the law's own assumption
+    /// ([`AutopilotConfig::wheel_accel_limit_mps2`]: 2 m/s² for the line-following laws, the
+    /// simulator's default; none for the paper's law). The filter predicts each wheel reaching
+    /// for its command at this rate at most, as the plant does, rather than along the motors'
+    /// lag alone. Without it the estimate of a drive-off at full command runs 0.2 m ahead of
+    /// the robot.
     #[serde(default)]
-    pub max_wheel_accel_mps2: f64,
+    pub max_wheel_accel_mps2: Option<f64>,
     /// Where the GPS antenna sits from the turning centre, metres forward (negative: behind).
     /// Each fix is moved back to the turning centre along the estimated heading before it is
     /// fused, so a mast off the axle neither shifts the track nor swings it in pivots.
@@ -253,8 +255,8 @@ impl Default for AutopilotConfig {
             gps_timeout_s: 1.0,
             compass_timeout_s: 1.0,
             compass_lag_s: 0.0,
-            command_latency_s: 0.0,
-            max_wheel_accel_mps2: 0.0,
+            command_latency_s: None,
+            max_wheel_accel_mps2: None,
             gps_lever_forward_m: 0.0,
             gps_lever_right_m: 0.0,
             compass_bias: CompassBiasParams::default(),
@@ -282,8 +284,10 @@ impl AutopilotConfig {
 
     /// The configuration that goes with a guidance law, with its default parameters: the
     /// paper's law keeps the paper's estimation; the line-following laws also compensate the
-    /// compass's lag, model the skid-steer's slower turns and learn the compass's residual bias
-    /// online, and trust a heading sent under a compass warning less
+    /// compass's lag, model the skid-steer's slower turns, predict with the command latency and
+    /// the wheels' acceleration limit (the simulator's, unless the robot's are given: see
+    /// [`AutopilotConfig::command_latency`]), learn the compass's residual bias online, and
+    /// trust a heading sent under a compass warning less
     /// ([`FilterParams::compass_warning_sigma_deg`]). The calibration stays the paper's offset:
     /// choose it separately.
     pub fn for_guidance(kind: crate::guide::GuidanceKind) -> Self {
@@ -300,16 +304,6 @@ impl AutopilotConfig {
                 ..FilterParams::default()
             },
             compass_lag_s: if line_law { Self::HMR3000_LAG_S } else { 0.0 },
-            command_latency_s: if line_law {
-                Self::COMMAND_LATENCY_S
-            } else {
-                0.0
-            },
-            max_wheel_accel_mps2: if line_law {
-                Self::MAX_WHEEL_ACCEL_MPS2
-            } else {
-                0.0
-            },
             skid_factor: if line_law { 1.2 } else { 1.0 },
             compass_bias: CompassBiasParams {
                 enabled: line_law,
@@ -317,6 +311,33 @@ impl AutopilotConfig {
             },
             ..Self::default()
         }
+    }
+
+    /// The command latency the filter and the law work with, seconds: the robot's
+    /// ([`AutopilotConfig::command_latency_s`]) when given, else the law's own assumption
+    /// ([`AutopilotConfig::COMMAND_LATENCY_S`] for the line-following laws, 0 for the paper's).
+    pub fn command_latency(&self) -> f64 {
+        self.command_latency_s.unwrap_or(if self.is_line_law() {
+            Self::COMMAND_LATENCY_S
+        } else {
+            0.0
+        })
+    }
+
+    /// The wheels' acceleration limit the filter works with, m/s² (0: none): the robot's
+    /// ([`AutopilotConfig::max_wheel_accel_mps2`]) when given, else the law's own assumption
+    /// ([`AutopilotConfig::MAX_WHEEL_ACCEL_MPS2`] for the line-following laws, none for the
+    /// paper's).
+    pub fn wheel_accel_limit_mps2(&self) -> f64 {
+        self.max_wheel_accel_mps2.unwrap_or(if self.is_line_law() {
+            Self::MAX_WHEEL_ACCEL_MPS2
+        } else {
+            0.0
+        })
+    }
+
+    fn is_line_law(&self) -> bool {
+        self.guidance.kind() != crate::guide::GuidanceKind::Paper
     }
 
     /// Checks every field; the error names the one that is wrong.
@@ -328,13 +349,12 @@ impl AutopilotConfig {
         positive("gps_timeout_s", self.gps_timeout_s)?;
         positive("compass_timeout_s", self.compass_timeout_s)?;
         in_range("compass_lag_s", self.compass_lag_s, 0.0, 5.0)?;
-        in_range("command_latency_s", self.command_latency_s, 0.0, 2.0)?;
-        in_range(
-            "max_wheel_accel_mps2",
-            self.max_wheel_accel_mps2,
-            0.0,
-            100.0,
-        )?;
+        if let Some(l) = self.command_latency_s {
+            in_range("command_latency_s", l, 0.0, 2.0)?;
+        }
+        if let Some(a) = self.max_wheel_accel_mps2 {
+            in_range("max_wheel_accel_mps2", a, 0.0, 100.0)?;
+        }
         in_range("gps_lever_forward_m", self.gps_lever_forward_m, -10.0, 10.0)?;
         in_range("gps_lever_right_m", self.gps_lever_right_m, -10.0, 10.0)?;
         self.compass_bias.validate()?;
@@ -914,7 +934,7 @@ impl Autopilot {
     /// Predicts the filter from `from_s` over `dt_s`, with the wheel command in force at each
     /// moment: the last one sent (at `from_s`) takes over `command_latency_s` after it left.
     fn predict(&mut self, from_s: f64, dt_s: f64) -> Result<(), EstimateError> {
-        let latency = self.config.command_latency_s;
+        let latency = self.config.command_latency();
         self.sent.push_back((from_s, self.last_command));
         // Keep the newest command already in force at `from_s` and every later one.
         while self
@@ -924,7 +944,7 @@ impl Autopilot {
         {
             self.sent.pop_front();
         }
-        let limits = (latency, self.config.max_wheel_accel_mps2);
+        let limits = (latency, self.config.wheel_accel_limit_mps2());
         predict_through(
             &mut self.filter,
             &self.sent,
@@ -940,12 +960,12 @@ impl Autopilot {
     /// driving it there): what the law steers on, so that it answers where the robot will be
     /// when its answer arrives (a Smith predictor of the latency). Without latency, the estimate.
     fn estimate_when_applied(&self, now_s: f64, est: Estimate) -> Estimate {
-        let latency = self.config.command_latency_s;
+        let latency = self.config.command_latency();
         if latency == 0.0 {
             return est;
         }
         let mut ahead = self.filter.clone();
-        let limits = (latency, self.config.max_wheel_accel_mps2);
+        let limits = (latency, self.config.wheel_accel_limit_mps2());
         match predict_through(&mut ahead, &self.sent, self.drive, limits, now_s, latency) {
             Ok(()) => ahead.estimate().unwrap_or(est),
             Err(_) => est,
@@ -1358,8 +1378,8 @@ mod tests {
             );
             cfg.autopilot.guidance = cfg.autopilot.guidance.with_cruise_speed(2.0);
             if plain {
-                cfg.autopilot.command_latency_s = 0.0;
-                cfg.autopilot.max_wheel_accel_mps2 = 0.0;
+                cfg.autopilot.command_latency_s = Some(0.0);
+                cfg.autopilot.max_wheel_accel_mps2 = Some(0.0);
             }
             let mut rejected = 0;
             let r = crate::trial::run_trial(&cfg, |rec| {

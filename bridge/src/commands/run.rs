@@ -271,9 +271,24 @@ mod tests {
         assert_eq!(c.track_width_m, 1.25);
         assert_eq!(c.max_wheel_speed_mps, 1.508);
         assert!(c.validate().is_ok());
+        // The example leaves the delays out: each law keeps its own assumption.
+        assert_eq!(c.command_latency_s, None);
+        assert_eq!(c.max_wheel_accel_mps2, None);
         let d = AutopilotConfig::default();
         let none = autopilot_for(None);
         assert_eq!(none.track_width_m, d.track_width_m);
         assert_eq!(none.gps_lever_forward_m, d.gps_lever_forward_m);
+        // Measured ones go in, and a wrong one is named.
+        let measured = text.replace(
+            "sitl = false",
+            "sitl = false\ncommand_latency_s = 0.02\nmax_accel_mps2 = 1.2",
+        );
+        let r = RobotToml::parse(std::path::Path::new("robot.toml"), &measured).unwrap();
+        let c = autopilot_for(Some(&r));
+        assert_eq!(c.command_latency(), 0.02);
+        assert_eq!(c.wheel_accel_limit_mps2(), 1.2);
+        let bad = text.replace("sitl = false", "sitl = false\ncommand_latency_s = -1");
+        let e = RobotToml::parse(std::path::Path::new("robot.toml"), &bad).unwrap_err();
+        assert!(e.to_string().contains("robot.command_latency_s"), "{e}");
     }
 }

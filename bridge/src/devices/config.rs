@@ -79,6 +79,16 @@ pub struct RobotSection {
     /// until the file is edited for the hardware.
     #[serde(default)]
     pub sitl: bool,
+    /// Time from a motor command sent to the motors following it, s, as measured on this
+    /// robot (the serial link and the RoboteQ's loop). Left out: each law's own assumption
+    /// (0.05 s for the line-following laws, none for the paper's law).
+    #[serde(default)]
+    pub command_latency_s: Option<f64>,
+    /// The fastest a wheel gains or loses speed, m/s² (the RoboteQ's acceleration setting,
+    /// `MAC`/`MDEC`, turned into wheel speed; 0 for none). Left out: each law's own
+    /// assumption (2 m/s² for the line-following laws, none for the paper's law).
+    #[serde(default)]
+    pub max_accel_mps2: Option<f64>,
 }
 
 /// `[gps]`.
@@ -330,6 +340,12 @@ impl RobotToml {
         };
         within("robot.track_width_m", self.robot.track_width_m, 0.1, 10.0)?;
         positive("robot.max_speed_mps", self.robot.max_speed_mps)?;
+        if let Some(l) = self.robot.command_latency_s {
+            within("robot.command_latency_s", l, 0.0, 2.0)?;
+        }
+        if let Some(a) = self.robot.max_accel_mps2 {
+            within("robot.max_accel_mps2", a, 0.0, 100.0)?;
+        }
         port("gps.port", &self.gps.port)?;
         baud("gps.baud", self.gps.baud)?;
         within("gps.lever_forward_m", self.gps.lever_forward_m, -5.0, 5.0)?;

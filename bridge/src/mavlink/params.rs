@@ -274,11 +274,14 @@ impl Params {
         // with Tramline's estimation and their own arrival radius); otherwise the base's.
         let switched = base.guidance.kind() != kind;
         let preset = if switched {
-            // What robot.toml says of the robot stays: the filter and the antenna's place.
+            // What robot.toml says of the robot stays: the filter, the antenna's place and the
+            // delays measured on it.
             AutopilotConfig {
                 filter: base.filter,
                 gps_lever_forward_m: base.gps_lever_forward_m,
                 gps_lever_right_m: base.gps_lever_right_m,
+                command_latency_s: base.command_latency_s,
+                max_wheel_accel_mps2: base.max_wheel_accel_mps2,
                 ..AutopilotConfig::for_guidance(kind)
             }
         } else {
@@ -643,6 +646,8 @@ mod tests {
         let robot = AutopilotConfig {
             gps_lever_forward_m: 0.35,
             gps_lever_right_m: 0.1,
+            command_latency_s: Some(0.02),
+            max_wheel_accel_mps2: Some(1.0),
             ..AutopilotConfig::default()
         };
         let (_, cfg) = Params::default()
@@ -654,6 +659,17 @@ mod tests {
             .unwrap();
         assert_eq!(cfg.autopilot.gps_lever_forward_m, 0.35);
         assert_eq!(cfg.autopilot.gps_lever_right_m, 0.1);
+        assert_eq!(cfg.autopilot.command_latency(), 0.02);
+        assert_eq!(cfg.autopilot.wheel_accel_limit_mps2(), 1.0);
+        // Unless the robot says, each law keeps its own assumption.
+        let (_, cfg) = Params::default()
+            .set("TL_GUIDANCE", GuidanceKind::Stanley.number() as f32, &base)
+            .unwrap();
+        assert_eq!(
+            cfg.autopilot.command_latency(),
+            AutopilotConfig::COMMAND_LATENCY_S
+        );
+        assert_eq!(base.command_latency(), 0.0);
     }
 
     #[test]
