@@ -3,7 +3,9 @@
 //!
 //! The inputs are the sensor samples of a real simulated field trial (recorded once, outside the
 //! timing), so every step sees what the robot sees: turns, straight driving, arrivals, noise.
-//! Each timed batch replays them in order from a fresh copy of the autopilot.
+//! Each timed batch replays them in order from a fresh copy of the autopilot: the paper's
+//! configuration, and Tramline's law with its estimation (the compass lag, the command latency
+//! with the Smith predictor's look-ahead, the wheels' acceleration limit, the bias learner).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
@@ -26,30 +28,38 @@ fn step(c: &mut Criterion) {
         })
     })
     .expect("the trial runs");
-    let fresh = Autopilot::new(
-        AutopilotConfig::default(),
-        pattern.mission().expect("valid"),
-    )
-    .expect("ok");
+    let mission = pattern.mission().expect("valid");
     println!("replaying {} recorded inputs", inputs.len());
-
-    c.bench_function("autopilot step (filter + mission + guide)", |b| {
-        b.iter_custom(|iters| {
-            let mut total = Duration::ZERO;
-            let mut done = 0;
-            while done < iters {
-                let mut ap = fresh.clone();
-                let n = (iters - done).min(inputs.len() as u64) as usize;
-                let t0 = Instant::now();
-                for input in &inputs[..n] {
-                    black_box(ap.step(black_box(input)));
+    let configs = [
+        (
+            "autopilot step (filter + mission + guide)",
+            AutopilotConfig::default(),
+        ),
+        (
+            "autopilot step, tramline law (delays modelled)",
+            AutopilotConfig::for_guidance(tramline_core::guide::GuidanceKind::Tramline),
+        ),
+    ];
+    for (name, config) in configs {
+        let fresh = Autopilot::new(config, mission.clone()).expect("ok");
+        c.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut done = 0;
+                while done < iters {
+                    let mut ap = fresh.clone();
+                    let n = (iters - done).min(inputs.len() as u64) as usize;
+                    let t0 = Instant::now();
+                    for input in &inputs[..n] {
+                        black_box(ap.step(black_box(input)));
+                    }
+                    total += t0.elapsed();
+                    done += n as u64;
                 }
-                total += t0.elapsed();
-                done += n as u64;
-            }
-            total
-        })
-    });
+                total
+            })
+        });
+    }
 }
 
 criterion_group!(benches, step);
