@@ -209,25 +209,25 @@ fn shaped_command(
     if accel_mps2 <= 0.0 || dt_s <= 0.0 {
         return drive.forward(target);
     }
+    // The state's speed (m/s) and yaw rate (rad/s), as KalmanFilter::state orders it.
     let x = filter.state();
     let now = drive.inverse(Twist {
         v_mps: x[3],
         yaw_rate_dps: x[4].to_degrees(),
     });
     let alpha = (-dt_s / tau).exp_p();
+    // Below this gap the lag's own rate is within the limit.
+    let knee = accel_mps2 * tau;
     let shape = |w: f64, c: f64| {
         let gap = c - w;
-        // Below this gap the lag's own rate is within the limit.
-        let knee = accel_mps2 * tau;
-        let end = if gap.abs() <= knee {
+        if gap.abs() <= knee {
             return c;
+        }
+        let linear_s = (gap.abs() - knee) / accel_mps2;
+        let end = if linear_s >= dt_s {
+            w + gap.signum() * accel_mps2 * dt_s
         } else {
-            let linear_s = (gap.abs() - knee) / accel_mps2;
-            if linear_s >= dt_s {
-                w + gap.signum() * accel_mps2 * dt_s
-            } else {
-                c - gap.signum() * knee * (-(dt_s - linear_s) / tau).exp_p()
-            }
+            c - gap.signum() * knee * (-(dt_s - linear_s) / tau).exp_p()
         };
         w + (end - w) / (1.0 - alpha)
     };

@@ -189,7 +189,8 @@ pub struct SwingParams {
     /// The fewest heading sectors (of [`SECTORS`]) the fit accepts.
     pub min_sectors: usize,
     /// The compass's output lag, seconds: each raw reading is advanced by `lag × yaw rate`
-    /// before it is averaged, as the autopilot does ([`AutopilotConfig::HMR3000_LAG_S`]).
+    /// before it is averaged ([`AutopilotConfig::HMR3000_LAG_S`]; the steady-turn form of the
+    /// autopilot's correction, which also follows a turn's start and stop).
     /// Without it the steering corrections within a stretch, mostly one way while an
     /// uncalibrated compass pulls the robot off the line, bias the mean reading.
     pub compass_lag_s: f64,
