@@ -16,6 +16,12 @@ if command -v rustup >/dev/null 2>&1; then
   rustup component list --installed 2>/dev/null | grep -q '^clippy' || rustup component add clippy
 fi
 cargo --version
+# A cold run writes about 15 GB (target/: builds for three platforms, the fuzz build, the Python
+# clients); say so before the half hour it takes to run out of room.
+free_kb=$(df -Pk . | awk 'NR == 2 { print $4 }')
+if [ -n "$free_kb" ] && [ "$free_kb" -lt $((16 * 1024 * 1024)) ] && [ ! -d target/debug ]; then
+  echo "warning: $((free_kb / 1024 / 1024)) GB free here; a first run needs about 15 GB" >&2
+fi
 # libclang: the `fmi` crate (the second FMU importer in fmu/tests/fmi_crate.rs) runs bindgen.
 if ! compgen -G '/usr/lib/llvm-*/lib/libclang.so*' >/dev/null \
   && ! compgen -G '/usr/lib/x86_64-linux-gnu/libclang-[0-9]*.so*' >/dev/null; then
@@ -80,7 +86,9 @@ say "packages (tests/dist.sh: the release builds, cross-built for arm64, into ta
 export TRAMLINE_DIST_DIR="$PWD/target/dist"
 
 say "python end-to-end suites"
-"$PYENV/bin/python" -m pytest -q tests/python
+# Passed tests' temporary folders are removed at the end (pytest keeps the last three runs' by
+# default, 1.2 GB each: on a machine that runs CI often, /tmp filled up).
+"$PYENV/bin/python" -m pytest -q -o tmp_path_retention_policy=failed tests/python
 
 say "fuzzing (tests/fuzz, docs/fuzzing.md)"
 # cargo-fuzz builds with nightly compiler flags (-Zsanitizer=address, sanitizer coverage);

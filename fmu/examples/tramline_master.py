@@ -8,6 +8,8 @@ The tests in tests/python use this module, and fmu/examples/field.py drives the 
 with it (the controller in `mission_file` mode: `drive_mission`).
 """
 
+import shutil
+import weakref
 from ctypes import byref
 
 from fmpy import calloc, extract, free, read_model_description
@@ -39,13 +41,21 @@ class Fmu:
     """One instance of a Tramline FMU, FMI 2 or FMI 3, with get/set by variable name.
 
     Messages from the FMU's logger are kept in `messages` as (status, text) pairs.
-    `guid` overrides the GUID / instantiation token (to test a wrong one).
+    `guid` overrides the GUID / instantiation token (to test a wrong one). Without `unzip_dir`
+    the FMU is extracted to a temporary folder of its own, removed by `close()` (or, if close is
+    never reached, when the instance is collected or the interpreter exits): an FMU unzips to
+    about 28 MB, and a run of the test suites opens hundreds.
     """
 
     def __init__(self, path, name=None, guid=None, unzip_dir=None, logging_on=False):
         md = read_model_description(str(path))
         self.fmi3 = md.fmiVersion.startswith("3")
-        self.unzip_dir = unzip_dir or extract(str(path))
+        if unzip_dir is None:
+            self.unzip_dir = extract(str(path))
+            self._remove_unzipped = weakref.finalize(self, shutil.rmtree, self.unzip_dir, True)
+        else:
+            self.unzip_dir = unzip_dir
+            self._remove_unzipped = None
         self.vars = {v.name: v for v in md.modelVariables}
         self.messages = []
         ident = md.coSimulation.modelIdentifier
@@ -127,7 +137,11 @@ class Fmu:
         try:
             self.fmu.terminate()
         finally:
-            self.fmu.freeInstance()
+            try:
+                self.fmu.freeInstance()
+            finally:
+                if self._remove_unzipped is not None:
+                    self._remove_unzipped()
 
 
 def exchange(ctrl, plant):
