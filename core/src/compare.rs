@@ -281,18 +281,21 @@ mod tests {
                 paper.mean_xte_cm
             );
             // At every law's shipped defaults (the rivals' own; tuned, they come close: see
-            // `tramline bench guidance --tune`). Tramline's own Stanley variant is within
-            // 0.03 cm of its law over 20 seeds (the bench's table): on 8 lines either may lead,
-            // so it is held within a tenth here and the bench's figures make the README's claim.
-            let stanley = get(GuidanceKind::Stanley).mean_xte_cm;
-            assert!(
-                ours.mean_xte_cm < 1.1 * stanley,
-                "{}: ours {:.2} cm, stanley {stanley:.2} cm",
-                layout.name(),
-                ours.mean_xte_cm
-            );
-            let peers = [GuidanceKind::PurePursuit];
-            for peer in peers.into_iter().chain(GuidanceKind::PEERS) {
+            // `tramline bench guidance --tune`). Tramline's own Stanley and pure pursuit variants
+            // are within 0.03 and 0.08 cm of its law over 20 seeds (the bench's table): on 8
+            // lines either may lead, so they are held within a tenth here and the bench's
+            // figures make the README's claim.
+            for own in [GuidanceKind::Stanley, GuidanceKind::PurePursuit] {
+                let theirs = get(own).mean_xte_cm;
+                assert!(
+                    ours.mean_xte_cm < 1.1 * theirs,
+                    "{}: ours {:.2} cm, {} {theirs:.2} cm",
+                    layout.name(),
+                    ours.mean_xte_cm,
+                    own.name()
+                );
+            }
+            for peer in GuidanceKind::PEERS {
                 assert!(
                     ours.mean_xte_cm < get(peer).mean_xte_cm,
                     "{}: ours {:.2} cm, {} {:.2} cm",

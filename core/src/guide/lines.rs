@@ -349,11 +349,12 @@ fn degenerate(input: &GuideInput) -> GuideOutput {
 pub struct PurePursuitParams {
     /// Shared pivot, arrival and limits.
     pub common: LineCommon,
-    /// Look-ahead at standstill, metres (AgOpenGPS's hold distance). 0.251 m with 0.45 s:
+    /// Look-ahead at standstill, metres (AgOpenGPS's hold distance). 0.205 m with 0.414 s:
     /// `tramline bench guidance --tune` (10 tuning seeds, 1001–1010; it was 1 m + 1 s, about
     /// AgOpenGPS's default for a small vehicle, 2.07 cm mean |XTE| there; then 0.245 m + 0.69 s,
     /// 1.18 cm on the bench's seeds once the filter knew the command latency and the wheels'
-    /// acceleration limit, 1.12–1.14 cm with these).
+    /// acceleration limit; then 0.251 m + 0.453 s, 1.131 / 1.131 / 1.151 cm on south–north /
+    /// east–west / diagonal, 1.125 / 1.119 / 1.139 with these).
     pub lookahead_min_m: f64,
     /// Look-ahead added per m/s of speed, seconds (AgOpenGPS's multiplier).
     pub lookahead_time_s: f64,
@@ -365,8 +366,8 @@ impl Default for PurePursuitParams {
     fn default() -> Self {
         Self {
             common: LineCommon::default(),
-            lookahead_min_m: 0.2508,
-            lookahead_time_s: 0.4531,
+            lookahead_min_m: 0.2051,
+            lookahead_time_s: 0.4140,
             lookahead_max_m: 5.0,
         }
     }
