@@ -282,6 +282,14 @@ impl AutopilotConfig {
     /// size the simulator gives a warning episode), six times the nominal 0.5°.
     pub const HMR3000_WARNING_SIGMA_DEG: f64 = 3.0;
 
+    /// After how many compass readings rejected in a row the line laws' filter takes a
+    /// consistent innovation as a turn it missed
+    /// ([`FilterParams::compass_turn_after_rejections`]): 0.3 s at 10 Hz. On the bench's 20
+    /// seeds it took the largest error at 1.08 m/s from 7.9 to 6.9 cm on east–west and at 2 m/s
+    /// from 15.7 to 13.3 cm, the means by −0.012 to +0.004 cm; after 2 the mean at 2 m/s rose by
+    /// 0.012 cm on south–north; after 5 nothing changed on seeds 1–8.
+    pub const COMPASS_TURN_AFTER_REJECTIONS: u32 = 3;
+
     /// The configuration that goes with a guidance law, with its default parameters: the
     /// paper's law keeps the paper's estimation; the line-following laws also compensate the
     /// compass's lag, model the skid-steer's slower turns, predict with the command latency and
@@ -300,6 +308,11 @@ impl AutopilotConfig {
                     Self::HMR3000_WARNING_SIGMA_DEG
                 } else {
                     FilterParams::default().compass_warning_sigma_deg
+                },
+                compass_turn_after_rejections: if line_law {
+                    Self::COMPASS_TURN_AFTER_REJECTIONS
+                } else {
+                    0
                 },
                 ..FilterParams::default()
             },

@@ -34,6 +34,9 @@ pub struct KalmanFilter {
     heading_seeded: bool,
     gps_rejections: u32,
     compass_rejections: u32,
+    /// The innovation of the last compass reading the gate rejected, radians (0 after one it
+    /// let in): [`FilterParams::compass_turn_after_rejections`] compares the next with it.
+    last_rejected_compass_rad: f64,
 }
 
 /// The serialised form, checked before it becomes a [`KalmanFilter`].
@@ -46,6 +49,8 @@ struct Snapshot {
     heading_seeded: bool,
     gps_rejections: u32,
     compass_rejections: u32,
+    #[serde(default)]
+    last_rejected_compass_rad: f64,
 }
 
 /// Why a serialised filter was refused.
@@ -72,6 +77,11 @@ impl TryFrom<Snapshot> for KalmanFilter {
             heading_seeded: s.heading_seeded,
             gps_rejections: s.gps_rejections,
             compass_rejections: s.compass_rejections,
+            last_rejected_compass_rad: crate::error::finite(
+                "last_rejected_compass_rad",
+                s.last_rejected_compass_rad,
+            )
+            .map_err(|e| SnapshotError::Params(e.into()))?,
         };
         kf.health().map_err(SnapshotError::State)?;
         Ok(kf)
@@ -109,6 +119,7 @@ impl KalmanFilter {
             heading_seeded: false,
             gps_rejections: 0,
             compass_rejections: 0,
+            last_rejected_compass_rad: 0.0,
         }
     }
 
@@ -354,9 +365,29 @@ impl KalmanFilter {
             self.params.compass_gate,
             "compass innovation covariance S",
         )?;
+        let gated = match gated {
+            Gated::Rejected(nis) if self.turned(y[0], sigma) => {
+                // The readings agree with each other, not with the estimate: the robot turned.
+                self.p[(PSI, PSI)] += y[0] * y[0];
+                match self.gated_update(
+                    y,
+                    &h,
+                    &rm,
+                    self.params.compass_gate,
+                    "compass innovation covariance S",
+                )? {
+                    Gated::Accepted(after) => Gated::Accepted(after),
+                    // Not reachable (the raised variance alone takes the NIS below 1), but
+                    // a rejection still counts as one.
+                    Gated::Rejected(_) => Gated::Rejected(nis),
+                }
+            }
+            g => g,
+        };
         let outcome = match gated {
             Gated::Accepted(nis) => {
                 self.compass_rejections = 0;
+                self.last_rejected_compass_rad = 0.0;
                 UpdateOutcome::Accepted { nis }
             }
             Gated::Rejected(nis)
@@ -367,11 +398,24 @@ impl KalmanFilter {
             }
             Gated::Rejected(nis) => {
                 self.compass_rejections = self.compass_rejections.saturating_add(1);
+                self.last_rejected_compass_rad = y[0];
                 return Ok(UpdateOutcome::Rejected { nis });
             }
         };
         self.finish()?;
         Ok(outcome)
+    }
+
+    /// Whether a compass reading the gate has just rejected, with innovation `y` (radians) and
+    /// noise `sigma` (radians), completes [`FilterParams::compass_turn_after_rejections`]
+    /// rejected readings in a row, off the estimate the same way as the one before it.
+    fn turned(&self, y: f64, sigma: f64) -> bool {
+        let k = self.params.compass_turn_after_rejections;
+        let last = self.last_rejected_compass_rad;
+        k > 0
+            && self.compass_rejections.saturating_add(1) >= k
+            && last * y > 0.0
+            && (y - last).abs() < 3.0 * sigma
     }
 
     /// The gated Kalman update with innovation `y`, measurement matrix `H` and noise `R`.
@@ -436,6 +480,7 @@ impl KalmanFilter {
         self.p[(PSI, PSI)] = r;
         self.heading_seeded = true;
         self.compass_rejections = 0;
+        self.last_rejected_compass_rad = 0.0;
     }
 
     /// Symmetrises `P` and keeps unseeded parts at zero.

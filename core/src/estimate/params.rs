@@ -62,6 +62,13 @@ pub struct FilterParams {
     pub max_consecutive_gps_rejections: u32,
     /// The same for compass readings: the next failing one re-seeds the heading.
     pub max_consecutive_compass_rejections: u32,
+    /// After this many compass readings in a row have failed the gate, the last two off the
+    /// estimate the same way (the same sign, within 3σ of each other), the heading's variance is
+    /// raised by the innovation squared and the reading is fused: the robot did turn (a bump on
+    /// rough ground swings it 6° in 0.2 s) and the estimate missed it. 0 turns it off: then
+    /// only the re-seed after [`max_consecutive_compass_rejections`](Self::max_consecutive_compass_rejections).
+    #[serde(default)]
+    pub compass_turn_after_rejections: u32,
     /// Position standard deviation (worst direction) above which the filter counts as
     /// diverged, metres.
     pub max_position_sigma_m: f64,
@@ -93,6 +100,7 @@ impl Default for FilterParams {
     /// | `compass_gate` | 10.83 | chi-square, 1 dof, 99.9 % |
     /// | `max_consecutive_gps_rejections` | 10 | 1 s of fixes at the paper's 10 Hz |
     /// | `max_consecutive_compass_rejections` | 10 | 1 s of readings at 10 Hz |
+    /// | `compass_turn_after_rejections` | 0 | off, as in the paper; the line laws use 3 (`AutopilotConfig::for_guidance`) |
     /// | `max_position_sigma_m` | 50 | far beyond any working fix: the estimate is useless |
     /// | `max_heading_sigma_deg` | 90 | the heading is no longer known to a quadrant |
     fn default() -> Self {
@@ -116,6 +124,7 @@ impl Default for FilterParams {
             compass_gate: 10.83,
             max_consecutive_gps_rejections: 10,
             max_consecutive_compass_rejections: 10,
+            compass_turn_after_rejections: 0,
             max_position_sigma_m: 50.0,
             max_heading_sigma_deg: 90.0,
         }

@@ -889,3 +889,79 @@ fn a_warned_heading_moves_the_estimate_less() {
     b.update_compass_reading(13.0, true).unwrap();
     assert_eq!(a, b);
 }
+
+#[test]
+fn a_turn_the_estimate_missed_is_taken_after_three_rejections_that_agree() {
+    // Driving east, the heading settled on the compass; then a bump swings the robot 6° and
+    // the compass shows it (readings within a few tenths of each other).
+    let settled = |turn_after| {
+        let mut kf = KalmanFilter::new(FilterParams {
+            compass_turn_after_rejections: turn_after,
+            ..FilterParams::default()
+        })
+        .unwrap();
+        kf.update_gps(En::new(0.0, 0.0), FixQuality::RtkFixed, None)
+            .unwrap();
+        kf.update_compass(90.0).unwrap();
+        for _ in 0..50 {
+            kf.predict(DT, straight()).unwrap();
+            kf.update_compass(90.0).unwrap();
+        }
+        kf
+    };
+    let bumped = [96.0, 96.2, 95.9, 96.1];
+    let mut kf = settled(3);
+    let outcomes: Vec<_> = bumped
+        .iter()
+        .map(|&h| {
+            kf.predict(DT, straight()).unwrap();
+            kf.update_compass(h).unwrap()
+        })
+        .collect();
+    assert!(
+        matches!(outcomes[0], UpdateOutcome::Rejected { nis } if nis > 50.0),
+        "{outcomes:?}"
+    );
+    assert!(
+        matches!(outcomes[1], UpdateOutcome::Rejected { .. }),
+        "{outcomes:?}"
+    );
+    // The third agrees with the second: the variance is raised by the innovation squared and
+    // the reading goes in (NIS below 1), as does the next.
+    assert!(
+        matches!(outcomes[2], UpdateOutcome::Accepted { nis } if nis < 1.0),
+        "{outcomes:?}"
+    );
+    assert!(
+        matches!(outcomes[3], UpdateOutcome::Accepted { .. }),
+        "{outcomes:?}"
+    );
+    let h = kf.estimate().unwrap().heading_deg;
+    assert!((h - 96.0).abs() < 0.3, "heading {h}");
+    assert_eq!(kf.consecutive_compass_rejections(), 0);
+
+    // Off (the default, the paper's estimation): still rejected, until the re-seed after 10.
+    let mut off = settled(0);
+    for &h in &bumped {
+        off.predict(DT, straight()).unwrap();
+        let out = off.update_compass(h).unwrap();
+        assert!(matches!(out, UpdateOutcome::Rejected { .. }), "{out:?}");
+    }
+    assert!((off.estimate().unwrap().heading_deg - 90.0).abs() < 0.1);
+
+    // Outliers either side of the estimate never agree: no turn is taken, and the re-seed
+    // comes as before, after 10 rejections.
+    let mut kf = settled(3);
+    for k in 0..10 {
+        kf.predict(DT, straight()).unwrap();
+        let h = if k % 2 == 0 { 96.0 } else { 84.0 };
+        let out = kf.update_compass(h).unwrap();
+        assert!(
+            matches!(out, UpdateOutcome::Rejected { .. }),
+            "reading {k}: {out:?}"
+        );
+    }
+    kf.predict(DT, straight()).unwrap();
+    let out = kf.update_compass(96.0).unwrap();
+    assert!(matches!(out, UpdateOutcome::Reseeded { .. }), "{out:?}");
+}
