@@ -62,6 +62,9 @@ enum SnapshotError {
     /// The state or covariance is not healthy.
     #[error("invalid filter state: {0}")]
     State(#[source] Divergence),
+    /// A value of the state that must be finite is not.
+    #[error("invalid filter state: {0}")]
+    Value(#[source] EstimateError),
 }
 
 impl TryFrom<Snapshot> for KalmanFilter {
@@ -81,7 +84,7 @@ impl TryFrom<Snapshot> for KalmanFilter {
                 "last_rejected_compass_rad",
                 s.last_rejected_compass_rad,
             )
-            .map_err(|e| SnapshotError::Params(e.into()))?,
+            .map_err(|e| SnapshotError::Value(e.into()))?,
         };
         kf.health().map_err(SnapshotError::State)?;
         Ok(kf)
@@ -368,6 +371,7 @@ impl KalmanFilter {
         let gated = match gated {
             Gated::Rejected(nis) if self.turned(y[0], sigma) => {
                 // The readings agree with each other, not with the estimate: the robot turned.
+                let before = self.p[(PSI, PSI)];
                 self.p[(PSI, PSI)] += y[0] * y[0];
                 match self.gated_update(
                     y,
@@ -377,9 +381,12 @@ impl KalmanFilter {
                     "compass innovation covariance S",
                 )? {
                     Gated::Accepted(after) => Gated::Accepted(after),
-                    // Not reachable (the raised variance alone takes the NIS below 1), but
-                    // a rejection still counts as one.
-                    Gated::Rejected(_) => Gated::Rejected(nis),
+                    // The raised variance alone takes the NIS below 1: only a gate set below
+                    // 1 still refuses it, and then nothing changes.
+                    Gated::Rejected(_) => {
+                        self.p[(PSI, PSI)] = before;
+                        Gated::Rejected(nis)
+                    }
                 }
             }
             g => g,
